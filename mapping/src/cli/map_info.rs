@@ -1,0 +1,59 @@
+//! `mapping map-info FILE [--json]`: counts of a prior-map or map JSON file.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use serde_json::json;
+
+use mapping::{Connectivity, read_prior_map_file};
+
+/// Arguments of `map-info`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The prior-map or map JSON file.
+    file: PathBuf,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `map-info`.
+pub fn run(args: Args) -> Result<ExitCode> {
+    let map = read_prior_map_file(&args.file)?;
+    let regions = map.regions().count();
+    let objects = map.objects().count();
+    let region_connections = map.region_connections().count();
+    let object_connections = map.object_connections().count();
+    let components = map.component_count();
+    let robot_locations = map.robot_locations();
+    if args.json {
+        let report = json!({
+            "regions": regions,
+            "objects": objects,
+            "region_connections": region_connections,
+            "object_connections": object_connections,
+            "components": components,
+            "robot_location": map.init_location(),
+            "robot_locations": robot_locations,
+        });
+        println!("{report}");
+    } else {
+        println!("{}", args.file.display());
+        println!("  regions             {regions}");
+        println!("  objects             {objects}");
+        println!("  region_connections  {region_connections}");
+        println!("  object_connections  {object_connections}");
+        println!("  components          {components}");
+        let traversable = map.components(Connectivity::Traversable).len();
+        println!("  drivable components {traversable}");
+        println!(
+            "  robot_location      {}",
+            map.init_location().unwrap_or("(none)")
+        );
+        for (robot, region) in robot_locations {
+            println!("    {robot:<17} {}", region.unwrap_or("(unknown)"));
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

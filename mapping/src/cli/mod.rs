@@ -1,0 +1,3 @@
+//! One module per `mapping` subcommand.
+
+pub mod map_info;

@@ -1,0 +1,35 @@
+//! The `mapping` command: map tools on files (`map-info`, …).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// Semantic-map tools: inspect prior maps, bags and mapping outputs.
+#[derive(Parser)]
+#[command(name = "mapping", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Load a prior-map or map JSON file and print its counts.
+    MapInfo(cli::map_info::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::MapInfo(args) => cli::map_info::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
