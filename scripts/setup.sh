@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Installs what the workspace needs on a fresh Debian machine (idempotent). Each section
+# says which crate needs it. Run as root (CI and these machines run as root).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+need_apt=()
+# (crates add their apt packages here, e.g. opencv: libopencv-dev clang libclang-dev)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  missing=()
+  for p in "${need_apt[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+  if [ ${#missing[@]} -gt 0 ]; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}"
+  fi
+fi
+
+# Python packages (crates add theirs here, e.g. models: onnxruntime==1.31.1).
+need_pip=()
+if [ ${#need_pip[@]} -gt 0 ]; then
+  python3 -m pip install -q "${need_pip[@]}"
+fi
