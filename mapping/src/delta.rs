@@ -341,12 +341,7 @@ impl SemanticMap {
             fresh.label = label_from_name(&fresh.name);
         }
         let Some(existing) = self.nodes.get(&node.name) else {
-            let mut versions = NodeVersions::all(v);
-            versions.attributes = fresh
-                .attributes
-                .keys()
-                .map(|k| (k.clone(), v.clone()))
-                .collect();
+            let versions = NodeVersions::created(&fresh, v);
             self.put_node(
                 NodeEntry {
                     node: fresh,
@@ -704,12 +699,7 @@ impl SemanticMap {
         }
         let mut undo = Vec::new();
         let version = Version::prior();
-        let mut versions = NodeVersions::all(&version);
-        versions.attributes = node
-            .attributes
-            .keys()
-            .map(|k| (k.clone(), version.clone()))
-            .collect();
+        let versions = NodeVersions::created(&node, &version);
         let mut node = node;
         if node.label.is_empty() {
             node.label = label_from_name(&node.name);

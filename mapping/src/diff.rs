@@ -14,9 +14,9 @@ fn node_update(old: &Node, new: &Node) -> Option<Option<NodeUpdate>> {
     if old.kind != new.kind
         || old.robot != new.robot
         || old.first_seen != new.first_seen
-        || cleared(old.description.is_some(), new.description.is_none())
-        || cleared(old.confidence.is_some(), new.confidence.is_none())
-        || cleared(old.last_seen.is_some(), new.last_seen.is_none())
+        || cleared(old.description.is_some(), new.description.is_some())
+        || cleared(old.confidence.is_some(), new.confidence.is_some())
+        || cleared(old.last_seen.is_some(), new.last_seen.is_some())
         || matches!((old.last_seen, new.last_seen), (Some(o), Some(n)) if n < o)
     {
         return None;

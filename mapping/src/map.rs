@@ -58,15 +58,28 @@ pub(crate) struct NodeVersions {
 }
 
 impl NodeVersions {
-    pub(crate) fn all(version: &Version) -> Self {
+    /// Versions of a node first written by `node` at `version`: fields it leaves out count
+    /// as never written, so any later or earlier write of them wins.
+    pub(crate) fn created(node: &Node, version: &Version) -> Self {
+        let unless_absent = |present: bool| {
+            if present {
+                version.clone()
+            } else {
+                Version::prior()
+            }
+        };
         NodeVersions {
             added: version.clone(),
             position: version.clone(),
             label: version.clone(),
-            description: version.clone(),
-            confidence: version.clone(),
-            robot: version.clone(),
-            attributes: BTreeMap::new(),
+            description: unless_absent(node.description.is_some()),
+            confidence: unless_absent(node.confidence.is_some()),
+            robot: unless_absent(node.robot.is_some()),
+            attributes: node
+                .attributes
+                .keys()
+                .map(|k| (k.clone(), version.clone()))
+                .collect(),
         }
     }
 }
