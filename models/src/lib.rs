@@ -1,2 +1,24 @@
-//! Neural models behind traits: detector, segmenter, text embedder and VLM (ONNX Runtime via
-//! `ort`). Not implemented yet: see issue D. The crate exists so the workspace layout is fixed.
+//! Neural models behind traits for SPINE-HT: open-vocabulary object detectors, a text
+//! embedder, segmenters and a VLM client.
+//!
+//! Models run on ONNX Runtime through `ort`, loaded dynamically: set `ORT_DYLIB_PATH`, or
+//! install the Python package (`pip install onnxruntime==1.31.1`), whose library the crate
+//! finds by itself ([`runtime::find_onnxruntime_library`]).
+//!
+//! - [`Detector`]: [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
+//!   classes by [`MiniLmEmbedder`] similarity).
+//! - [`TextEmbedder`]: [`MiniLmEmbedder`].
+
+pub mod detector;
+pub mod embed;
+pub mod error;
+pub mod imaging;
+pub mod runtime;
+pub mod yolox;
+
+pub use detector::{DetectOptions, Detection, Detections, Detector, LabelMatch};
+pub use embed::{MiniLmEmbedder, TextEmbedder};
+pub use error::{ModelError, Result};
+pub use image::RgbImage;
+pub use runtime::SessionOptions;
+pub use yolox::Yolox;

@@ -1,0 +1,205 @@
+//! Image helpers shared by the backends: decoding, bilinear resizing, letterboxing and
+//! conversion to planar float tensors.
+
+use std::path::Path;
+
+use image::RgbImage;
+
+use crate::error::{ModelError, Result};
+
+/// Reads and decodes an image file (PNG, JPEG) to 8-bit RGB.
+pub fn load_image(path: &Path) -> Result<RgbImage> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::ImageDecode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    decode_image(&bytes, path)
+}
+
+/// Decodes an encoded image held in memory; `name` is used in errors.
+pub fn decode_image(bytes: &[u8], name: &Path) -> Result<RgbImage> {
+    let img = image::load_from_memory(bytes).map_err(|e| ModelError::ImageDecode {
+        path: name.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    Ok(img.to_rgb8())
+}
+
+/// Builds an RGB image from a raw interleaved buffer, checking its length.
+pub fn rgb_from_raw(width: u32, height: u32, data: Vec<u8>) -> Result<RgbImage> {
+    let want = width as usize * height as usize * 3;
+    if data.len() != want {
+        return Err(ModelError::BadImage {
+            what: "raw RGB buffer".into(),
+            message: format!(
+                "{width}x{height} RGB needs {want} bytes, got {}",
+                data.len()
+            ),
+        });
+    }
+    RgbImage::from_raw(width, height, data).ok_or_else(|| ModelError::BadImage {
+        what: "raw RGB buffer".into(),
+        message: "buffer does not match dimensions".into(),
+    })
+}
+
+/// Rejects empty images (every backend needs at least one pixel).
+pub fn check_nonempty(img: &RgbImage, what: &str) -> Result<()> {
+    if img.width() == 0 || img.height() == 0 {
+        return Err(ModelError::BadImage {
+            what: what.into(),
+            message: format!("image is {}x{}", img.width(), img.height()),
+        });
+    }
+    Ok(())
+}
+
+/// Per-axis sample positions for bilinear resizing with half-pixel centres (as OpenCV's
+/// `INTER_LINEAR`): for each destination index, (left source index, right index, weight of right).
+fn axis_taps(src: u32, dst: u32) -> Vec<(usize, usize, f32)> {
+    let scale = src as f64 / dst as f64;
+    (0..dst)
+        .map(|d| {
+            let f = ((d as f64 + 0.5) * scale - 0.5).max(0.0);
+            let i0 = (f.floor() as usize).min(src as usize - 1);
+            let i1 = (i0 + 1).min(src as usize - 1);
+            (i0, i1, (f - i0 as f64) as f32)
+        })
+        .collect()
+}
+
+/// Bilinear resize (half-pixel centres, no antialiasing), rounding to u8.
+pub fn resize_bilinear(img: &RgbImage, w: u32, h: u32) -> RgbImage {
+    if img.width() == w && img.height() == h {
+        return img.clone();
+    }
+    let xs = axis_taps(img.width(), w);
+    let ys = axis_taps(img.height(), h);
+    let src = img.as_raw();
+    let stride = img.width() as usize * 3;
+    let mut out = vec![0u8; w as usize * h as usize * 3];
+    let mut row0 = vec![0f32; w as usize * 3];
+    let mut row1 = vec![0f32; w as usize * 3];
+    for (y, &(y0, y1, wy)) in ys.iter().enumerate() {
+        for (rowbuf, sy) in [(&mut row0, y0), (&mut row1, y1)] {
+            let r = &src[sy * stride..(sy + 1) * stride];
+            for (x, &(x0, x1, wx)) in xs.iter().enumerate() {
+                for c in 0..3 {
+                    let a = r[x0 * 3 + c] as f32;
+                    let b = r[x1 * 3 + c] as f32;
+                    rowbuf[x * 3 + c] = a + (b - a) * wx;
+                }
+            }
+        }
+        let o = &mut out[y * w as usize * 3..(y + 1) * w as usize * 3];
+        for i in 0..o.len() {
+            let v = row0[i] + (row1[i] - row0[i]) * wy;
+            o[i] = (v + 0.5).floor().clamp(0.0, 255.0) as u8;
+        }
+    }
+    RgbImage::from_raw(w, h, out).expect("buffer sized for dimensions")
+}
+
+/// Channel order of a planar tensor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChannelOrder {
+    /// Red, green, blue planes.
+    Rgb,
+    /// Blue, green, red planes (OpenCV-trained models such as YOLOX).
+    Bgr,
+}
+
+/// Pixel normalisation: `(v * scale - mean[c]) / std[c]` with `v` in 0..=255.
+#[derive(Debug, Clone, Copy)]
+pub struct Normalize {
+    /// Multiplier applied first (1.0 or 1/255).
+    pub scale: f32,
+    /// Per-channel mean, in planar channel order.
+    pub mean: [f32; 3],
+    /// Per-channel standard deviation, in planar channel order.
+    pub std: [f32; 3],
+}
+
+impl Normalize {
+    /// No normalisation: raw 0..255 values.
+    pub const RAW: Normalize = Normalize {
+        scale: 1.0,
+        mean: [0.0; 3],
+        std: [1.0; 3],
+    };
+    /// ImageNet mean/std on 0..1 values (RGB order).
+    pub const IMAGENET: Normalize = Normalize {
+        scale: 1.0 / 255.0,
+        mean: [0.485, 0.456, 0.406],
+        std: [0.229, 0.224, 0.225],
+    };
+    /// CLIP mean/std on 0..1 values (RGB order), used by OWL-ViT/OWLv2.
+    pub const CLIP: Normalize = Normalize {
+        scale: 1.0 / 255.0,
+        mean: [0.481_454_66, 0.457_827_5, 0.408_210_73],
+        std: [0.268_629_54, 0.261_302_58, 0.275_777_11],
+    };
+}
+
+/// Writes `img` into a planar `[3, out_h, out_w]` buffer at offset (0, 0), filling the rest
+/// with `fill` (raw 0..255 value, normalised like the pixels).
+pub fn to_planar(
+    img: &RgbImage,
+    out_w: usize,
+    out_h: usize,
+    order: ChannelOrder,
+    norm: Normalize,
+    fill: [f32; 3],
+) -> Vec<f32> {
+    let plane = out_w * out_h;
+    let mut out = vec![0f32; 3 * plane];
+    let src_c = match order {
+        ChannelOrder::Rgb => [0usize, 1, 2],
+        ChannelOrder::Bgr => [2usize, 1, 0],
+    };
+    for c in 0..3 {
+        let mul = norm.scale / norm.std[c];
+        let add = -norm.mean[c] / norm.std[c];
+        let fill_v = fill[src_c[c]] * mul + add;
+        let p = &mut out[c * plane..(c + 1) * plane];
+        p.fill(fill_v);
+        let w = (img.width() as usize).min(out_w);
+        let h = (img.height() as usize).min(out_h);
+        let raw = img.as_raw();
+        let stride = img.width() as usize * 3;
+        for y in 0..h {
+            let row = &raw[y * stride..];
+            let dst = &mut p[y * out_w..y * out_w + w];
+            for (x, d) in dst.iter_mut().enumerate() {
+                *d = row[x * 3 + src_c[c]] as f32 * mul + add;
+            }
+        }
+    }
+    out
+}
+
+/// Letterbox geometry: the image is scaled by `ratio` and placed at the top-left.
+#[derive(Debug, Clone, Copy)]
+pub struct Letterbox {
+    /// Scale factor from original to network pixels.
+    pub ratio: f32,
+    /// Resized width (network pixels).
+    pub width: u32,
+    /// Resized height (network pixels).
+    pub height: u32,
+}
+
+/// Scales `img` to fit `(net_w, net_h)` keeping its aspect ratio (top-left placement).
+pub fn letterbox(img: &RgbImage, net_w: u32, net_h: u32) -> (RgbImage, Letterbox) {
+    let r = (net_w as f32 / img.width() as f32).min(net_h as f32 / img.height() as f32);
+    let w = ((img.width() as f32 * r) as u32).clamp(1, net_w);
+    let h = ((img.height() as f32 * r) as u32).clamp(1, net_h);
+    (
+        resize_bilinear(img, w, h),
+        Letterbox {
+            ratio: r,
+            width: w,
+            height: h,
+        },
+    )
+}
