@@ -13,6 +13,7 @@ pub mod detector;
 pub mod embed;
 pub mod error;
 pub mod imaging;
+pub mod openvocab;
 pub mod runtime;
 pub mod yolox;
 
@@ -20,5 +21,6 @@ pub use detector::{DetectOptions, Detection, Detections, Detector, LabelMatch};
 pub use embed::{MiniLmEmbedder, TextEmbedder};
 pub use error::{ModelError, Result};
 pub use image::RgbImage;
+pub use openvocab::{LabelMatcher, MatchOptions, OpenVocabYolox};
 pub use runtime::SessionOptions;
 pub use yolox::Yolox;
