@@ -8,6 +8,7 @@
 //! - [`Detector`]: [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
 //!   classes by [`MiniLmEmbedder`] similarity).
 //! - [`TextEmbedder`]: [`MiniLmEmbedder`].
+//! - [`Vlm`]: [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
 
 pub mod detector;
 pub mod embed;
@@ -15,6 +16,7 @@ pub mod error;
 pub mod imaging;
 pub mod openvocab;
 pub mod runtime;
+pub mod vlm;
 pub mod yolox;
 
 pub use detector::{DetectOptions, Detection, Detections, Detector, LabelMatch};
@@ -23,4 +25,5 @@ pub use error::{ModelError, Result};
 pub use image::RgbImage;
 pub use openvocab::{LabelMatcher, MatchOptions, OpenVocabYolox};
 pub use runtime::SessionOptions;
+pub use vlm::{NoVlm, OpenAiVlm, Vlm, VlmConfig, VlmSettings};
 pub use yolox::Yolox;

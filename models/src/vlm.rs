@@ -1,0 +1,300 @@
+//! Vision-language model client for any OpenAI-compatible chat-completions endpoint
+//! (vLLM, llama.cpp server, Ollama, OpenAI, ...): image + question → answer.
+//!
+//! Settings come from explicit configuration first, then from the environment:
+//! `SPINE_VLM_BASE_URL` (else `OPENAI_BASE_URL`), `SPINE_VLM_MODEL`, `SPINE_VLM_API_KEY`
+//! (else `OPENAI_API_KEY`; optional). Without a base URL and a model the outcome is
+//! [`ModelError::VlmNotConfigured`]. Plain `http://` works out of the box; `https://` needs the
+//! crate feature `vlm-tls`.
+
+use std::io::Cursor;
+use std::time::Duration;
+
+use base64::Engine;
+use image::RgbImage;
+use serde_json::{Value, json};
+
+use crate::error::{ModelError, Result};
+
+/// Environment variable for the endpoint base URL (e.g. `http://127.0.0.1:8000/v1`).
+pub const ENV_BASE_URL: &str = "SPINE_VLM_BASE_URL";
+/// Environment variable for the model name.
+pub const ENV_MODEL: &str = "SPINE_VLM_MODEL";
+/// Environment variable for the API key.
+pub const ENV_API_KEY: &str = "SPINE_VLM_API_KEY";
+
+/// A vision-language model: answers a question about an image.
+pub trait Vlm {
+    /// Asks `question` about `image`; returns the model's text answer.
+    fn ask(&mut self, image: &RgbImage, question: &str) -> Result<String>;
+}
+
+/// Endpoint settings of an OpenAI-compatible VLM.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VlmConfig {
+    /// Base URL up to and including the API version, e.g. `http://host:8000/v1`.
+    pub base_url: String,
+    /// Model name sent in each request.
+    pub model: String,
+    /// Bearer token, if the endpoint needs one.
+    pub api_key: Option<String>,
+    /// Whole-request timeout.
+    pub timeout: Duration,
+    /// Maximum answer length in tokens.
+    pub max_tokens: u32,
+    /// Longest image side sent (larger images are downscaled first).
+    pub max_image_side: u32,
+}
+
+/// Partial settings, e.g. from a configuration file; missing fields fall back to the
+/// environment.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+pub struct VlmSettings {
+    /// Base URL.
+    pub base_url: Option<String>,
+    /// Model name.
+    pub model: Option<String>,
+    /// API key.
+    pub api_key: Option<String>,
+}
+
+impl VlmConfig {
+    /// Resolves settings: explicit values first, then the process environment.
+    pub fn resolve(settings: &VlmSettings) -> Result<Self> {
+        Self::resolve_with(settings, |k| std::env::var(k).ok())
+    }
+
+    /// Only from the environment.
+    pub fn from_env() -> Result<Self> {
+        Self::resolve(&VlmSettings::default())
+    }
+
+    /// Like [`Self::resolve`] with a custom variable lookup (for tests and embedding).
+    pub fn resolve_with(
+        settings: &VlmSettings,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<Self> {
+        let nonempty =
+            |v: Option<String>| v.map(|s| s.trim().to_string()).filter(|s| !s.is_empty());
+        let base_url = nonempty(settings.base_url.clone())
+            .or_else(|| nonempty(env(ENV_BASE_URL)))
+            .or_else(|| nonempty(env("OPENAI_BASE_URL")));
+        let model = nonempty(settings.model.clone()).or_else(|| nonempty(env(ENV_MODEL)));
+        let api_key = nonempty(settings.api_key.clone())
+            .or_else(|| nonempty(env(ENV_API_KEY)))
+            .or_else(|| nonempty(env("OPENAI_API_KEY")));
+        let mut missing = Vec::new();
+        if base_url.is_none() {
+            missing.push(format!("base URL (config `base_url` or {ENV_BASE_URL})"));
+        }
+        if model.is_none() {
+            missing.push(format!("model (config `model` or {ENV_MODEL})"));
+        }
+        if !missing.is_empty() {
+            return Err(ModelError::VlmNotConfigured {
+                hint: format!("missing {}", missing.join(" and ")),
+            });
+        }
+        let base_url = base_url.unwrap_or_default();
+        if !(base_url.starts_with("http://") || base_url.starts_with("https://")) {
+            return Err(ModelError::VlmNotConfigured {
+                hint: format!("base URL `{base_url}` must start with http:// or https://"),
+            });
+        }
+        Ok(Self {
+            base_url,
+            model: model.unwrap_or_default(),
+            api_key,
+            timeout: Duration::from_secs(60),
+            max_tokens: 512,
+            max_image_side: 1024,
+        })
+    }
+
+    /// The chat-completions URL.
+    pub fn endpoint(&self) -> String {
+        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+    }
+}
+
+/// Encodes an image as a `data:image/jpeg;base64,...` URL.
+pub fn image_data_url(image: &RgbImage, max_side: u32) -> Result<String> {
+    crate::imaging::check_nonempty(image, "VLM image")?;
+    let side = image.width().max(image.height());
+    let scaled;
+    let img = if max_side > 0 && side > max_side {
+        let r = max_side as f32 / side as f32;
+        let w = ((image.width() as f32 * r).round() as u32).max(1);
+        let h = ((image.height() as f32 * r).round() as u32).max(1);
+        scaled = crate::imaging::resize_bilinear(image, w, h);
+        &scaled
+    } else {
+        image
+    };
+    let mut buf = Cursor::new(Vec::new());
+    img.write_to(&mut buf, image::ImageFormat::Jpeg)
+        .map_err(|e| ModelError::BadImage {
+            what: "VLM image".into(),
+            message: format!("JPEG encoding failed: {e}"),
+        })?;
+    Ok(format!(
+        "data:image/jpeg;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(buf.into_inner())
+    ))
+}
+
+/// Client for an OpenAI-compatible vision chat endpoint.
+pub struct OpenAiVlm {
+    config: VlmConfig,
+    agent: ureq::Agent,
+}
+
+fn is_loopback(url: &str) -> bool {
+    let rest = url.split("://").nth(1).unwrap_or("");
+    let host = rest.split('/').next().unwrap_or("");
+    host.starts_with("127.") || host.starts_with("localhost") || host.starts_with("[::1]")
+}
+
+impl OpenAiVlm {
+    /// Creates a client (no request is sent until [`Vlm::ask`]).
+    pub fn new(config: VlmConfig) -> Self {
+        let mut b = ureq::Agent::config_builder()
+            .timeout_global(Some(config.timeout))
+            .http_status_as_error(false);
+        if is_loopback(&config.base_url) {
+            // A local server must never be reached through a proxy.
+            b = b.proxy(None);
+        }
+        let agent = ureq::Agent::new_with_config(b.build());
+        Self { config, agent }
+    }
+
+    /// Client from the environment, or [`ModelError::VlmNotConfigured`].
+    pub fn from_env() -> Result<Self> {
+        Ok(Self::new(VlmConfig::from_env()?))
+    }
+
+    /// Its settings.
+    pub fn config(&self) -> &VlmConfig {
+        &self.config
+    }
+
+    /// The JSON request body sent for one question.
+    pub fn request_body(&self, image: &RgbImage, question: &str) -> Result<Value> {
+        let url = image_data_url(image, self.config.max_image_side)?;
+        Ok(json!({
+            "model": self.config.model,
+            "messages": [{
+                "role": "user",
+                "content": [
+                    {"type": "text", "text": question},
+                    {"type": "image_url", "image_url": {"url": url}}
+                ]
+            }],
+            "max_tokens": self.config.max_tokens,
+            "temperature": 0
+        }))
+    }
+}
+
+/// Extracts the answer text from a chat-completions response.
+pub fn parse_chat_response(v: &Value) -> std::result::Result<String, String> {
+    if let Some(err) = v.get("error") {
+        let msg = err
+            .get("message")
+            .and_then(Value::as_str)
+            .map(str::to_string);
+        return Err(format!(
+            "endpoint error: {}",
+            msg.unwrap_or_else(|| err.to_string())
+        ));
+    }
+    let content = v
+        .get("choices")
+        .and_then(|c| c.get(0))
+        .and_then(|c| c.get("message"))
+        .and_then(|m| m.get("content"))
+        .ok_or("no choices[0].message.content")?;
+    match content {
+        Value::String(s) => Ok(s.clone()),
+        Value::Array(parts) => Ok(parts
+            .iter()
+            .filter_map(|p| p.get("text").and_then(Value::as_str))
+            .collect::<Vec<_>>()
+            .join("")),
+        other => Err(format!("content is neither text nor parts: {other}")),
+    }
+}
+
+impl Vlm for OpenAiVlm {
+    fn ask(&mut self, image: &RgbImage, question: &str) -> Result<String> {
+        if question.trim().is_empty() {
+            return Err(ModelError::InvalidInput("empty VLM question".into()));
+        }
+        let body = self.request_body(image, question)?;
+        let url = self.config.endpoint();
+        if url.starts_with("https://") && !cfg!(feature = "vlm-tls") {
+            return Err(ModelError::VlmRequest {
+                url,
+                message: "https needs the `vlm-tls` feature of the models crate".into(),
+            });
+        }
+        let mut req = self
+            .agent
+            .post(&url)
+            .header("Content-Type", "application/json");
+        if let Some(k) = &self.config.api_key {
+            req = req.header("Authorization", &format!("Bearer {k}"));
+        }
+        let mut resp = req.send_json(&body).map_err(|e| ModelError::VlmRequest {
+            url: url.clone(),
+            message: e.to_string(),
+        })?;
+        let status = resp.status();
+        let text = resp
+            .body_mut()
+            .read_to_string()
+            .map_err(|e| ModelError::VlmRequest {
+                url: url.clone(),
+                message: format!("reading the response body: {e}"),
+            })?;
+        if !status.is_success() {
+            let detail: String = text.chars().take(300).collect();
+            return Err(ModelError::VlmRequest {
+                url,
+                message: format!("HTTP {status}: {detail}"),
+            });
+        }
+        let v: Value = serde_json::from_str(&text).map_err(|e| ModelError::VlmResponse {
+            url: url.clone(),
+            message: format!("not JSON ({e})"),
+        })?;
+        parse_chat_response(&v).map_err(|message| ModelError::VlmResponse { url, message })
+    }
+}
+
+/// A VLM that is not there: every question yields [`ModelError::VlmNotConfigured`].
+#[derive(Debug, Clone)]
+pub struct NoVlm {
+    /// Why no VLM is available.
+    pub hint: String,
+}
+
+impl Vlm for NoVlm {
+    fn ask(&mut self, _image: &RgbImage, _question: &str) -> Result<String> {
+        Err(ModelError::VlmNotConfigured {
+            hint: self.hint.clone(),
+        })
+    }
+}
+
+/// The configured VLM, or a [`NoVlm`] explaining what is missing.
+pub fn vlm_from_settings(settings: &VlmSettings) -> Box<dyn Vlm + Send> {
+    match VlmConfig::resolve(settings) {
+        Ok(c) => Box::new(OpenAiVlm::new(c)),
+        Err(ModelError::VlmNotConfigured { hint }) => Box::new(NoVlm { hint }),
+        Err(e) => Box::new(NoVlm {
+            hint: e.to_string(),
+        }),
+    }
+}
