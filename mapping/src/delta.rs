@@ -358,7 +358,7 @@ impl SemanticMap {
                 requested: node.kind,
             });
         }
-        let mut entry = existing.clone();
+        let entry = self.edit_node(&node.name, undo).expect("checked above");
         let (n, ver) = (&mut entry.node, &mut entry.versions);
         let mut changed = false;
         let mut set = |slot_version: &mut Version, apply: &mut dyn FnMut()| {
@@ -394,7 +394,6 @@ impl SemanticMap {
         if v > &ver.added {
             ver.added = v.clone();
         }
-        self.put_node(entry, undo);
         Ok(changed)
     }
 
@@ -511,18 +510,18 @@ impl SemanticMap {
                 _ => {}
             }
         }
-        for name in [&c.a, &c.b] {
-            if !self.contains(name) {
-                if self.node_tombstones.contains_key(name.as_str()) {
-                    return Ok(false);
-                }
-                return Err(MapError::UnknownNode { name: name.clone() });
+        let mut kinds = [crate::node::NodeKind::Region; 2];
+        for (slot, name) in kinds.iter_mut().zip([&c.a, &c.b]) {
+            match self.nodes.get(name) {
+                Some(entry) => *slot = entry.node.kind,
+                None if self.node_tombstones.contains_key(name.as_str()) => return Ok(false),
+                None => return Err(MapError::UnknownNode { name: name.clone() }),
             }
         }
         if self.tombstone_covers(&c.a, v) || self.tombstone_covers(&c.b, v) {
             return Ok(false);
         }
-        let (key, kind) = self.edge_key(&c.a, &c.b)?;
+        let (key, kind) = crate::map::edge_key_for(&c.a, kinds[0], &c.b, kinds[1])?;
         if self.edge_tombstones.get(&key).is_some_and(|t| t > v)
             || self.edges.get(&key).is_some_and(|e| &e.version > v)
         {
@@ -616,14 +615,14 @@ impl SemanticMap {
         v: &Version,
         undo: &mut Vec<Undo>,
     ) -> Result<bool, MapError> {
-        let Some(existing) = self.nodes.get(&u.name) else {
+        if !self.nodes.contains_key(&u.name) {
             if self.node_tombstones.contains_key(&u.name) {
                 return Ok(false);
             }
             return Err(MapError::UnknownNode {
                 name: u.name.clone(),
             });
-        };
+        }
         if self.tombstone_covers(&u.name, v) {
             return Ok(false);
         }
@@ -649,7 +648,7 @@ impl SemanticMap {
                 });
             }
         }
-        let mut entry = existing.clone();
+        let entry = self.edit_node(&u.name, undo).expect("checked above");
         let (n, ver) = (&mut entry.node, &mut entry.versions);
         let mut changed = false;
         let mut set = |slot_version: &mut Version, apply: &mut dyn FnMut()| {
@@ -687,7 +686,6 @@ impl SemanticMap {
             n.last_seen = max_option(n.last_seen, u.last_seen);
             changed = true;
         }
-        self.put_node(entry, undo);
         Ok(changed)
     }
 

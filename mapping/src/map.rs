@@ -106,7 +106,7 @@ pub(crate) struct RobotEntry {
 pub(crate) enum Undo {
     Node(String, Option<NodeEntry>),
     Edge(EdgeKey, Option<EdgeEntry>),
-    Adjacent(String, String, bool),
+    EdgeRemoved(EdgeKey, EdgeEntry),
     NodeTombstone(String, Option<Version>),
     EdgeTombstone(EdgeKey, Option<Version>),
     Robot(String, Option<RobotEntry>),
@@ -304,42 +304,57 @@ impl SemanticMap {
         undo.push(Undo::Node(name, old));
     }
 
-    pub(crate) fn take_node(&mut self, name: &str, undo: &mut Vec<Undo>) -> Option<NodeEntry> {
-        let old = self.nodes.remove(name)?;
-        undo.push(Undo::Node(name.to_string(), Some(old.clone())));
-        Some(old)
+    pub(crate) fn take_node(&mut self, name: &str, undo: &mut Vec<Undo>) {
+        if let Some(old) = self.nodes.remove(name) {
+            undo.push(Undo::Node(name.to_string(), Some(old)));
+        }
+    }
+
+    /// The entry of `name` for editing in place; its old state goes to `undo`.
+    pub(crate) fn edit_node(&mut self, name: &str, undo: &mut Vec<Undo>) -> Option<&mut NodeEntry> {
+        let entry = self.nodes.get_mut(name)?;
+        undo.push(Undo::Node(name.to_string(), Some(entry.clone())));
+        Some(entry)
     }
 
     pub(crate) fn put_edge(&mut self, key: EdgeKey, entry: EdgeEntry, undo: &mut Vec<Undo>) {
         let old = self.edges.insert(key.clone(), entry);
         if old.is_none() {
-            self.set_adjacent(&key.0, &key.1, true, undo);
+            self.link(&key.0, &key.1);
         }
         undo.push(Undo::Edge(key, old));
     }
 
-    pub(crate) fn take_edge(&mut self, key: &EdgeKey, undo: &mut Vec<Undo>) -> Option<EdgeEntry> {
-        let old = self.edges.remove(key)?;
-        self.set_adjacent(&key.0, &key.1, false, undo);
-        undo.push(Undo::Edge(key.clone(), Some(old.clone())));
-        Some(old)
+    pub(crate) fn take_edge(&mut self, key: &EdgeKey, undo: &mut Vec<Undo>) {
+        if let Some(old) = self.edges.remove(key) {
+            self.unlink(&key.0, &key.1);
+            undo.push(Undo::EdgeRemoved(key.clone(), old));
+        }
     }
 
-    fn set_adjacent(&mut self, a: &str, b: &str, present: bool, undo: &mut Vec<Undo>) {
+    fn link(&mut self, a: &str, b: &str) {
         for (x, y) in [(a, b), (b, a)] {
-            if present {
-                self.adjacency
-                    .entry(x.to_string())
-                    .or_default()
-                    .insert(y.to_string());
-            } else if let Some(set) = self.adjacency.get_mut(x) {
+            match self.adjacency.get_mut(x) {
+                Some(set) => {
+                    set.insert(y.to_string());
+                }
+                None => {
+                    self.adjacency
+                        .insert(x.to_string(), BTreeSet::from([y.to_string()]));
+                }
+            }
+        }
+    }
+
+    fn unlink(&mut self, a: &str, b: &str) {
+        for (x, y) in [(a, b), (b, a)] {
+            if let Some(set) = self.adjacency.get_mut(x) {
                 set.remove(y);
                 if set.is_empty() {
                     self.adjacency.remove(x);
                 }
             }
         }
-        undo.push(Undo::Adjacent(a.to_string(), b.to_string(), present));
     }
 
     pub(crate) fn set_node_tombstone(
@@ -392,10 +407,16 @@ impl SemanticMap {
         for step in undo.into_iter().rev() {
             match step {
                 Undo::Node(name, old) => restore(&mut self.nodes, name, old),
-                Undo::Edge(key, old) => restore(&mut self.edges, key, old),
-                Undo::Adjacent(a, b, present) => {
-                    let mut ignored = Vec::new();
-                    self.set_adjacent(&a, &b, !present, &mut ignored);
+                Undo::Edge(key, Some(old)) => {
+                    self.edges.insert(key, old);
+                }
+                Undo::Edge(key, None) => {
+                    self.edges.remove(&key);
+                    self.unlink(&key.0, &key.1);
+                }
+                Undo::EdgeRemoved(key, old) => {
+                    self.link(&key.0, &key.1);
+                    self.edges.insert(key, old);
                 }
                 Undo::NodeTombstone(name, old) => restore(&mut self.node_tombstones, name, old),
                 Undo::EdgeTombstone(key, old) => restore(&mut self.edge_tombstones, key, old),
