@@ -8,12 +8,15 @@
 //! - [`Detector`]: [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
 //!   classes by [`MiniLmEmbedder`] similarity).
 //! - [`TextEmbedder`]: [`MiniLmEmbedder`].
+//! - [`localize`]: 3D position of a box from depth (or LiDAR) + intrinsics + pose, with a
+//!   robust foreground depth statistic.
 //! - [`Vlm`]: [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
 
 pub mod detector;
 pub mod embed;
 pub mod error;
 pub mod imaging;
+pub mod localize;
 pub mod openvocab;
 pub mod runtime;
 pub mod vlm;
