@@ -1,0 +1,893 @@
+//! Opening bags (`.mcap`, `.db3`, rosbag2 directories) and iterating their messages in log-time
+//! order. Damage never aborts a read: what could be read is kept and every problem is listed in
+//! [`Bag::errors`] with the file and byte offset (or table) where it was found.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use mcap::records::Record;
+
+use crate::cdr::{self, Struct};
+use crate::error::BagError;
+use crate::msgs::RosMessage;
+use crate::schema::{Schema, canonical_type};
+
+/// The storage a bag was read from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BagFormat {
+    /// One MCAP file.
+    Mcap,
+    /// One rosbag2 sqlite3 file.
+    Sqlite3,
+    /// A rosbag2 directory with `metadata.yaml` and split files.
+    Directory,
+}
+
+/// One topic of a bag.
+#[derive(Debug, Clone)]
+pub struct TopicInfo {
+    /// Topic name.
+    pub name: String,
+    /// Message type as stored (`sensor_msgs/msg/LaserScan`).
+    pub type_name: String,
+    /// Message encoding (`cdr`).
+    pub encoding: String,
+    /// Schema encoding (`ros2msg`), empty when the bag stores none.
+    pub schema_encoding: String,
+    /// Schema text stored in the bag (or the built-in one for `.db3`).
+    pub schema_text: Option<String>,
+    /// Messages read.
+    pub count: usize,
+    /// First log time (ns).
+    pub first_time: Option<u64>,
+    /// Last log time (ns).
+    pub last_time: Option<u64>,
+    schema: Option<Arc<Schema>>,
+    schema_error: Option<String>,
+}
+
+impl TopicInfo {
+    /// The compiled schema, when the bag has a usable one.
+    pub fn schema(&self) -> Option<&Arc<Schema>> {
+        self.schema.as_ref()
+    }
+    /// Why the topic cannot be decoded, if it cannot.
+    pub fn schema_error(&self) -> Option<&str> {
+        self.schema_error.as_deref()
+    }
+    /// Mean message rate (Hz) over the topic's span; `None` with fewer than two messages.
+    pub fn frequency_hz(&self) -> Option<f64> {
+        let (a, b) = (self.first_time?, self.last_time?);
+        (self.count > 1 && b > a).then(|| (self.count - 1) as f64 / ((b - a) as f64 * 1e-9))
+    }
+}
+
+struct RawMessage {
+    topic: u32,
+    log_time: u64,
+    publish_time: u64,
+    data: Vec<u8>,
+}
+
+/// Which messages to iterate: topic names and a log-time range `[start_ns, end_ns)`.
+#[derive(Debug, Clone, Default)]
+pub struct MessageFilter {
+    topics: Option<Vec<String>>,
+    start_ns: Option<u64>,
+    end_ns: Option<u64>,
+}
+
+impl MessageFilter {
+    /// Every message.
+    pub fn all() -> Self {
+        Self::default()
+    }
+    /// Only these topics.
+    pub fn topics<I: IntoIterator<Item = S>, S: Into<String>>(mut self, topics: I) -> Self {
+        self.topics = Some(topics.into_iter().map(Into::into).collect());
+        self
+    }
+    /// Only log times in `[start_ns, end_ns)`.
+    pub fn time_range(mut self, start_ns: u64, end_ns: u64) -> Self {
+        self.start_ns = Some(start_ns);
+        self.end_ns = Some(end_ns);
+        self
+    }
+}
+
+/// One message, borrowed from the bag.
+#[derive(Debug, Clone, Copy)]
+pub struct MessageRef<'a> {
+    /// Its topic.
+    pub topic: &'a TopicInfo,
+    /// Log (receive) time, ns.
+    pub log_time: u64,
+    /// Publish time, ns (equal to the log time in `.db3`).
+    pub publish_time: u64,
+    /// The serialised (CDR) bytes.
+    pub data: &'a [u8],
+}
+
+impl<'a> MessageRef<'a> {
+    /// Decodes with the topic's schema into a dynamic [`Struct`].
+    pub fn decode(&self) -> Result<Struct, BagError> {
+        let schema = self.topic.schema.as_ref().ok_or_else(|| BagError::Type {
+            type_name: self.topic.type_name.clone(),
+            problem: format!(
+                "topic {} cannot be decoded: {}",
+                self.topic.name,
+                self.topic.schema_error.as_deref().unwrap_or("no schema")
+            ),
+        })?;
+        cdr::decode(schema, self.data).map_err(|source| BagError::Message {
+            topic: self.topic.name.clone(),
+            log_time: self.log_time,
+            source,
+        })
+    }
+
+    /// Decodes into a typed message, checking that the topic carries that type.
+    pub fn decode_as<T: RosMessage>(&self) -> Result<T, BagError> {
+        if canonical_type(&self.topic.type_name, "") != T::TYPE_NAME {
+            return Err(BagError::Type {
+                type_name: self.topic.type_name.clone(),
+                problem: format!("topic {} is not {}", self.topic.name, T::TYPE_NAME),
+            });
+        }
+        let s = self.decode()?;
+        T::from_struct(&s).map_err(|source| BagError::Message {
+            topic: self.topic.name.clone(),
+            log_time: self.log_time,
+            source,
+        })
+    }
+}
+
+/// Options for [`Bag::open_with`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OpenOptions {
+    /// Draw an indicatif progress bar on stderr (hidden when stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// An opened bag: topics, messages sorted by log time, and the problems met while reading.
+pub struct Bag {
+    path: PathBuf,
+    format: BagFormat,
+    topics: Vec<TopicInfo>,
+    messages: Vec<RawMessage>,
+    errors: Vec<String>,
+    files: Vec<PathBuf>,
+}
+
+impl std::fmt::Debug for Bag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bag")
+            .field("path", &self.path)
+            .field("format", &self.format)
+            .field("topics", &self.topics.len())
+            .field("messages", &self.messages.len())
+            .field("errors", &self.errors)
+            .finish()
+    }
+}
+
+const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+const SQLITE_MAGIC: &[u8; 16] = b"SQLite format 3\0";
+
+#[derive(Default)]
+struct Collector {
+    topics: Vec<TopicInfo>,
+    by_name: HashMap<String, u32>,
+    messages: Vec<RawMessage>,
+    errors: Vec<String>,
+}
+
+impl Collector {
+    fn topic(
+        &mut self,
+        name: &str,
+        type_name: &str,
+        encoding: &str,
+        schema_encoding: &str,
+        schema_text: Option<String>,
+    ) -> u32 {
+        if let Some(&i) = self.by_name.get(name) {
+            let t = &mut self.topics[i as usize];
+            if t.schema_text.is_none() && schema_text.is_some() {
+                t.schema_text = schema_text;
+                t.schema_encoding = schema_encoding.to_string();
+            }
+            if t.type_name != type_name && !type_name.is_empty() {
+                self.errors.push(format!(
+                    "topic {name}: recorded with two types, {} and {type_name}; decoding uses {}",
+                    t.type_name, t.type_name
+                ));
+            }
+            return i;
+        }
+        let i = self.topics.len() as u32;
+        self.topics.push(TopicInfo {
+            name: name.to_string(),
+            type_name: type_name.to_string(),
+            encoding: encoding.to_string(),
+            schema_encoding: schema_encoding.to_string(),
+            schema_text,
+            count: 0,
+            first_time: None,
+            last_time: None,
+            schema: None,
+            schema_error: None,
+        });
+        self.by_name.insert(name.to_string(), i);
+        i
+    }
+
+    fn push(&mut self, topic: u32, log_time: u64, publish_time: u64, data: Vec<u8>) {
+        self.messages.push(RawMessage {
+            topic,
+            log_time,
+            publish_time,
+            data,
+        });
+    }
+
+    fn finish(mut self, path: PathBuf, format: BagFormat, files: Vec<PathBuf>) -> Bag {
+        self.messages.sort_by_key(|m| m.log_time);
+        for m in &self.messages {
+            let t = &mut self.topics[m.topic as usize];
+            t.count += 1;
+            t.first_time = Some(t.first_time.map_or(m.log_time, |f| f.min(m.log_time)));
+            t.last_time = Some(t.last_time.map_or(m.log_time, |l| l.max(m.log_time)));
+        }
+        for t in &mut self.topics {
+            let problem = if t.encoding != "cdr" {
+                Some(format!("message encoding {:?} is not cdr", t.encoding))
+            } else {
+                match (&t.schema_text, t.schema_encoding.as_str()) {
+                    (None, _) => Some(
+                        "the bag stores no message definition and the type is not built in"
+                            .to_string(),
+                    ),
+                    (Some(_), enc) if enc != "ros2msg" => Some(format!(
+                        "schema encoding {enc:?} is not supported (only ros2msg)"
+                    )),
+                    (Some(text), _) => match Schema::parse(&t.type_name, text) {
+                        Ok(s) => {
+                            t.schema = Some(Arc::new(s));
+                            None
+                        }
+                        Err(e) => Some(format!("schema does not parse: {e}")),
+                    },
+                }
+            };
+            if let Some(p) = problem {
+                self.errors.push(format!(
+                    "topic {} ({}): {p}; its {} messages are listed but not decoded",
+                    t.name, t.type_name, t.count
+                ));
+                t.schema_error = Some(p);
+            }
+        }
+        Bag {
+            path,
+            format,
+            topics: self.topics,
+            messages: self.messages,
+            errors: self.errors,
+            files,
+        }
+    }
+}
+
+fn progress_bar(enabled: bool, len: u64, what: &str) -> indicatif::ProgressBar {
+    if !enabled {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(len);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {bytes}/{total_bytes} ({eta})")
+    {
+        pb.set_style(style);
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+impl Bag {
+    /// Opens a `.mcap` file, a `.db3` file, or a rosbag2 directory.
+    pub fn open(path: impl AsRef<Path>) -> Result<Bag, BagError> {
+        Self::open_with(path, &OpenOptions::default())
+    }
+
+    /// Like [`Bag::open`], with options.
+    pub fn open_with(path: impl AsRef<Path>, options: &OpenOptions) -> Result<Bag, BagError> {
+        let path = path.as_ref();
+        let meta = std::fs::metadata(path).map_err(|source| BagError::Io {
+            path: path.into(),
+            source,
+        })?;
+        if meta.is_dir() {
+            return open_dir(path, options);
+        }
+        let mut c = Collector::default();
+        let format = read_file_into(path, &mut c, options)?;
+        Ok(c.finish(path.into(), format, vec![path.into()]))
+    }
+
+    /// Reads an MCAP file already in memory (`label` names it in errors).
+    pub fn from_mcap_bytes(bytes: &[u8], label: &str) -> Bag {
+        let mut c = Collector::default();
+        read_mcap(bytes, label, &mut c, &indicatif::ProgressBar::hidden());
+        c.finish(label.into(), BagFormat::Mcap, vec![label.into()])
+    }
+
+    /// The path opened.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    /// The storage format.
+    pub fn format(&self) -> BagFormat {
+        self.format
+    }
+    /// The storage files read (one, or the splits of a directory).
+    pub fn files(&self) -> &[PathBuf] {
+        &self.files
+    }
+    /// Topics in the order first seen.
+    pub fn topics(&self) -> &[TopicInfo] {
+        &self.topics
+    }
+    /// The topic called `name`.
+    pub fn topic(&self, name: &str) -> Option<&TopicInfo> {
+        self.topics.iter().find(|t| t.name == name)
+    }
+    /// Problems found while reading (empty for a clean bag).
+    pub fn errors(&self) -> &[String] {
+        &self.errors
+    }
+    /// Number of messages read.
+    pub fn message_count(&self) -> usize {
+        self.messages.len()
+    }
+    /// Total bytes of serialised message data.
+    pub fn data_bytes(&self) -> usize {
+        self.messages.iter().map(|m| m.data.len()).sum()
+    }
+    /// First log time (ns).
+    pub fn start_time(&self) -> Option<u64> {
+        self.messages.first().map(|m| m.log_time)
+    }
+    /// Last log time (ns).
+    pub fn end_time(&self) -> Option<u64> {
+        self.messages.last().map(|m| m.log_time)
+    }
+    /// Span of the log times, in seconds (0 for fewer than two messages).
+    pub fn duration_s(&self) -> f64 {
+        match (self.start_time(), self.end_time()) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+            _ => 0.0,
+        }
+    }
+
+    /// Messages in log-time order (ties in file order) that pass `filter`.
+    pub fn messages<'a>(
+        &'a self,
+        filter: &MessageFilter,
+    ) -> impl Iterator<Item = MessageRef<'a>> + 'a {
+        let wanted: Option<Vec<bool>> = filter.topics.as_ref().map(|names| {
+            self.topics
+                .iter()
+                .map(|t| names.iter().any(|n| *n == t.name))
+                .collect()
+        });
+        let start = filter
+            .start_ns
+            .map_or(0, |s| self.messages.partition_point(|m| m.log_time < s));
+        let end_ns = filter.end_ns;
+        self.messages[start..]
+            .iter()
+            .take_while(move |m| end_ns.is_none_or(|e| m.log_time < e))
+            .filter(move |m| wanted.as_ref().is_none_or(|w| w[m.topic as usize]))
+            .map(move |m| MessageRef {
+                topic: &self.topics[m.topic as usize],
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+                data: &m.data,
+            })
+    }
+
+    /// Decodes every message of `topic` as `T`, with its log time.
+    pub fn read_all<T: RosMessage>(&self, topic: &str) -> Result<Vec<(u64, T)>, BagError> {
+        if self.topic(topic).is_none() {
+            return Err(BagError::Topic {
+                topic: topic.into(),
+                problem: format!("not in bag {}", self.path.display()),
+            });
+        }
+        self.messages(&MessageFilter::all().topics([topic]))
+            .map(|m| Ok((m.log_time, m.decode_as::<T>()?)))
+            .collect()
+    }
+}
+
+fn read_file_into(
+    path: &Path,
+    c: &mut Collector,
+    options: &OpenOptions,
+) -> Result<BagFormat, BagError> {
+    let bytes = std::fs::read(path).map_err(|source| BagError::Io {
+        path: path.into(),
+        source,
+    })?;
+    if bytes.is_empty() {
+        return Err(BagError::Empty { path: path.into() });
+    }
+    if bytes.starts_with(SQLITE_MAGIC) {
+        drop(bytes);
+        read_db3(path, c)?;
+        return Ok(BagFormat::Sqlite3);
+    }
+    if bytes.starts_with(&MCAP_MAGIC[..5])
+        || (bytes.len() < 8 && MCAP_MAGIC.starts_with(&bytes))
+        || path.extension().is_some_and(|e| e == "mcap")
+    {
+        let pb = progress_bar(
+            options.progress && bytes.len() > 64 << 20,
+            bytes.len() as u64,
+            "reading",
+        );
+        read_mcap(&bytes, &path.display().to_string(), c, &pb);
+        pb.finish_and_clear();
+        return Ok(BagFormat::Mcap);
+    }
+    let head: Vec<u8> = bytes.iter().take(8).copied().collect();
+    Err(BagError::UnknownFormat {
+        path: path.into(),
+        detail: format!("first bytes {head:02x?}"),
+    })
+}
+
+/// Reads top-level MCAP records with our own framing so that every problem has an offset.
+fn read_mcap(buf: &[u8], label: &str, c: &mut Collector, pb: &indicatif::ProgressBar) {
+    if buf.len() < 8 || &buf[..8] != MCAP_MAGIC {
+        c.errors.push(format!(
+            "{label}: offset 0: no MCAP magic (file is {} bytes)",
+            buf.len()
+        ));
+        if buf.len() < 8 {
+            return;
+        }
+    }
+    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+    let mut channels: HashMap<u16, u32> = HashMap::new();
+    let mut orphan: BTreeMap<u16, usize> = BTreeMap::new();
+    let mut pos = 8usize;
+    let mut seen_chunks: Vec<usize> = Vec::new();
+    let mut clean_end = false;
+    let mut damage_at: Option<usize> = None;
+    while pos < buf.len() {
+        pb.set_position(pos as u64);
+        match frame(buf, pos) {
+            Err(problem) => {
+                c.errors.push(format!(
+                    "{label}: offset {pos}: {problem}; {} messages read before it",
+                    c.messages.len()
+                ));
+                damage_at = Some(pos);
+                break;
+            }
+            Ok((op, body, next)) => {
+                if op == 0x06 {
+                    seen_chunks.push(pos);
+                }
+                let done = handle_record(
+                    op,
+                    body,
+                    pos,
+                    label,
+                    c,
+                    &mut schemas,
+                    &mut channels,
+                    &mut orphan,
+                );
+                pos = next;
+                if done {
+                    clean_end = true;
+                    break;
+                }
+            }
+        }
+    }
+    if !clean_end && damage_at.is_none() {
+        c.errors.push(format!(
+            "{label}: offset {pos}: file ends without a footer record (truncated?)"
+        ));
+        damage_at = Some(pos);
+    }
+    if let Some(at) = damage_at {
+        recover_from_summary(
+            buf,
+            at,
+            label,
+            c,
+            &mut schemas,
+            &mut channels,
+            &mut orphan,
+            &seen_chunks,
+        );
+    }
+    for (id, n) in orphan {
+        c.errors.push(format!(
+            "{label}: {n} messages on channel id {id}, which has no Channel record; skipped"
+        ));
+    }
+}
+
+/// One record at `pos`: (opcode, body, offset of the next record).
+fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), String> {
+    if buf.len() - pos < 9 {
+        return Err(format!(
+            "record header needs 9 bytes, only {} left (truncated)",
+            buf.len() - pos
+        ));
+    }
+    let op = buf[pos];
+    let mut l = [0u8; 8];
+    l.copy_from_slice(&buf[pos + 1..pos + 9]);
+    let len = u64::from_le_bytes(l);
+    let avail = (buf.len() - pos - 9) as u64;
+    if len > avail {
+        return Err(format!(
+            "record opcode 0x{op:02x} claims {len} bytes, only {avail} left (truncated or corrupt length)"
+        ));
+    }
+    let end = pos + 9 + len as usize;
+    Ok((op, &buf[pos + 9..end], end))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn handle_record(
+    op: u8,
+    body: &[u8],
+    pos: usize,
+    label: &str,
+    c: &mut Collector,
+    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
+    channels: &mut HashMap<u16, u32>,
+    orphan: &mut BTreeMap<u16, usize>,
+) -> bool {
+    match op {
+        0x02 => return true,         // footer
+        0x0F => return true,         // data end: the summary repeats what we need
+        0x01 | 0x07 => return false, // header, message index
+        _ => {}
+    }
+    let record = match mcap::parse_record(op, body) {
+        Ok(r) => r,
+        Err(e) => {
+            c.errors.push(format!(
+                "{label}: offset {pos}: record opcode 0x{op:02x} does not parse: {e}"
+            ));
+            return false;
+        }
+    };
+    match record {
+        Record::Chunk { header, data } => {
+            let before = c.messages.len();
+            let reader = match mcap::read::ChunkReader::new(header, &data) {
+                Ok(r) => r,
+                Err(e) => {
+                    c.errors
+                        .push(format!("{label}: chunk at offset {pos}: {e}"));
+                    return false;
+                }
+            };
+            for inner in reader {
+                match inner {
+                    Ok(r) => on_record(r, c, schemas, channels, orphan),
+                    Err(e) => {
+                        c.errors.push(format!("{label}: chunk at offset {pos}: {e} ({} messages read from this chunk before it)", c.messages.len() - before));
+                        break;
+                    }
+                }
+            }
+        }
+        r => on_record(r, c, schemas, channels, orphan),
+    }
+    false
+}
+
+fn on_record(
+    r: Record<'_>,
+    c: &mut Collector,
+    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
+    channels: &mut HashMap<u16, u32>,
+    orphan: &mut BTreeMap<u16, usize>,
+) {
+    match r {
+        Record::Schema { header, data } => {
+            schemas
+                .entry(header.id)
+                .or_insert((header.name, header.encoding, data.into_owned()));
+        }
+        Record::Channel(ch) => {
+            if channels.contains_key(&ch.id) {
+                return;
+            }
+            let (type_name, enc, text) = match schemas.get(&ch.schema_id) {
+                Some((n, e, d)) => (
+                    n.clone(),
+                    e.clone(),
+                    Some(String::from_utf8_lossy(d).into_owned()),
+                ),
+                None => (String::new(), String::new(), None),
+            };
+            let i = c.topic(&ch.topic, &type_name, &ch.message_encoding, &enc, text);
+            channels.insert(ch.id, i);
+        }
+        Record::Message { header, data } => match channels.get(&header.channel_id) {
+            Some(&t) => c.push(t, header.log_time, header.publish_time, data.into_owned()),
+            None => *orphan.entry(header.channel_id).or_default() += 1,
+        },
+        _ => {}
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn recover_from_summary(
+    buf: &[u8],
+    damage_at: usize,
+    label: &str,
+    c: &mut Collector,
+    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
+    channels: &mut HashMap<u16, u32>,
+    orphan: &mut BTreeMap<u16, usize>,
+    seen_chunks: &[usize],
+) {
+    // Footer: opcode 0x02, length 20, then the end magic.
+    let n = buf.len();
+    if n < 8 + 29 + 8 || &buf[n - 8..] != MCAP_MAGIC {
+        return;
+    }
+    let f = n - 8 - 29;
+    if buf[f] != 0x02 {
+        return;
+    }
+    let summary_start =
+        u64::from_le_bytes(buf[f + 9..f + 17].try_into().unwrap_or([0; 8])) as usize;
+    if summary_start == 0 || summary_start >= f {
+        return;
+    }
+    let mut pos = summary_start;
+    let mut chunk_offsets = Vec::new();
+    while pos < f {
+        let Ok((op, body, next)) = frame(buf, pos) else {
+            break;
+        };
+        match mcap::parse_record(op, body) {
+            Ok(Record::ChunkIndex(ci)) => chunk_offsets.push(ci.chunk_start_offset as usize),
+            Ok(r @ (Record::Schema { .. } | Record::Channel(_))) => {
+                on_record(r, c, schemas, channels, orphan)
+            }
+            _ => {}
+        }
+        pos = next;
+    }
+    let mut recovered = 0;
+    for off in chunk_offsets
+        .into_iter()
+        .filter(|&o| o > damage_at && !seen_chunks.contains(&o))
+    {
+        if let Ok((0x06, body, _)) = frame(buf, off) {
+            handle_record(0x06, body, off, label, c, schemas, channels, orphan);
+            recovered += 1;
+        }
+    }
+    if recovered > 0 {
+        c.errors.push(format!("{label}: recovered {recovered} chunks after the damage at offset {damage_at} through the summary's chunk index"));
+    }
+}
+
+fn read_db3(path: &Path, c: &mut Collector) -> Result<(), BagError> {
+    use rusqlite::{Connection, OpenFlags};
+    let label = path.display().to_string();
+    let sq = |e: rusqlite::Error| BagError::Sqlite {
+        path: path.into(),
+        detail: e.to_string(),
+    };
+    let conn = Connection::open_with_flags(
+        path,
+        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .map_err(sq)?;
+    // Jazzy and later store definitions; older bags rely on the built-in ones.
+    let mut defs: HashMap<String, (String, String)> = HashMap::new();
+    if let Ok(mut st) = conn
+        .prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions")
+    {
+        let rows = st.query_map([], |r| {
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+            ))
+        });
+        if let Ok(rows) = rows {
+            for (t, e, d) in rows.flatten() {
+                if !d.is_empty() {
+                    defs.insert(t, (e, d));
+                }
+            }
+        }
+    }
+    let mut ids: HashMap<i64, u32> = HashMap::new();
+    {
+        let mut st = conn
+            .prepare("SELECT id, name, type, serialization_format FROM topics")
+            .map_err(sq)?;
+        let rows = st
+            .query_map([], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
+                ))
+            })
+            .map_err(sq)?;
+        for row in rows {
+            match row {
+                Ok((id, name, ty, fmt)) => {
+                    let (enc, text) = match defs.get(&ty) {
+                        Some((e, d)) => (e.clone(), Some(d.clone())),
+                        None => ("ros2msg".to_string(), crate::defs::schema_text(&ty)),
+                    };
+                    let i = c.topic(&name, &ty, &fmt, &enc, text);
+                    ids.insert(id, i);
+                }
+                Err(e) => c.errors.push(format!("{label}: topics table: {e}")),
+            }
+        }
+    }
+    let mut st = conn
+        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
+        .map_err(sq)?;
+    let rows = st
+        .query_map([], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, i64>(1)?,
+                r.get::<_, Vec<u8>>(2)?,
+            ))
+        })
+        .map_err(sq)?;
+    let mut orphan: BTreeMap<i64, usize> = BTreeMap::new();
+    let mut n = 0usize;
+    for row in rows {
+        match row {
+            Ok((tid, ts, data)) => {
+                n += 1;
+                match ids.get(&tid) {
+                    Some(&t) => c.push(t, ts.max(0) as u64, ts.max(0) as u64, data),
+                    None => *orphan.entry(tid).or_default() += 1,
+                }
+            }
+            Err(e) => {
+                c.errors
+                    .push(format!("{label}: messages table, after row {n}: {e}"));
+                break;
+            }
+        }
+    }
+    for (id, k) in orphan {
+        c.errors.push(format!(
+            "{label}: {k} messages with topic_id {id}, which the topics table lacks; skipped"
+        ));
+    }
+    Ok(())
+}
+
+fn yaml_str<'a>(v: &'a serde_yaml::Value, key: &str) -> Option<&'a str> {
+    v.get(key).and_then(|x| x.as_str())
+}
+
+fn open_dir(dir: &Path, options: &OpenOptions) -> Result<Bag, BagError> {
+    let meta_path = dir.join("metadata.yaml");
+    let mut c = Collector::default();
+    let mut files = Vec::new();
+    let mut expected: Vec<(String, u64)> = Vec::new();
+    let listed: Vec<PathBuf> = match std::fs::read_to_string(&meta_path) {
+        Ok(text) => {
+            let doc: serde_yaml::Value =
+                serde_yaml::from_str(&text).map_err(|e| BagError::Metadata {
+                    path: meta_path.clone(),
+                    detail: e.to_string(),
+                })?;
+            let info =
+                doc.get("rosbag2_bagfile_information")
+                    .ok_or_else(|| BagError::Metadata {
+                        path: meta_path.clone(),
+                        detail: "no rosbag2_bagfile_information key".into(),
+                    })?;
+            if let Some(mode) = yaml_str(info, "compression_mode").filter(|m| !m.is_empty()) {
+                c.errors.push(format!("{}: compression_mode {mode:?} ({}) is not supported; compressed splits will not read", meta_path.display(), yaml_str(info, "compression_format").unwrap_or("")));
+            }
+            if let Some(topics) = info
+                .get("topics_with_message_count")
+                .and_then(|t| t.as_sequence())
+            {
+                for t in topics {
+                    let name = t
+                        .get("topic_metadata")
+                        .and_then(|m| yaml_str(m, "name"))
+                        .unwrap_or("")
+                        .to_string();
+                    let n = t.get("message_count").and_then(|m| m.as_u64()).unwrap_or(0);
+                    expected.push((name, n));
+                }
+            }
+            info.get("relative_file_paths")
+                .and_then(|p| p.as_sequence())
+                .map(|s| {
+                    s.iter()
+                        .filter_map(|p| p.as_str())
+                        .map(|p| dir.join(p))
+                        .collect()
+                })
+                .unwrap_or_default()
+        }
+        Err(e) => {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+                .map_err(|source| BagError::Io {
+                    path: dir.into(),
+                    source,
+                })?
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap" || x == "db3"))
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                return Err(BagError::UnknownFormat {
+                    path: dir.into(),
+                    detail: format!(
+                        "directory without metadata.yaml ({e}) and without .mcap/.db3 files"
+                    ),
+                });
+            }
+            c.errors.push(format!(
+                "{}: {e}; reading the {} bag files found in the directory",
+                meta_path.display(),
+                found.len()
+            ));
+            found
+        }
+    };
+    for f in listed {
+        if !f.exists() {
+            c.errors.push(format!(
+                "{}: split file {} listed in metadata.yaml is missing",
+                dir.display(),
+                f.display()
+            ));
+            continue;
+        }
+        match read_file_into(&f, &mut c, options) {
+            Ok(_) => files.push(f),
+            Err(e) => c.errors.push(e.to_string()),
+        }
+    }
+    let mut bag = c.finish(dir.into(), BagFormat::Directory, files);
+    for (name, n) in expected {
+        let got = bag.topic(&name).map_or(0, |t| t.count) as u64;
+        if got != n {
+            bag.errors.push(format!(
+                "{}: metadata.yaml lists {n} messages on {name}, the files hold {got}",
+                dir.display()
+            ));
+        }
+    }
+    Ok(bag)
+}
