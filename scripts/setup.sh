@@ -16,6 +16,8 @@ fi
 
 # Python packages (crates add theirs here, e.g. models: onnxruntime==1.31.1).
 need_pip=()
+# models: runtime for ort, onnx for test models, numpy + pillow for the Python reference.
+need_pip+=(onnxruntime==1.31.1 onnx==1.23.2 numpy pillow)
 if [ ${#need_pip[@]} -gt 0 ]; then
   python3 -m pip install -q "${need_pip[@]}"
 fi
