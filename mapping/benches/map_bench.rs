@@ -73,7 +73,10 @@ fn bench_apply(c: &mut Criterion) {
     group.bench_function("add_nodes_10k", |b| {
         b.iter_batched(
             SemanticMap::new,
-            |mut map| map.apply(black_box(&add)).unwrap(),
+            |mut map| {
+                map.apply(black_box(&add)).unwrap();
+                map
+            },
             BatchSize::LargeInput,
         )
     });
@@ -88,7 +91,10 @@ fn bench_apply(c: &mut Criterion) {
     group.bench_function("add_connections_10k", |b| {
         b.iter_batched(
             || base.clone(),
-            |mut map| map.apply(black_box(&connect)).unwrap(),
+            |mut map| {
+                map.apply(black_box(&connect)).unwrap();
+                map
+            },
             BatchSize::LargeInput,
         )
     });
@@ -109,7 +115,10 @@ fn bench_apply(c: &mut Criterion) {
     group.bench_function("update_node_attributes_10k", |b| {
         b.iter_batched(
             || base.clone(),
-            |mut map| map.apply(black_box(&updates)).unwrap(),
+            |mut map| {
+                map.apply(black_box(&updates)).unwrap();
+                map
+            },
             BatchSize::LargeInput,
         )
     });
@@ -128,6 +137,7 @@ fn bench_apply(c: &mut Criterion) {
                 for m in &moves {
                     map.apply(black_box(m)).unwrap();
                 }
+                map
             },
             BatchSize::LargeInput,
         )

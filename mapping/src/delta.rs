@@ -207,15 +207,17 @@ impl SemanticMap {
     /// Applies a batch atomically: on error nothing changes and the error names the failing
     /// operation and item. Sequence numbers are not checked here (see [`crate::replica`]).
     pub fn apply(&mut self, batch: &DeltaBatch) -> Result<ApplyReport, DeltaError> {
-        let fail =
-            |op_index: usize, verb: &'static str, item_index: Option<usize>, error| DeltaError {
-                robot: batch.robot.clone(),
-                seq: batch.seq,
-                op_index,
-                verb,
-                item_index,
-                error,
-            };
+        let fail = |op_index: usize,
+                    verb: &'static str,
+                    item_index: Option<usize>,
+                    error: MapError| DeltaError {
+            robot: batch.robot.clone(),
+            seq: batch.seq,
+            op_index,
+            verb,
+            item_index,
+            error: Box::new(error),
+        };
         if let Err(error) = validate_name(&batch.robot) {
             return Err(fail(0, "batch", None, error));
         }

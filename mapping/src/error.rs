@@ -109,5 +109,5 @@ pub struct DeltaError {
     /// Index of the failing item within the operation, if it has a list.
     pub item_index: Option<usize>,
     /// What was wrong.
-    pub error: MapError,
+    pub error: Box<MapError>,
 }

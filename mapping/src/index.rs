@@ -69,7 +69,7 @@ pub(crate) struct Csr {
 
 impl Csr {
     fn build(n: usize, mut arcs: Vec<(u32, u32, f64)>) -> Self {
-        arcs.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        arcs.sort_by_key(|a| (a.0, a.1));
         let mut offsets = vec![0u32; n + 1];
         for &(from, _, _) in &arcs {
             offsets[from as usize + 1] += 1;

@@ -104,7 +104,7 @@ pub(crate) struct RobotEntry {
 
 /// One primitive edit, recorded so a failing batch can be rolled back.
 pub(crate) enum Undo {
-    Node(String, Option<NodeEntry>),
+    Node(String, Option<Box<NodeEntry>>),
     Edge(EdgeKey, Option<EdgeEntry>),
     EdgeRemoved(EdgeKey, EdgeEntry),
     NodeTombstone(String, Option<Version>),
@@ -301,19 +301,19 @@ impl SemanticMap {
     pub(crate) fn put_node(&mut self, entry: NodeEntry, undo: &mut Vec<Undo>) {
         let name = entry.node.name.clone();
         let old = self.nodes.insert(name.clone(), entry);
-        undo.push(Undo::Node(name, old));
+        undo.push(Undo::Node(name, old.map(Box::new)));
     }
 
     pub(crate) fn take_node(&mut self, name: &str, undo: &mut Vec<Undo>) {
         if let Some(old) = self.nodes.remove(name) {
-            undo.push(Undo::Node(name.to_string(), Some(old)));
+            undo.push(Undo::Node(name.to_string(), Some(Box::new(old))));
         }
     }
 
     /// The entry of `name` for editing in place; its old state goes to `undo`.
     pub(crate) fn edit_node(&mut self, name: &str, undo: &mut Vec<Undo>) -> Option<&mut NodeEntry> {
         let entry = self.nodes.get_mut(name)?;
-        undo.push(Undo::Node(name.to_string(), Some(entry.clone())));
+        undo.push(Undo::Node(name.to_string(), Some(Box::new(entry.clone()))));
         Some(entry)
     }
 
@@ -406,7 +406,7 @@ impl SemanticMap {
         }
         for step in undo.into_iter().rev() {
             match step {
-                Undo::Node(name, old) => restore(&mut self.nodes, name, old),
+                Undo::Node(name, old) => restore(&mut self.nodes, name, old.map(|b| *b)),
                 Undo::Edge(key, Some(old)) => {
                     self.edges.insert(key, old);
                 }

@@ -272,7 +272,7 @@ impl SemanticMap {
         let Some(tree) = index.regions.as_ref() else {
             return Vec::new();
         };
-        if !(radius >= 0.0) {
+        if radius.is_nan() || radius < 0.0 {
             return Vec::new();
         }
         tree.within([x, y], radius)

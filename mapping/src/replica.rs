@@ -48,7 +48,7 @@ pub struct MapReplica {
 }
 
 fn is_causal(error: &DeltaError) -> bool {
-    matches!(error.error, MapError::UnknownNode { .. })
+    matches!(*error.error, MapError::UnknownNode { .. })
 }
 
 impl MapReplica {

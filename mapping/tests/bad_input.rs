@@ -26,7 +26,7 @@ fn prior_corpus() -> Vec<(&'static str, String, &'static str)> {
         ("nan string", "{\"regions\": [{\"name\": \"a\", \"coords\": [\"NaN\", 0]}]}".into(), "regions[0].coords[0]: NaN is not a finite number"),
         ("inf string", "{\"regions\": [{\"name\": \"a\", \"coords\": [0, \"inf\"]}]}".into(), "regions[0].coords[1]: inf is not a finite number"),
         ("huge number", "{\"regions\": [{\"name\": \"a\", \"coords\": [1e999, 0]}]}".into(), "(file): not valid JSON"),
-        ("duplicate region", format!("{{\"regions\": [{{\"name\": \"a\", \"coords\": [0, 0]}}, {{\"name\": \"a\", \"coords\": [1, 1]}}]}}"), "regions[1]: duplicate node name \"a\""),
+        ("duplicate region", "{\"regions\": [{\"name\": \"a\", \"coords\": [0, 0]}, {\"name\": \"a\", \"coords\": [1, 1]}]}".to_string(), "regions[1]: duplicate node name \"a\""),
         ("object named like region", with("\"objects\": [{\"name\": \"b\", \"coords\": [5, 5]}]"), "objects[0]: duplicate node name \"b\""),
         ("name with space", "{\"regions\": [{\"name\": \"my region\", \"coords\": [0, 0]}]}".into(), "regions[0]: invalid name \"my region\": it contains ' '"),
         ("empty name", "{\"regions\": [{\"name\": \"\", \"coords\": [0, 0]}]}".into(), "regions[0]: invalid name \"\": it is empty"),
@@ -161,8 +161,7 @@ fn malformed_batches_are_rejected_and_leave_the_map_unchanged() {
             .err()
             .unwrap_or_else(|| panic!("{case}: accepted"));
         let message = error.to_string();
-        let want = expected.replacen("ops[", "ops[", 1);
-        let shifted = shift_op_index(&want);
+        let shifted = shift_op_index(expected);
         assert!(
             message.contains(&shifted),
             "{case}: got {message:?}, want {shifted:?}"
