@@ -18,6 +18,8 @@ fi
 need_pip=()
 # models: runtime for ort, onnx for test models, numpy + pillow for the Python reference.
 need_pip+=(onnxruntime==1.31.1 onnx==1.23.2 numpy pillow)
+# bags: the Python MCAP reader the round-trip test and the decode benchmark compare against.
+need_pip+=(mcap==1.6.0 mcap-ros2-support==0.6.0)
 if [ ${#need_pip[@]} -gt 0 ]; then
   python3 -m pip install -q "${need_pip[@]}"
 fi

@@ -17,6 +17,7 @@ pub mod bag;
 pub mod cdr;
 pub mod defs;
 pub mod error;
+pub mod info;
 pub mod msgs;
 pub mod schema;
 pub mod sensor;
@@ -26,6 +27,7 @@ pub mod writer;
 pub use bag::{Bag, BagFormat, MessageFilter, MessageRef, OpenOptions, TopicInfo};
 pub use cdr::{Struct, Value};
 pub use error::{BagError, DecodeError, SchemaError, TfError};
+pub use info::{BagReport, TopicReport};
 pub use msgs::{
     CameraInfo, ColorRgba, CompressedImage, Header, Image, Imu, LaserScan, Marker, MarkerArray,
     NavSatFix, Odometry, Point, PointCloud2, PointField, Pose, PoseStamped, Quaternion,

@@ -18,12 +18,15 @@ struct Cli {
 enum Command {
     /// Load a prior-map or map JSON file and print its counts.
     MapInfo(cli::map_info::Args),
+    /// Summarise a ROS 2 bag (.mcap, .db3, rosbag2 directory): topics, counts, problems.
+    BagInfo(cli::bag_info::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::MapInfo(args) => cli::map_info::run(args),
+        Command::BagInfo(args) => cli::bag_info::run(args),
     };
     match result {
         Ok(code) => code,

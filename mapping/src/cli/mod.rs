@@ -1,3 +1,4 @@
 //! One module per `mapping` subcommand.
 
+pub mod bag_info;
 pub mod map_info;
