@@ -6,8 +6,11 @@
 //! finds by itself ([`runtime::find_onnxruntime_library`]).
 //!
 //! - [`Detector`]: [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
-//!   classes by [`MiniLmEmbedder`] similarity).
+//!   classes by [`MiniLmEmbedder`] similarity), [`OwlVit`] (OWL-ViT/OWLv2 exports),
+//!   [`GroundingDino`] (HF and original exports).
 //! - [`TextEmbedder`]: [`MiniLmEmbedder`].
+//! - [`Segmenter`] (per-pixel classes): [`OnnxSemanticSegmenter`]; [`BoxSegmenter`] (box →
+//!   mask): [`SamSegmenter`].
 //! - [`localize`]: 3D position of a box from depth (or LiDAR) + intrinsics + pose, with a
 //!   robust foreground depth statistic.
 //! - [`Vlm`]: [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
@@ -15,18 +18,24 @@
 pub mod detector;
 pub mod embed;
 pub mod error;
+pub mod grounding_dino;
 pub mod imaging;
 pub mod localize;
 pub mod openvocab;
+pub mod owlvit;
 pub mod runtime;
+pub mod segment;
 pub mod vlm;
 pub mod yolox;
 
 pub use detector::{DetectOptions, Detection, Detections, Detector, LabelMatch};
 pub use embed::{MiniLmEmbedder, TextEmbedder};
 pub use error::{ModelError, Result};
+pub use grounding_dino::{GdinoSignature, GroundingDino};
 pub use image::RgbImage;
 pub use openvocab::{LabelMatcher, MatchOptions, OpenVocabYolox};
+pub use owlvit::{OwlVariant, OwlVit};
 pub use runtime::SessionOptions;
+pub use segment::{BoxSegmenter, LabelMap, Mask, OnnxSemanticSegmenter, SamSegmenter, Segmenter};
 pub use vlm::{NoVlm, OpenAiVlm, Vlm, VlmConfig, VlmSettings};
 pub use yolox::Yolox;
