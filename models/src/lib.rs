@@ -5,15 +5,15 @@
 //! install the Python package (`pip install onnxruntime==1.31.1`), whose library the crate
 //! finds by itself ([`runtime::find_onnxruntime_library`]).
 //!
-//! - [`Detector`]: [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
+//! - Detection ([`Detector`]): [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
 //!   classes by [`MiniLmEmbedder`] similarity), [`OwlVit`] (OWL-ViT/OWLv2 exports),
 //!   [`GroundingDino`] (HF and original exports).
-//! - [`TextEmbedder`]: [`MiniLmEmbedder`].
+//! - Text embedding ([`TextEmbedder`]): [`MiniLmEmbedder`].
 //! - [`Segmenter`] (per-pixel classes): [`OnnxSemanticSegmenter`]; [`BoxSegmenter`] (box →
 //!   mask): [`SamSegmenter`].
-//! - [`localize`]: 3D position of a box from depth (or LiDAR) + intrinsics + pose, with a
+//! - 3D localisation ([`localize`]): position of a box from depth (or LiDAR) + intrinsics + pose, with a
 //!   robust foreground depth statistic.
-//! - [`Vlm`]: [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
+//! - Vision-language ([`Vlm`]): [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
 
 pub mod detector;
 pub mod embed;

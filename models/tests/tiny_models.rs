@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)]
 //! OWL-ViT/OWLv2, Grounding DINO and segmenter backends on tiny ONNX models with the real
 //! exports' input/output names and shapes, built by tests/fixtures/make_tiny_models.py.
 

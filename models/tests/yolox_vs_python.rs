@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)]
 //! Rust YOLOX vs the Python onnxruntime reference (tests/fixtures/yolox_reference.py) on the
 //! same model with the same pre/post-processing: boxes within 2 px, scores within 0.01.
 
