@@ -500,6 +500,11 @@ fn read_mcap(buf: &[u8], label: &str, c: &mut Collector, pb: &indicatif::Progres
             }
         }
     }
+    if clean_end && (buf.len() < pos + 8 || &buf[pos..pos + 8] != MCAP_MAGIC) {
+        c.errors.push(format!(
+            "{label}: offset {pos}: no end magic after the footer (truncated?)"
+        ));
+    }
     if !clean_end && damage_at.is_none() {
         c.errors.push(format!(
             "{label}: offset {pos}: file ends without a footer record (truncated?)"
@@ -559,9 +564,9 @@ fn handle_record(
     orphan: &mut BTreeMap<u16, usize>,
 ) -> bool {
     match op {
-        0x02 => return true,         // footer
-        0x0F => return true,         // data end: the summary repeats what we need
-        0x01 | 0x07 => return false, // header, message index
+        0x02 => return true, // footer
+        // header, message/chunk/attachment/metadata indexes, statistics, summary offsets, data end
+        0x01 | 0x07 | 0x08 | 0x0A | 0x0B | 0x0D | 0x0E | 0x0F => return false,
         _ => {}
     }
     let record = match mcap::parse_record(op, body) {
@@ -576,6 +581,7 @@ fn handle_record(
     match record {
         Record::Chunk { header, data } => {
             let before = c.messages.len();
+            let (t0, t1) = (header.message_start_time, header.message_end_time);
             let reader = match mcap::read::ChunkReader::new(header, &data) {
                 Ok(r) => r,
                 Err(e) => {
@@ -592,6 +598,13 @@ fn handle_record(
                         break;
                     }
                 }
+            }
+            let outside = c.messages[before..]
+                .iter()
+                .filter(|m| m.log_time < t0 || m.log_time > t1)
+                .count();
+            if outside > 0 && t1 >= t0 {
+                c.errors.push(format!("{label}: chunk at offset {pos}: {outside} messages have log times outside the chunk's range {t0}..{t1} ns (corrupt?)"));
             }
         }
         r => on_record(r, c, schemas, channels, orphan),
