@@ -16,6 +16,7 @@ pub mod query;
 pub mod render;
 pub mod replica;
 pub mod version;
+pub mod viz;
 pub mod wire;
 
 pub use delta::{ApplyReport, Connection, DeltaBatch, DeltaOp, NodeUpdate};
