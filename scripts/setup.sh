@@ -16,8 +16,8 @@ fi
 
 # Python packages (crates add theirs here, e.g. models: onnxruntime==1.31.1).
 need_pip=()
-# models: runtime for ort, onnx for test models, numpy + pillow for the Python reference.
-need_pip+=(onnxruntime==1.31.1 onnx==1.23.2 numpy pillow)
+# models: runtime for ort, onnx for test models, numpy, pillow, tokenizers for the Python references.
+need_pip+=(onnxruntime==1.31.1 onnx==1.23.2 numpy pillow tokenizers==0.22.2)
 # bags: the Python MCAP reader the round-trip test and the decode benchmark compare against.
 need_pip+=(mcap==1.6.0 mcap-ros2-support==0.6.0)
 if [ ${#need_pip[@]} -gt 0 ]; then

@@ -15,6 +15,8 @@
 //!   robust foreground depth statistic.
 //! - Vision-language ([`Vlm`]): [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
 
+#![warn(missing_docs)]
+
 pub mod detector;
 pub mod embed;
 pub mod error;

@@ -106,15 +106,60 @@ fn undecodable_images_are_errors() {
 
 #[test]
 fn ort_dylib_path_pointing_nowhere_is_reported() {
-    // find_onnxruntime_library reads the variable; exercise the message via a child process
-    // environment is not possible in-process without unsafe set_var, so check the error text
-    // constructor instead.
-    let e = ModelError::RuntimeMissing {
-        detail: "ORT_DYLIB_PATH=/x is not a file".into(),
-    };
-    let m = e.to_string();
-    assert!(
-        m.contains("pip install onnxruntime==1.31.1") && m.contains("ORT_DYLIB_PATH"),
-        "{m}"
+    // The runtime is loaded once per process, so the check runs in a child test process
+    // with ORT_DYLIB_PATH set to a missing file.
+    if std::env::var_os("MODELS_CHILD_CHECK").is_some() {
+        let e = models::runtime::environment().err().expect("must fail");
+        let m = e.to_string();
+        assert!(
+            m.contains("/nonexistent/libonnxruntime.so") && m.contains("ORT_DYLIB_PATH"),
+            "{m}"
+        );
+        assert!(m.contains("pip install onnxruntime==1.31.1"), "{m}");
+        // A model load reports the same, not a panic.
+        let dir = common::scratch("bad_input_child");
+        std::fs::write(dir.join("m.onnx"), b"x").unwrap();
+        std::fs::write(dir.join("c.txt"), b"a").unwrap();
+        let e = Yolox::load(
+            &dir.join("m.onnx"),
+            &dir.join("c.txt"),
+            &SessionOptions::default(),
+        )
+        .err()
+        .unwrap();
+        assert!(matches!(e, ModelError::RuntimeMissing { .. }), "{e}");
+        return;
+    }
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "ort_dylib_path_pointing_nowhere_is_reported",
+            "--exact",
+            "--nocapture",
+        ])
+        .env("MODELS_CHILD_CHECK", "1")
+        .env("ORT_DYLIB_PATH", "/nonexistent/libonnxruntime.so")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
     );
+    assert!(
+        out.status.success() && text.contains("1 passed"),
+        "child failed: {text}"
+    );
+}
+
+#[test]
+fn backends_are_send() {
+    fn send<T: Send>() {}
+    send::<Yolox>();
+    send::<MiniLmEmbedder>();
+    send::<models::OpenVocabYolox>();
+    send::<models::OwlVit>();
+    send::<models::GroundingDino>();
+    send::<models::SamSegmenter>();
+    send::<models::OnnxSemanticSegmenter>();
+    send::<models::OpenAiVlm>();
 }

@@ -23,8 +23,7 @@ fn jpegs(bytes: &[u8]) -> Vec<(String, &[u8])> {
             let head = &bytes[s.saturating_sub(48)..s];
             let name = String::from_utf8_lossy(head)
                 .split(|c: char| !c.is_ascii_alphanumeric() && c != '_')
-                .filter(|t| t.starts_with("CAM"))
-                .next_back()
+                .rfind(|t| t.starts_with("CAM"))
                 .unwrap_or("?")
                 .to_string();
             out.push((name, &bytes[s..s + n]));
