@@ -144,3 +144,39 @@ pub fn clip_box(b: [f32; 4], w: u32, h: u32) -> [f32; 4] {
         b[3].clamp(0.0, h),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iou_and_nms() {
+        let a = [0.0, 0.0, 10.0, 10.0];
+        assert_eq!(iou(&a, &a), 1.0);
+        assert_eq!(iou(&a, &[20.0, 20.0, 30.0, 30.0]), 0.0);
+        assert!((iou(&a, &[5.0, 0.0, 15.0, 10.0]) - 1.0 / 3.0).abs() < 1e-6);
+        let c = |b: [f32; 4], score, class| Candidate {
+            box_xyxy: b,
+            score,
+            class,
+        };
+        let kept = nms(
+            vec![
+                c(a, 0.5, 0),
+                c([1.0, 0.0, 11.0, 10.0], 0.9, 0),
+                c(a, 0.4, 1),
+                c([50.0, 50.0, 60.0, 60.0], 0.3, 0),
+            ],
+            0.45,
+        );
+        let scores: Vec<f32> = kept.iter().map(|k| k.score).collect();
+        assert_eq!(scores, vec![0.9, 0.4, 0.3]);
+    }
+
+    #[test]
+    fn labels_are_cleaned() {
+        let l = clean_labels(&[" car ".into(), "car".into(), "".into(), "person".into()]).unwrap();
+        assert_eq!(l, vec!["car".to_string(), "person".to_string()]);
+        assert!(matches!(clean_labels(&[]), Err(ModelError::EmptyLabels)));
+    }
+}

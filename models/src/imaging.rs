@@ -203,3 +203,25 @@ pub fn letterbox(img: &RgbImage, net_w: u32, net_h: u32) -> (RgbImage, Letterbox
         },
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resize_keeps_constant_images_and_letterbox_fits() {
+        let img = RgbImage::from_pixel(30, 20, image::Rgb([10, 200, 33]));
+        let r = resize_bilinear(&img, 7, 5);
+        assert!(r.pixels().all(|p| p.0 == [10, 200, 33]));
+        let (r, lb) = letterbox(&RgbImage::new(1242, 375), 416, 416);
+        assert_eq!((r.width(), r.height()), (416, 125));
+        assert!((lb.ratio - 416.0 / 1242.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn planar_bgr_with_fill() {
+        let img = RgbImage::from_pixel(1, 1, image::Rgb([1, 2, 3]));
+        let p = to_planar(&img, 2, 1, ChannelOrder::Bgr, Normalize::RAW, [114.0; 3]);
+        assert_eq!(p, vec![3.0, 114.0, 2.0, 114.0, 1.0, 114.0]);
+    }
+}

@@ -109,7 +109,7 @@ fn ort_dylib_path_pointing_nowhere_is_reported() {
     // The runtime is loaded once per process, so the check runs in a child test process
     // with ORT_DYLIB_PATH set to a missing file.
     if std::env::var_os("MODELS_CHILD_CHECK").is_some() {
-        let e = models::runtime::environment().err().expect("must fail");
+        let e = models::runtime::environment().expect_err("must fail");
         let m = e.to_string();
         assert!(
             m.contains("/nonexistent/libonnxruntime.so") && m.contains("ORT_DYLIB_PATH"),
