@@ -232,7 +232,7 @@ impl SemanticMap {
                 },
             ));
         }
-        let mut undo = Vec::new();
+        let mut undo = Vec::with_capacity(batch.op_count() + 1);
         let mut report = ApplyReport::default();
         let stamp = self
             .clocks
@@ -273,6 +273,7 @@ impl SemanticMap {
         };
         match op {
             DeltaOp::AddNodes(nodes) => {
+                self.nodes.reserve(nodes.len());
                 let mut seen = std::collections::HashSet::with_capacity(nodes.len());
                 for (i, node) in nodes.iter().enumerate() {
                     if !seen.insert(node.name.as_str()) {
@@ -292,6 +293,7 @@ impl SemanticMap {
                 }
             }
             DeltaOp::AddConnections(connections) => {
+                self.edges.reserve(connections.len());
                 for (i, c) in connections.iter().enumerate() {
                     count(self.add_connection(c, v, undo).map_err(|e| (Some(i), e))?);
                 }
@@ -348,6 +350,7 @@ impl SemanticMap {
                 NodeEntry {
                     node: fresh,
                     versions,
+                    neighbors: Default::default(),
                 },
                 undo,
             );
@@ -704,7 +707,14 @@ impl SemanticMap {
         if node.label.is_empty() {
             node.label = label_from_name(&node.name);
         }
-        self.put_node(NodeEntry { node, versions }, &mut undo);
+        self.put_node(
+            NodeEntry {
+                node,
+                versions,
+                neighbors: Default::default(),
+            },
+            &mut undo,
+        );
         self.invalidate();
         Ok(())
     }

@@ -111,11 +111,12 @@ pub(crate) struct GraphIndex {
 
 impl GraphIndex {
     pub(crate) fn build(map: &SemanticMap) -> Self {
-        let names: Vec<String> = map.nodes.keys().cloned().collect();
-        let kinds: Vec<NodeKind> = map.nodes.values().map(|e| e.node.kind).collect();
-        let points: Vec<[f64; 2]> = map
-            .nodes
-            .values()
+        let mut entries: Vec<&crate::map::NodeEntry> = map.nodes.values().collect();
+        entries.sort_unstable_by(|a, b| a.node.name.cmp(&b.node.name));
+        let names: Vec<String> = entries.iter().map(|e| e.node.name.clone()).collect();
+        let kinds: Vec<NodeKind> = entries.iter().map(|e| e.node.kind).collect();
+        let points: Vec<[f64; 2]> = entries
+            .iter()
             .map(|e| [e.node.position.x, e.node.position.y])
             .collect();
         let id = |name: &str| names.binary_search_by(|n| n.as_str().cmp(name)).ok();

@@ -4,7 +4,7 @@
 //! Mutation goes through [`crate::delta`] (batches of the paper's verbs, applied atomically);
 //! this module holds the storage and the primitive, undoable edits.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, OnceLock};
 
 use serde::{Deserialize, Serialize};
@@ -88,6 +88,10 @@ impl NodeVersions {
 pub(crate) struct NodeEntry {
     pub node: Node,
     pub versions: NodeVersions,
+    /// Names of the nodes joined to this one by an edge, sorted (derived from the edges; a
+    /// sorted vector, since degrees are small).
+    #[serde(skip)]
+    pub neighbors: Vec<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -120,11 +124,11 @@ pub(crate) enum Undo {
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(into = "MapState", try_from = "MapState")]
 pub struct SemanticMap {
-    pub(crate) nodes: BTreeMap<String, NodeEntry>,
-    pub(crate) edges: BTreeMap<EdgeKey, EdgeEntry>,
-    pub(crate) adjacency: BTreeMap<String, BTreeSet<String>>,
-    pub(crate) node_tombstones: BTreeMap<String, Version>,
-    pub(crate) edge_tombstones: BTreeMap<EdgeKey, Version>,
+    // Hash maps for fast look-ups on the apply path; every public iteration is sorted by name.
+    pub(crate) nodes: HashMap<String, NodeEntry>,
+    pub(crate) edges: HashMap<EdgeKey, EdgeEntry>,
+    pub(crate) node_tombstones: HashMap<String, Version>,
+    pub(crate) edge_tombstones: HashMap<EdgeKey, Version>,
     pub(crate) robots: BTreeMap<String, RobotEntry>,
     pub(crate) init_location: Option<String>,
     /// Latest stamp applied per robot (stamps are clamped to be non-decreasing).
@@ -140,13 +144,11 @@ impl PartialEq for SemanticMap {
             && self
                 .nodes
                 .iter()
-                .zip(&other.nodes)
-                .all(|((a, x), (b, y))| a == b && x.node == y.node)
+                .all(|(name, x)| other.nodes.get(name).is_some_and(|y| x.node == y.node))
             && self
                 .edges
                 .iter()
-                .zip(&other.edges)
-                .all(|((a, x), (b, y))| a == b && x.edge == y.edge)
+                .all(|(key, x)| other.edges.get(key).is_some_and(|y| x.edge == y.edge))
             && self.robot_locations() == other.robot_locations()
     }
 }
@@ -179,7 +181,9 @@ impl SemanticMap {
 
     /// All nodes, ordered by name.
     pub fn nodes(&self) -> impl Iterator<Item = &Node> {
-        self.nodes.values().map(|entry| &entry.node)
+        let mut nodes: Vec<&Node> = self.nodes.values().map(|entry| &entry.node).collect();
+        nodes.sort_unstable_by(|a, b| a.name.cmp(&b.name));
+        nodes.into_iter()
     }
 
     /// Region nodes, ordered by name.
@@ -194,7 +198,13 @@ impl SemanticMap {
 
     /// All edges with their keys, ordered by key.
     pub fn edges(&self) -> impl Iterator<Item = (&EdgeKey, &Edge)> {
-        self.edges.iter().map(|(key, entry)| (key, &entry.edge))
+        let mut edges: Vec<(&EdgeKey, &Edge)> = self
+            .edges
+            .iter()
+            .map(|(key, entry)| (key, &entry.edge))
+            .collect();
+        edges.sort_unstable_by(|a, b| a.0.cmp(b.0));
+        edges.into_iter()
     }
 
     /// Region–region (traversable) edges.
@@ -216,10 +226,10 @@ impl SemanticMap {
 
     /// Names of the nodes joined to `name` by an edge of either kind, ordered.
     pub fn neighbors(&self, name: &str) -> impl Iterator<Item = &str> {
-        self.adjacency
+        self.nodes
             .get(name)
             .into_iter()
-            .flatten()
+            .flat_map(|entry| entry.neighbors.iter())
             .map(String::as_str)
     }
 
@@ -334,25 +344,20 @@ impl SemanticMap {
 
     fn link(&mut self, a: &str, b: &str) {
         for (x, y) in [(a, b), (b, a)] {
-            match self.adjacency.get_mut(x) {
-                Some(set) => {
-                    set.insert(y.to_string());
-                }
-                None => {
-                    self.adjacency
-                        .insert(x.to_string(), BTreeSet::from([y.to_string()]));
-                }
+            if let Some(entry) = self.nodes.get_mut(x)
+                && let Err(at) = entry.neighbors.binary_search_by(|n| n.as_str().cmp(y))
+            {
+                entry.neighbors.insert(at, y.to_string());
             }
         }
     }
 
     fn unlink(&mut self, a: &str, b: &str) {
         for (x, y) in [(a, b), (b, a)] {
-            if let Some(set) = self.adjacency.get_mut(x) {
-                set.remove(y);
-                if set.is_empty() {
-                    self.adjacency.remove(x);
-                }
+            if let Some(entry) = self.nodes.get_mut(x)
+                && let Ok(at) = entry.neighbors.binary_search_by(|n| n.as_str().cmp(y))
+            {
+                entry.neighbors.remove(at);
             }
         }
     }
@@ -394,14 +399,10 @@ impl SemanticMap {
 
     /// Reverts the edits recorded in `undo`, newest first.
     pub(crate) fn rollback(&mut self, undo: Vec<Undo>) {
-        fn restore<K: Ord, V>(map: &mut BTreeMap<K, V>, key: K, old: Option<V>) {
+        fn restore<K, V, M: MapLike<K, V>>(map: &mut M, key: K, old: Option<V>) {
             match old {
-                Some(value) => {
-                    map.insert(key, value);
-                }
-                None => {
-                    map.remove(&key);
-                }
+                Some(value) => map.put(key, value),
+                None => map.drop_key(&key),
             }
         }
         for step in undo.into_iter().rev() {
@@ -476,13 +477,22 @@ struct MapState {
     clocks: Vec<(String, f64)>,
 }
 
+fn sorted<K: Ord, V>(items: impl IntoIterator<Item = (K, V)>) -> Vec<(K, V)> {
+    let mut items: Vec<(K, V)> = items.into_iter().collect();
+    items.sort_unstable_by(|a, b| a.0.cmp(&b.0));
+    items
+}
+
 impl From<SemanticMap> for MapState {
     fn from(map: SemanticMap) -> Self {
         MapState {
-            nodes: map.nodes.into_values().collect(),
-            edges: map.edges.into_iter().collect(),
-            node_tombstones: map.node_tombstones.into_iter().collect(),
-            edge_tombstones: map.edge_tombstones.into_iter().collect(),
+            nodes: sorted(map.nodes)
+                .into_iter()
+                .map(|(_, entry)| entry)
+                .collect(),
+            edges: sorted(map.edges),
+            node_tombstones: sorted(map.node_tombstones),
+            edge_tombstones: sorted(map.edge_tombstones),
             robots: map.robots.into_iter().collect(),
             init_location: map.init_location,
             clocks: map.clocks.into_iter().collect(),
@@ -534,5 +544,29 @@ impl TryFrom<MapState> for SemanticMap {
         map.init_location = state.init_location;
         map.clocks = state.clocks.into_iter().collect();
         Ok(map)
+    }
+}
+
+/// The insert/remove pair `rollback` needs, for both map kinds the state uses.
+trait MapLike<K, V> {
+    fn put(&mut self, key: K, value: V);
+    fn drop_key(&mut self, key: &K);
+}
+
+impl<K: Ord, V> MapLike<K, V> for BTreeMap<K, V> {
+    fn put(&mut self, key: K, value: V) {
+        self.insert(key, value);
+    }
+    fn drop_key(&mut self, key: &K) {
+        self.remove(key);
+    }
+}
+
+impl<K: Eq + std::hash::Hash, V> MapLike<K, V> for HashMap<K, V> {
+    fn put(&mut self, key: K, value: V) {
+        self.insert(key, value);
+    }
+    fn drop_key(&mut self, key: &K) {
+        self.remove(key);
     }
 }

@@ -253,7 +253,7 @@ fn apply_all(order: &[DeltaBatch]) -> SemanticMap {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn merged_map_does_not_depend_on_arrival_order(
@@ -352,6 +352,11 @@ proptest! {
         prop_assert!(after.apply(&batch).is_err());
         prop_assert_eq!(serde_json::to_value(&after).unwrap(), before);
     }
+
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 20_000, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn decoder_survives_random_bytes(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
