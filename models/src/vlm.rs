@@ -27,7 +27,16 @@ pub const ENV_API_KEY: &str = "SPINE_VLM_API_KEY";
 pub trait Vlm {
     /// Asks `question` about `image`; returns the model's text answer.
     fn ask(&mut self, image: &RgbImage, question: &str) -> Result<String>;
+
+    /// Describes the place and the objects in `image` (for region/object descriptions).
+    fn describe(&mut self, image: &RgbImage) -> Result<String> {
+        self.ask(image, DESCRIBE_PROMPT)
+    }
 }
+
+/// The question [`Vlm::describe`] asks.
+pub const DESCRIBE_PROMPT: &str = "Describe this place and the notable objects in it in one or two \
+    short sentences, for a robot's semantic map.";
 
 /// Endpoint settings of an OpenAI-compatible VLM.
 #[derive(Debug, Clone, PartialEq)]

@@ -103,9 +103,16 @@ fn asks_with_base64_image_and_returns_answer() {
 #[test]
 fn content_parts_are_joined() {
     let reply = r#"{"choices":[{"message":{"content":[{"type":"text","text":"two "},{"type":"text","text":"bottles"}]}}]}"#;
-    let (base, _rx) = serve(vec![(200, reply.into())]);
+    let (base, rx) = serve(vec![(200, reply.into())]);
     let mut vlm = OpenAiVlm::new(config(&base, None));
     assert_eq!(vlm.ask(&image(), "count bottles").unwrap(), "two bottles");
+    let (_, headers, _) = rx.recv().unwrap();
+    assert!(
+        !headers
+            .iter()
+            .any(|h| h.to_ascii_lowercase().starts_with("authorization")),
+        "{headers:?}"
+    );
 }
 
 #[test]
