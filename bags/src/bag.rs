@@ -6,6 +6,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use bytes::Bytes;
 use mcap::records::Record;
 
 use crate::cdr::{self, Struct};
@@ -67,7 +68,7 @@ struct RawMessage {
     topic: u32,
     log_time: u64,
     publish_time: u64,
-    data: Vec<u8>,
+    data: Bytes,
 }
 
 /// Which messages to iterate: topic names and a log-time range `[start_ns, end_ns)`.
@@ -106,7 +107,7 @@ pub struct MessageRef<'a> {
     /// Publish time, ns (equal to the log time in `.db3`).
     pub publish_time: u64,
     /// The serialised (CDR) bytes.
-    pub data: &'a [u8],
+    pub data: &'a Bytes,
 }
 
 impl<'a> MessageRef<'a> {
@@ -120,7 +121,7 @@ impl<'a> MessageRef<'a> {
                 self.topic.schema_error.as_deref().unwrap_or("no schema")
             ),
         })?;
-        cdr::decode(schema, self.data).map_err(|source| BagError::Message {
+        cdr::decode_shared(schema, self.data).map_err(|source| BagError::Message {
             topic: self.topic.name.clone(),
             log_time: self.log_time,
             source,
@@ -224,7 +225,7 @@ impl Collector {
         i
     }
 
-    fn push(&mut self, topic: u32, log_time: u64, publish_time: u64, data: Vec<u8>) {
+    fn push(&mut self, topic: u32, log_time: u64, publish_time: u64, data: Bytes) {
         self.messages.push(RawMessage {
             topic,
             log_time,
@@ -319,7 +320,12 @@ impl Bag {
     /// Reads an MCAP file already in memory (`label` names it in errors).
     pub fn from_mcap_bytes(bytes: &[u8], label: &str) -> Bag {
         let mut c = Collector::default();
-        read_mcap(bytes, label, &mut c, &indicatif::ProgressBar::hidden());
+        read_mcap(
+            &Bytes::copy_from_slice(bytes),
+            label,
+            &mut c,
+            &indicatif::ProgressBar::hidden(),
+        );
         c.finish(label.into(), BagFormat::Mcap, vec![label.into()])
     }
 
@@ -417,13 +423,22 @@ fn read_file_into(
     c: &mut Collector,
     options: &OpenOptions,
 ) -> Result<BagFormat, BagError> {
-    let bytes = std::fs::read(path).map_err(|source| BagError::Io {
+    let io = |source| BagError::Io {
         path: path.into(),
         source,
-    })?;
-    if bytes.is_empty() {
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    if len == 0 {
         return Err(BagError::Empty { path: path.into() });
     }
+    // SAFETY: the map is read-only and private to this process; like every mmap reader we
+    // assume the bag is not truncated or rewritten by another process while it is open. If the
+    // map cannot be made (pipes, some network file systems) the file is read into memory.
+    let bytes = match unsafe { memmap2::Mmap::map(&file) } {
+        Ok(map) => Bytes::from_owner(map),
+        Err(_) => Bytes::from(std::fs::read(path).map_err(io)?),
+    };
     if bytes.starts_with(SQLITE_MAGIC) {
         drop(bytes);
         read_db3(path, c)?;
@@ -449,8 +464,19 @@ fn read_file_into(
     })
 }
 
-/// Reads top-level MCAP records with our own framing so that every problem has an offset.
-fn read_mcap(buf: &[u8], label: &str, c: &mut Collector, pb: &indicatif::ProgressBar) {
+/// What one MCAP file's records have defined so far.
+struct McapState<'a> {
+    file: &'a Bytes,
+    label: &'a str,
+    schemas: HashMap<u16, (String, String, Vec<u8>)>,
+    channels: HashMap<u16, u32>,
+    orphan: BTreeMap<u16, usize>,
+}
+
+/// Reads top-level MCAP records with our own framing so that every problem has an offset;
+/// message payloads stay slices of `file` (no copy) unless their chunk is compressed.
+fn read_mcap(file: &Bytes, label: &str, c: &mut Collector, pb: &indicatif::ProgressBar) {
+    let buf: &[u8] = file;
     if buf.len() < 8 || &buf[..8] != MCAP_MAGIC {
         c.errors.push(format!(
             "{label}: offset 0: no MCAP magic (file is {} bytes)",
@@ -460,15 +486,21 @@ fn read_mcap(buf: &[u8], label: &str, c: &mut Collector, pb: &indicatif::Progres
             return;
         }
     }
-    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
-    let mut channels: HashMap<u16, u32> = HashMap::new();
-    let mut orphan: BTreeMap<u16, usize> = BTreeMap::new();
+    let mut st = McapState {
+        file,
+        label,
+        schemas: HashMap::new(),
+        channels: HashMap::new(),
+        orphan: BTreeMap::new(),
+    };
     let mut pos = 8usize;
     let mut seen_chunks: Vec<usize> = Vec::new();
     let mut clean_end = false;
     let mut damage_at: Option<usize> = None;
     while pos < buf.len() {
-        pb.set_position(pos as u64);
+        if seen_chunks.len() % 64 == 0 {
+            pb.set_position(pos as u64);
+        }
         match frame(buf, pos) {
             Err(problem) => {
                 c.errors.push(format!(
@@ -478,20 +510,11 @@ fn read_mcap(buf: &[u8], label: &str, c: &mut Collector, pb: &indicatif::Progres
                 damage_at = Some(pos);
                 break;
             }
-            Ok((op, body, next)) => {
+            Ok((op, body_start, next)) => {
                 if op == 0x06 {
                     seen_chunks.push(pos);
                 }
-                let done = handle_record(
-                    op,
-                    body,
-                    pos,
-                    label,
-                    c,
-                    &mut schemas,
-                    &mut channels,
-                    &mut orphan,
-                );
+                let done = st.record(op, body_start, next, pos, c);
                 pos = next;
                 if done {
                     clean_end = true;
@@ -512,26 +535,17 @@ fn read_mcap(buf: &[u8], label: &str, c: &mut Collector, pb: &indicatif::Progres
         damage_at = Some(pos);
     }
     if let Some(at) = damage_at {
-        recover_from_summary(
-            buf,
-            at,
-            label,
-            c,
-            &mut schemas,
-            &mut channels,
-            &mut orphan,
-            &seen_chunks,
-        );
+        st.recover_from_summary(at, &seen_chunks, c);
     }
-    for (id, n) in orphan {
+    for (id, n) in std::mem::take(&mut st.orphan) {
         c.errors.push(format!(
             "{label}: {n} messages on channel id {id}, which has no Channel record; skipped"
         ));
     }
 }
 
-/// One record at `pos`: (opcode, body, offset of the next record).
-fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), String> {
+/// Frames one record at `pos`: (opcode, offset of its body, offset of the next record).
+fn frame(buf: &[u8], pos: usize) -> Result<(u8, usize, usize), String> {
     if buf.len() - pos < 9 {
         return Err(format!(
             "record header needs 9 bytes, only {} left (truncated)",
@@ -539,167 +553,241 @@ fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), String> {
         ));
     }
     let op = buf[pos];
-    let mut l = [0u8; 8];
-    l.copy_from_slice(&buf[pos + 1..pos + 9]);
-    let len = u64::from_le_bytes(l);
+    let len = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().unwrap_or([0xff; 8]));
     let avail = (buf.len() - pos - 9) as u64;
     if len > avail {
         return Err(format!(
             "record opcode 0x{op:02x} claims {len} bytes, only {avail} left (truncated or corrupt length)"
         ));
     }
-    let end = pos + 9 + len as usize;
-    Ok((op, &buf[pos + 9..end], end))
+    Ok((op, pos + 9, pos + 9 + len as usize))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn handle_record(
-    op: u8,
-    body: &[u8],
-    pos: usize,
-    label: &str,
-    c: &mut Collector,
-    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
-    channels: &mut HashMap<u16, u32>,
-    orphan: &mut BTreeMap<u16, usize>,
-) -> bool {
-    match op {
-        0x02 => return true, // footer
-        // header, message/chunk/attachment/metadata indexes, statistics, summary offsets, data end
-        0x01 | 0x07 | 0x08 | 0x0A | 0x0B | 0x0D | 0x0E | 0x0F => return false,
-        _ => {}
-    }
-    let record = match mcap::parse_record(op, body) {
-        Ok(r) => r,
-        Err(e) => {
-            c.errors.push(format!(
-                "{label}: offset {pos}: record opcode 0x{op:02x} does not parse: {e}"
-            ));
-            return false;
-        }
-    };
-    match record {
-        Record::Chunk { header, data } => {
-            let before = c.messages.len();
-            let (t0, t1) = (header.message_start_time, header.message_end_time);
-            let reader = match mcap::read::ChunkReader::new(header, &data) {
-                Ok(r) => r,
-                Err(e) => {
-                    c.errors
-                        .push(format!("{label}: chunk at offset {pos}: {e}"));
-                    return false;
-                }
-            };
-            for inner in reader {
-                match inner {
-                    Ok(r) => on_record(r, c, schemas, channels, orphan),
-                    Err(e) => {
-                        c.errors.push(format!("{label}: chunk at offset {pos}: {e} ({} messages read from this chunk before it)", c.messages.len() - before));
-                        break;
-                    }
-                }
-            }
-            let outside = c.messages[before..]
-                .iter()
-                .filter(|m| m.log_time < t0 || m.log_time > t1)
-                .count();
-            if outside > 0 && t1 >= t0 {
-                c.errors.push(format!("{label}: chunk at offset {pos}: {outside} messages have log times outside the chunk's range {t0}..{t1} ns (corrupt?)"));
-            }
-        }
-        r => on_record(r, c, schemas, channels, orphan),
-    }
-    false
+fn le_u64(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8]))
 }
 
-fn on_record(
-    r: Record<'_>,
-    c: &mut Collector,
-    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
-    channels: &mut HashMap<u16, u32>,
-    orphan: &mut BTreeMap<u16, usize>,
-) {
-    match r {
-        Record::Schema { header, data } => {
-            schemas
-                .entry(header.id)
-                .or_insert((header.name, header.encoding, data.into_owned()));
-        }
-        Record::Channel(ch) => {
-            if channels.contains_key(&ch.id) {
-                return;
-            }
-            let (type_name, enc, text) = match schemas.get(&ch.schema_id) {
-                Some((n, e, d)) => (
-                    n.clone(),
-                    e.clone(),
-                    Some(String::from_utf8_lossy(d).into_owned()),
-                ),
-                None => (String::new(), String::new(), None),
-            };
-            let i = c.topic(&ch.topic, &type_name, &ch.message_encoding, &enc, text);
-            channels.insert(ch.id, i);
-        }
-        Record::Message { header, data } => match channels.get(&header.channel_id) {
-            Some(&t) => c.push(t, header.log_time, header.publish_time, data.into_owned()),
-            None => *orphan.entry(header.channel_id).or_default() += 1,
-        },
-        _ => {}
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn recover_from_summary(
-    buf: &[u8],
-    damage_at: usize,
-    label: &str,
-    c: &mut Collector,
-    schemas: &mut HashMap<u16, (String, String, Vec<u8>)>,
-    channels: &mut HashMap<u16, u32>,
-    orphan: &mut BTreeMap<u16, usize>,
-    seen_chunks: &[usize],
-) {
-    // Footer: opcode 0x02, length 20, then the end magic.
-    let n = buf.len();
-    if n < 8 + 29 + 8 || &buf[n - 8..] != MCAP_MAGIC {
-        return;
-    }
-    let f = n - 8 - 29;
-    if buf[f] != 0x02 {
-        return;
-    }
-    let summary_start =
-        u64::from_le_bytes(buf[f + 9..f + 17].try_into().unwrap_or([0; 8])) as usize;
-    if summary_start == 0 || summary_start >= f {
-        return;
-    }
-    let mut pos = summary_start;
-    let mut chunk_offsets = Vec::new();
-    while pos < f {
-        let Ok((op, body, next)) = frame(buf, pos) else {
-            break;
-        };
-        match mcap::parse_record(op, body) {
-            Ok(Record::ChunkIndex(ci)) => chunk_offsets.push(ci.chunk_start_offset as usize),
-            Ok(r @ (Record::Schema { .. } | Record::Channel(_))) => {
-                on_record(r, c, schemas, channels, orphan)
+impl McapState<'_> {
+    /// Handles the record whose body is `file[start..end]`; true at the footer.
+    fn record(&mut self, op: u8, start: usize, end: usize, pos: usize, c: &mut Collector) -> bool {
+        let label = self.label;
+        let body = &self.file[start..end];
+        match op {
+            0x02 => return true, // footer
+            // header, message/chunk/attachment/metadata indexes, statistics, summary offsets, data end
+            0x01 | 0x07 | 0x08 | 0x0A | 0x0B | 0x0D | 0x0E | 0x0F => return false,
+            0x05 => {
+                self.message(start, end, pos, c);
+                return false;
             }
             _ => {}
         }
-        pos = next;
+        let record = match mcap::parse_record(op, body) {
+            Ok(r) => r,
+            Err(e) => {
+                c.errors.push(format!(
+                    "{label}: offset {pos}: record opcode 0x{op:02x} does not parse: {e}"
+                ));
+                return false;
+            }
+        };
+        match record {
+            Record::Chunk { header, data } => {
+                let before = c.messages.len();
+                let (t0, t1) = (header.message_start_time, header.message_end_time);
+                if header.compression.is_empty() {
+                    // Records start after the fixed fields and the compression string.
+                    let rstart = start + 8 + 8 + 8 + 4 + 4 + header.compression.len() + 8;
+                    let rend = rstart + data.len();
+                    if header.uncompressed_crc != 0 {
+                        let crc = crc32fast::hash(&self.file[rstart..rend]);
+                        if crc != header.uncompressed_crc {
+                            c.errors.push(format!("{label}: chunk at offset {pos}: CRC mismatch (stored {:08x}, computed {crc:08x}): its messages may be corrupt", header.uncompressed_crc));
+                        }
+                    }
+                    let mut p = rstart;
+                    while p < rend {
+                        match frame(&self.file[..rend], p) {
+                            Ok((iop, s, e)) => {
+                                if iop == 0x05 {
+                                    self.message(s, e, p, c);
+                                } else if matches!(iop, 0x03 | 0x04) {
+                                    match mcap::parse_record(iop, &self.file[s..e]) {
+                                        Ok(r) => self.define(r, c),
+                                        Err(err) => c.errors.push(format!("{label}: offset {p} (in chunk at {pos}): record opcode 0x{iop:02x} does not parse: {err}")),
+                                    }
+                                }
+                                p = e;
+                            }
+                            Err(problem) => {
+                                c.errors.push(format!("{label}: offset {p} (in chunk at {pos}): {problem}; {} messages read from this chunk before it", c.messages.len() - before));
+                                break;
+                            }
+                        }
+                    }
+                } else {
+                    let reader = match mcap::read::ChunkReader::new(header, &data) {
+                        Ok(r) => r,
+                        Err(e) => {
+                            c.errors
+                                .push(format!("{label}: chunk at offset {pos}: {e}"));
+                            return false;
+                        }
+                    };
+                    // Decompressed payloads go into one arena per chunk, shared by its messages.
+                    let mut arena: Vec<u8> = Vec::new();
+                    let mut spans: Vec<(u16, u64, u64, usize, usize)> = Vec::new();
+                    for inner in reader {
+                        match inner {
+                            Ok(Record::Message { header, data }) => {
+                                spans.push((
+                                    header.channel_id,
+                                    header.log_time,
+                                    header.publish_time,
+                                    arena.len(),
+                                    data.len(),
+                                ));
+                                arena.extend_from_slice(&data);
+                            }
+                            Ok(r) => self.define(r, c),
+                            Err(e) => {
+                                c.errors.push(format!("{label}: chunk at offset {pos}: {e} ({} messages read from this chunk before it)", spans.len()));
+                                break;
+                            }
+                        }
+                    }
+                    let arena = Bytes::from(arena);
+                    for (ch, lt, pt, s, n) in spans {
+                        self.push(ch, lt, pt, arena.slice(s..s + n), c);
+                    }
+                }
+                let outside = c.messages[before..]
+                    .iter()
+                    .filter(|m| m.log_time < t0 || m.log_time > t1)
+                    .count();
+                if outside > 0 && t1 >= t0 {
+                    c.errors.push(format!("{label}: chunk at offset {pos}: {outside} messages have log times outside the chunk's range {t0}..{t1} ns (corrupt?)"));
+                }
+            }
+            r => self.define(r, c),
+        }
+        false
     }
-    let mut recovered = 0;
-    for off in chunk_offsets
-        .into_iter()
-        .filter(|&o| o > damage_at && !seen_chunks.contains(&o))
-    {
-        if let Ok((0x06, body, _)) = frame(buf, off) {
-            handle_record(0x06, body, off, label, c, schemas, channels, orphan);
-            recovered += 1;
+
+    /// A message record whose body is `file[start..end]`.
+    fn message(&mut self, start: usize, end: usize, pos: usize, c: &mut Collector) {
+        if end - start < 22 {
+            c.errors.push(format!(
+                "{}: offset {pos}: message record of {} bytes is shorter than its 22-byte header",
+                self.label,
+                end - start
+            ));
+            return;
+        }
+        let b = &self.file[..];
+        let channel = u16::from_le_bytes([b[start], b[start + 1]]);
+        let (log_time, publish_time) = (le_u64(b, start + 6), le_u64(b, start + 14));
+        self.push(
+            channel,
+            log_time,
+            publish_time,
+            self.file.slice(start + 22..end),
+            c,
+        );
+    }
+
+    fn push(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        publish_time: u64,
+        data: Bytes,
+        c: &mut Collector,
+    ) {
+        match self.channels.get(&channel) {
+            Some(&t) => c.push(t, log_time, publish_time, data),
+            None => *self.orphan.entry(channel).or_default() += 1,
         }
     }
-    if recovered > 0 {
-        c.errors.push(format!("{label}: recovered {recovered} chunks after the damage at offset {damage_at} through the summary's chunk index"));
+
+    /// Schema and channel records.
+    fn define(&mut self, r: Record<'_>, c: &mut Collector) {
+        match r {
+            Record::Schema { header, data } => {
+                self.schemas.entry(header.id).or_insert((
+                    header.name,
+                    header.encoding,
+                    data.into_owned(),
+                ));
+            }
+            Record::Channel(ch) => {
+                if self.channels.contains_key(&ch.id) {
+                    return;
+                }
+                let (type_name, enc, text) = match self.schemas.get(&ch.schema_id) {
+                    Some((n, e, d)) => (
+                        n.clone(),
+                        e.clone(),
+                        Some(String::from_utf8_lossy(d).into_owned()),
+                    ),
+                    None => (String::new(), String::new(), None),
+                };
+                let i = c.topic(&ch.topic, &type_name, &ch.message_encoding, &enc, text);
+                self.channels.insert(ch.id, i);
+            }
+            Record::Message { header, data } => self.push(
+                header.channel_id,
+                header.log_time,
+                header.publish_time,
+                Bytes::copy_from_slice(&data),
+                c,
+            ),
+            _ => {}
+        }
+    }
+
+    /// After damage at `damage_at`, reads the chunks past it that the summary's chunk index lists.
+    fn recover_from_summary(&mut self, damage_at: usize, seen_chunks: &[usize], c: &mut Collector) {
+        let buf: &[u8] = self.file;
+        // Footer: opcode 0x02, length 20, then the end magic.
+        let n = buf.len();
+        if n < 8 + 29 + 8 || &buf[n - 8..] != MCAP_MAGIC {
+            return;
+        }
+        let f = n - 8 - 29;
+        if buf[f] != 0x02 {
+            return;
+        }
+        let summary_start = le_u64(buf, f + 9) as usize;
+        if summary_start == 0 || summary_start >= f {
+            return;
+        }
+        let mut pos = summary_start;
+        let mut chunk_offsets = Vec::new();
+        while pos < f {
+            let Ok((op, s, e)) = frame(buf, pos) else {
+                break;
+            };
+            match mcap::parse_record(op, &buf[s..e]) {
+                Ok(Record::ChunkIndex(ci)) => chunk_offsets.push(ci.chunk_start_offset as usize),
+                Ok(r @ (Record::Schema { .. } | Record::Channel(_))) => self.define(r, c),
+                _ => {}
+            }
+            pos = e;
+        }
+        let mut recovered = 0;
+        for off in chunk_offsets
+            .into_iter()
+            .filter(|&o| o > damage_at && o < n && !seen_chunks.contains(&o))
+        {
+            if let Ok((0x06, s, e)) = frame(buf, off) {
+                self.record(0x06, s, e, off, c);
+                recovered += 1;
+            }
+        }
+        if recovered > 0 {
+            c.errors.push(format!("{}: recovered {recovered} chunks after the damage at offset {damage_at} through the summary's chunk index", self.label));
+        }
     }
 }
 
@@ -783,7 +871,7 @@ fn read_db3(path: &Path, c: &mut Collector) -> Result<(), BagError> {
             Ok((tid, ts, data)) => {
                 n += 1;
                 match ids.get(&tid) {
-                    Some(&t) => c.push(t, ts.max(0) as u64, ts.max(0) as u64, data),
+                    Some(&t) => c.push(t, ts.max(0) as u64, ts.max(0) as u64, Bytes::from(data)),
                     None => *orphan.entry(tid).or_default() += 1,
                 }
             }

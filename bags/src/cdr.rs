@@ -39,7 +39,7 @@ pub enum Value {
     /// `string` / `wstring`.
     String(String),
     /// An array of `uint8`/`byte`/`char`.
-    Bytes(Vec<u8>),
+    Bytes(bytes::Bytes),
     /// An array of `float32`.
     F32s(Vec<f32>),
     /// An array of `float64`.
@@ -123,7 +123,7 @@ impl Value {
         match self {
             Value::Bool(b) => json!(b),
             Value::String(s) => json!(s),
-            Value::Bytes(b) => json!(b),
+            Value::Bytes(b) => json!(b.as_ref()),
             Value::F32s(v) => json!(v),
             Value::F64s(v) => json!(v),
             Value::Array(v) => serde_json::Value::Array(v.iter().map(Value::to_json).collect()),
@@ -151,6 +151,8 @@ impl Struct {
 /// A reader over one CDR message with alignment relative to the encapsulation header.
 pub struct CdrReader<'a> {
     buf: &'a [u8],
+    /// When set, byte arrays are zero-copy slices of this buffer (which `buf` views).
+    owner: Option<&'a bytes::Bytes>,
     pos: usize,
     little: bool,
 }
@@ -177,9 +179,17 @@ impl<'a> CdrReader<'a> {
         };
         Ok(CdrReader {
             buf,
+            owner: None,
             pos: ORIGIN,
             little,
         })
+    }
+
+    /// Starts reading `buf` so that byte arrays share its storage instead of copying.
+    pub fn new_shared(buf: &'a bytes::Bytes) -> Result<Self, DecodeError> {
+        let mut r = Self::new(buf)?;
+        r.owner = Some(buf);
+        Ok(r)
     }
 
     /// Whether the payload is little endian.
@@ -318,7 +328,14 @@ impl<'a> CdrReader<'a> {
         field: &dyn Fn() -> String,
     ) -> Result<Value, DecodeError> {
         match p {
-            Prim::U8 | Prim::Byte | Prim::Char => Ok(Value::Bytes(self.take(n, field)?.to_vec())),
+            Prim::U8 | Prim::Byte | Prim::Char => {
+                let start = self.pos;
+                let raw = self.take(n, field)?;
+                Ok(Value::Bytes(match self.owner {
+                    Some(o) => o.slice(start..start + n),
+                    None => bytes::Bytes::copy_from_slice(raw),
+                }))
+            }
             Prim::F32 => {
                 if n > 0 {
                     self.align(4);
@@ -445,6 +462,12 @@ impl<'a> CdrReader<'a> {
 /// Decodes a whole CDR message with `schema`.
 pub fn decode(schema: &Schema, data: &[u8]) -> Result<Struct, DecodeError> {
     let mut r = CdrReader::new(data)?;
+    r.read_struct(schema, schema.root, "")
+}
+
+/// Like [`decode`], with byte arrays (point cloud and image data) sharing `data`'s storage.
+pub fn decode_shared(schema: &Schema, data: &bytes::Bytes) -> Result<Struct, DecodeError> {
+    let mut r = CdrReader::new_shared(data)?;
     r.read_struct(schema, schema.root, "")
 }
 

@@ -2,6 +2,8 @@
 //! definition variants with extra fields or other numeric widths still convert) and encoded to
 //! CDR for writing.
 
+pub use bytes::Bytes;
+
 use crate::cdr::{CdrWriter, Struct, Value};
 use crate::error::DecodeError;
 
@@ -81,7 +83,7 @@ impl<'a> Fields<'a> {
     fn sub<T: Sub>(&self, f: &str) -> Result<T, DecodeError> {
         T::from_struct(self.strukt(f)?)
     }
-    fn bytes(&self, f: &str) -> Result<Vec<u8>, DecodeError> {
+    fn bytes(&self, f: &str) -> Result<Bytes, DecodeError> {
         match self.get(f)? {
             Value::Bytes(b) => Ok(b.clone()),
             Value::Array(a) => a
@@ -549,7 +551,7 @@ pub struct PointCloud2 {
     /// Bytes per row.
     pub row_step: u32,
     /// The packed points.
-    pub data: Vec<u8>,
+    pub data: Bytes,
     /// True when no point is invalid.
     pub is_dense: bool,
 }
@@ -662,7 +664,7 @@ pub struct Image {
     /// Bytes per row.
     pub step: u32,
     /// Pixel bytes.
-    pub data: Vec<u8>,
+    pub data: Bytes,
 }
 
 impl Sub for Image {
@@ -698,7 +700,7 @@ pub struct CompressedImage {
     /// `jpeg`, `png`, or e.g. `rgb8; jpeg compressed bgr8`.
     pub format: String,
     /// The compressed bytes.
-    pub data: Vec<u8>,
+    pub data: Bytes,
 }
 
 impl Sub for CompressedImage {

@@ -64,7 +64,7 @@ pub fn cloud(t: u64) -> PointCloud2 {
         is_bigendian: false,
         point_step: 20,
         row_step: 60,
-        data,
+        data: data.into(),
         is_dense: false,
     }
 }
@@ -92,7 +92,7 @@ pub fn image(t: u64) -> Image {
         encoding: "bgr8".into(),
         is_bigendian: 0,
         step: 8,
-        data: vec![1, 2, 3, 4, 5, 6, 0, 0, 7, 8, 9, 10, 11, 12, 0, 0],
+        data: vec![1, 2, 3, 4, 5, 6, 0, 0, 7, 8, 9, 10, 11, 12, 0, 0].into(),
     }
 }
 
@@ -104,7 +104,7 @@ pub fn depth(t: u64) -> Image {
         encoding: "16UC1".into(),
         is_bigendian: 0,
         step: 4,
-        data: vec![0xE8, 0x03, 0xD0, 0x07],
+        data: vec![0xE8, 0x03, 0xD0, 0x07].into(),
     }
 }
 
@@ -115,7 +115,7 @@ pub fn png(t: u64) -> CompressedImage {
     CompressedImage {
         header: header(t, "camera"),
         format: "png".into(),
-        data: buf.into_inner(),
+        data: buf.into_inner().into(),
     }
 }
 
