@@ -40,4 +40,4 @@ pub use owlvit::{OwlVariant, OwlVit};
 pub use runtime::SessionOptions;
 pub use segment::{BoxSegmenter, LabelMap, Mask, OnnxSemanticSegmenter, SamSegmenter, Segmenter};
 pub use vlm::{NoVlm, OpenAiVlm, Vlm, VlmConfig, VlmSettings};
-pub use yolox::Yolox;
+pub use yolox::{Tiling, Yolox};

@@ -30,6 +30,48 @@ pub struct Yolox {
     net_h: u32,
     /// Per anchor: (grid x, grid y, stride).
     grid: Vec<(f32, f32, f32)>,
+    /// Also run on overlapping square tiles of wide images (off by default): more small
+    /// objects, at one extra inference per tile.
+    pub tiling: Option<Tiling>,
+}
+
+/// Tiling of wide (or tall) images into overlapping squares whose side is the image's
+/// shorter side; results of the full image and the tiles are merged by NMS.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tiling {
+    /// Tile only when the longer side is at least this many times the shorter (default 1.3).
+    pub min_aspect: f32,
+    /// Minimum overlap between neighbouring tiles, as a fraction of the tile side (default 0.2).
+    pub overlap: f32,
+}
+
+impl Default for Tiling {
+    fn default() -> Self {
+        Self {
+            min_aspect: 1.3,
+            overlap: 0.2,
+        }
+    }
+}
+
+/// Tile rectangles `(x, y, side)` for an image, empty when no tiling applies.
+pub fn tile_rects(w: u32, h: u32, t: &Tiling) -> Vec<(u32, u32, u32)> {
+    let (long, short) = (w.max(h), w.min(h));
+    if short == 0 || (long as f32) < t.min_aspect * short as f32 {
+        return Vec::new();
+    }
+    let step = ((short as f32) * (1.0 - t.overlap.clamp(0.0, 0.9))).max(1.0);
+    let n = (((long - short) as f32 / step).ceil() as u32).max(1) + 1;
+    (0..n)
+        .map(|i| {
+            let off = ((long - short) as f32 * i as f32 / (n - 1) as f32).round() as u32;
+            if w >= h {
+                (off, 0, short)
+            } else {
+                (0, off, short)
+            }
+        })
+        .collect()
 }
 
 /// Reads a class list, one name a line.
@@ -102,6 +144,7 @@ impl Yolox {
             net_w,
             net_h,
             grid,
+            tiling: None,
         })
     }
 
@@ -215,7 +258,42 @@ impl Yolox {
         }
         let (data, lb) = self.preprocess(img)?;
         let raw = self.infer(data)?;
-        Ok(self.postprocess(&raw, &lb, (img.width(), img.height()), &wanted, opts))
+        let full = self.postprocess(&raw, &lb, (img.width(), img.height()), &wanted, opts);
+        let Some(t) = self.tiling else {
+            return Ok(full);
+        };
+        let rects = tile_rects(img.width(), img.height(), &t);
+        if rects.is_empty() {
+            return Ok(full);
+        }
+        let mut all = full;
+        for (x, y, side) in rects {
+            let tile = image::imageops::crop_imm(img, x, y, side, side).to_image();
+            let (data, lb) = self.preprocess(&tile)?;
+            let raw = self.infer(data)?;
+            for mut c in self.postprocess(&raw, &lb, (side, side), &wanted, opts) {
+                // Boxes cut by an inner tile border are left to the neighbour or the full pass.
+                let b = c.box_xyxy;
+                let cut = |v: f32, edge: u32, image_edge: bool| {
+                    !image_edge && (v - edge as f32).abs() < 2.0
+                };
+                if cut(b[0], 0, x == 0)
+                    || cut(b[1], 0, y == 0)
+                    || cut(b[2], side, x + side >= img.width())
+                    || cut(b[3], side, y + side >= img.height())
+                {
+                    continue;
+                }
+                c.box_xyxy = [
+                    b[0] + x as f32,
+                    b[1] + y as f32,
+                    b[2] + x as f32,
+                    b[3] + y as f32,
+                ];
+                all.push(c);
+            }
+        }
+        Ok(nms(all, opts.nms_iou))
     }
 
     /// Index of a class by (case-insensitive) name.
@@ -292,5 +370,24 @@ impl Detector for Yolox {
             matches,
             not_detectable,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiles_cover_wide_and_tall_images() {
+        let t = Tiling::default();
+        assert!(tile_rects(1000, 900, &t).is_empty());
+        let r = tile_rects(1600, 900, &t);
+        assert_eq!(r, vec![(0, 0, 900), (700, 0, 900)]);
+        let r = tile_rects(375, 1242, &t);
+        assert_eq!(r.first(), Some(&(0, 0, 375)));
+        assert_eq!(r.last(), Some(&(0, 867, 375)));
+        for w in r.windows(2) {
+            assert!(w[1].1 - w[0].1 <= 300, "overlap >= 20 %: {r:?}");
+        }
     }
 }

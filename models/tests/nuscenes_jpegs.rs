@@ -106,3 +106,49 @@ fn six_camera_jpegs_decode_and_yield_detections() {
         "{with_dets} images with detections, {total} in all"
     );
 }
+
+#[test]
+fn tiling_finds_more_in_wide_frames() {
+    let (Some(bag), Some(yd)) = (
+        common::shared("bags/nuscenes_one_sweep_six_cameras.mcap"),
+        common::shared("models/yolox"),
+    ) else {
+        return;
+    };
+    if !common::runtime_ok() {
+        return;
+    }
+    let bytes = std::fs::read(&bag).unwrap();
+    let mut y = Yolox::from_dir(&yd, &SessionOptions::default()).unwrap();
+    let classes: Vec<usize> = [
+        "car",
+        "person",
+        "truck",
+        "bench",
+        "pottedplant",
+        "traffic light",
+        "fire hydrant",
+        "bicycle",
+    ]
+    .iter()
+    .map(|c| y.class_index(c).unwrap())
+    .collect();
+    let opts = DetectOptions::default();
+    let (mut plain, mut tiled, mut tiled_imgs) = (0, 0, 0);
+    for (name, jpeg) in jpegs(&bytes) {
+        let img = decode_image(jpeg, Path::new(&name)).unwrap();
+        y.tiling = None;
+        let a = y.detect_classes(&img, &classes, &opts).unwrap();
+        y.tiling = Some(models::Tiling::default());
+        let b = y.detect_classes(&img, &classes, &opts).unwrap();
+        eprintln!("{name}: {} plain, {} tiled", a.len(), b.len());
+        for d in &b {
+            assert!(d.box_xyxy[2] <= img.width() as f32 && d.box_xyxy[3] <= img.height() as f32);
+        }
+        plain += a.len();
+        tiled += b.len();
+        tiled_imgs += usize::from(!b.is_empty());
+    }
+    eprintln!("plain {plain}, tiled {tiled}, images with detections when tiled {tiled_imgs}");
+    assert!(tiled > plain && tiled_imgs >= 5);
+}
