@@ -385,7 +385,7 @@ impl Bag {
         let wanted: Option<Vec<bool>> = filter.topics.as_ref().map(|names| {
             self.topics
                 .iter()
-                .map(|t| names.iter().any(|n| *n == t.name))
+                .map(|t| names.contains(&t.name))
                 .collect()
         });
         let start = filter
@@ -498,7 +498,7 @@ fn read_mcap(file: &Bytes, label: &str, c: &mut Collector, pb: &indicatif::Progr
     let mut clean_end = false;
     let mut damage_at: Option<usize> = None;
     while pos < buf.len() {
-        if seen_chunks.len() % 64 == 0 {
+        if seen_chunks.len().is_multiple_of(64) {
             pb.set_position(pos as u64);
         }
         match frame(buf, pos) {

@@ -390,11 +390,29 @@ impl<'a> CdrReader<'a> {
         def_index: usize,
         path: &str,
     ) -> Result<Struct, DecodeError> {
+        let root = FieldPath {
+            parent: None,
+            name: path,
+            index: None,
+        };
+        self.read_struct_at(
+            schema,
+            def_index,
+            if path.is_empty() { None } else { Some(&root) },
+        )
+    }
+
+    fn read_struct_at(
+        &mut self,
+        schema: &Schema,
+        def_index: usize,
+        path: Option<&FieldPath<'_>>,
+    ) -> Result<Struct, DecodeError> {
         let def = &schema.defs[def_index];
+        let render = |p: Option<&FieldPath<'_>>| p.map(FieldPath::render).unwrap_or_default();
         if def.fields.is_empty() {
             // An empty message is serialised as one placeholder byte.
-            let p = path.to_string();
-            self.take(1, &|| p.clone())?;
+            self.take(1, &|| render(path))?;
             return Ok(Struct {
                 def: def.clone(),
                 values: Vec::new(),
@@ -402,13 +420,12 @@ impl<'a> CdrReader<'a> {
         }
         let mut values = Vec::with_capacity(def.fields.len());
         for f in &def.fields {
-            let field_path = || {
-                if path.is_empty() {
-                    f.name.clone()
-                } else {
-                    format!("{path}.{}", f.name)
-                }
+            let here = FieldPath {
+                parent: path,
+                name: &f.name,
+                index: None,
             };
+            let field_path = || here.render();
             let n = match f.array {
                 ArrayKind::Single => None,
                 ArrayKind::Fixed(n) => Some(n),
@@ -435,16 +452,20 @@ impl<'a> CdrReader<'a> {
                 (FieldType::Prim(p), None) => self.prim(p, &field_path)?,
                 (FieldType::Prim(p), Some(n)) => self.prim_array(p, n, &field_path)?,
                 (FieldType::Msg(i), None) => {
-                    Value::Struct(self.read_struct(schema, i, &field_path())?)
+                    Value::Struct(self.read_struct_at(schema, i, Some(&here))?)
                 }
                 (FieldType::Msg(i), Some(n)) => {
                     let mut v = Vec::with_capacity(n.min(self.remaining()));
-                    let fp = field_path();
                     for k in 0..n {
-                        v.push(Value::Struct(self.read_struct(
+                        let elem = FieldPath {
+                            parent: path,
+                            name: &f.name,
+                            index: Some(k),
+                        };
+                        v.push(Value::Struct(self.read_struct_at(
                             schema,
                             i,
-                            &format!("{fp}[{k}]"),
+                            Some(&elem),
                         )?));
                     }
                     Value::Array(v)
@@ -456,6 +477,27 @@ impl<'a> CdrReader<'a> {
             def: def.clone(),
             values,
         })
+    }
+}
+
+/// A field's location (`transforms[2].header.stamp`), rendered only for error messages.
+struct FieldPath<'a> {
+    parent: Option<&'a FieldPath<'a>>,
+    name: &'a str,
+    index: Option<usize>,
+}
+
+impl FieldPath<'_> {
+    fn render(&self) -> String {
+        let mut s = self.parent.map(FieldPath::render).unwrap_or_default();
+        if !s.is_empty() {
+            s.push('.');
+        }
+        s.push_str(self.name);
+        if let Some(k) = self.index {
+            s.push_str(&format!("[{k}]"));
+        }
+        s
     }
 }
 

@@ -265,7 +265,7 @@ pub enum Storage {
 
 enum Split {
     Db3(Db3Writer),
-    Mcap(McapWriter<BufWriter<File>>),
+    Mcap(Box<McapWriter<BufWriter<File>>>),
 }
 
 #[derive(Default)]
@@ -344,7 +344,7 @@ impl Rosbag2Writer {
             let p = self.dir.join(&name);
             self.current = Some(match self.storage {
                 Storage::Sqlite3 => Split::Db3(Db3Writer::create(&p)?),
-                Storage::Mcap => Split::Mcap(McapWriter::create(&p)?),
+                Storage::Mcap => Split::Mcap(Box::new(McapWriter::create(&p)?)),
             });
             self.splits.push(SplitStats {
                 path: name,

@@ -160,7 +160,7 @@ fn damaged_files_on_disk_still_report() {
     assert!(
         j["topics"].is_array()
             && j["duration_s"].is_number()
-            && j["errors"].as_array().unwrap().len() >= 1
+            && !j["errors"].as_array().unwrap().is_empty()
     );
 }
 

@@ -2,6 +2,9 @@
 //! implementation) and checks decoded values against what it wrote (values read back with
 //! the Python `mcap` + `mcap-ros2-support` reader, see NOTES.md).
 
+// The expected values are verbatim what the Python reader printed (f32 values widened to f64).
+#![allow(clippy::excessive_precision)]
+
 use std::path::PathBuf;
 
 use bags::{
