@@ -42,7 +42,10 @@ fn bench(c: &mut Criterion) {
         let mut wanted = vec![false; y.classes().len()];
         wanted[car[0]] = true;
         c.bench_function("yolox_postprocess_kitti", |b| {
-            b.iter(|| y.postprocess(&raw, &lb, (img.width(), img.height()), &wanted, &opts))
+            b.iter(|| {
+                y.postprocess(&raw, &lb, (img.width(), img.height()), &wanted, &opts)
+                    .unwrap()
+            })
         });
         c.bench_function("yolox_inference_only", |b| {
             b.iter(|| y.infer(data.clone()).unwrap())

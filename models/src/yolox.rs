@@ -191,7 +191,7 @@ impl Yolox {
     }
 
     /// Decodes raw rows into per-class candidates in original pixels, keeping only classes
-    /// whose `wanted` flag is set, then applies NMS.
+    /// whose `wanted` flag is set, then applies NMS. Fails if `raw` or `wanted` do not fit the model.
     pub fn postprocess(
         &self,
         raw: &[f32],
@@ -199,9 +199,23 @@ impl Yolox {
         orig: (u32, u32),
         wanted: &[bool],
         opts: &DetectOptions,
-    ) -> Vec<Candidate> {
+    ) -> Result<Vec<Candidate>> {
         let nc = self.classes.len();
         let row_len = 5 + nc;
+        if raw.len() != self.grid.len() * row_len || wanted.len() != nc {
+            return Err(ModelError::InvalidInput(format!(
+                "YOLOX postprocess needs {} raw values and {nc} class flags, got {} and {}",
+                self.grid.len() * row_len,
+                raw.len(),
+                wanted.len()
+            )));
+        }
+        if lb.ratio <= 0.0 || !lb.ratio.is_finite() {
+            return Err(ModelError::InvalidInput(format!(
+                "letterbox ratio {} is not positive",
+                lb.ratio
+            )));
+        }
         let mut cands = Vec::new();
         for (i, &(gx, gy, s)) in self.grid.iter().enumerate() {
             let r = &raw[i * row_len..(i + 1) * row_len];
@@ -235,7 +249,7 @@ impl Yolox {
                 class,
             });
         }
-        nms(cands, opts.nms_iou)
+        Ok(nms(cands, opts.nms_iou))
     }
 
     /// Detects the classes with indices in `classes` (pre + inference + post).
@@ -258,7 +272,7 @@ impl Yolox {
         }
         let (data, lb) = self.preprocess(img)?;
         let raw = self.infer(data)?;
-        let full = self.postprocess(&raw, &lb, (img.width(), img.height()), &wanted, opts);
+        let full = self.postprocess(&raw, &lb, (img.width(), img.height()), &wanted, opts)?;
         let Some(t) = self.tiling else {
             return Ok(full);
         };
@@ -271,7 +285,7 @@ impl Yolox {
             let tile = image::imageops::crop_imm(img, x, y, side, side).to_image();
             let (data, lb) = self.preprocess(&tile)?;
             let raw = self.infer(data)?;
-            for mut c in self.postprocess(&raw, &lb, (side, side), &wanted, opts) {
+            for mut c in self.postprocess(&raw, &lb, (side, side), &wanted, opts)? {
                 // Boxes cut by an inner tile border are left to the neighbour or the full pass.
                 let b = c.box_xyxy;
                 let cut = |v: f32, edge: u32, image_edge: bool| {

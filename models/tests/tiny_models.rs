@@ -333,3 +333,44 @@ fn wrong_tensor_names_and_files_are_clear_errors() {
         Err(ModelError::EmptyLabels)
     ));
 }
+
+#[test]
+fn yolox_wrong_shapes_are_clear_errors() {
+    let Some(d) = fixtures() else { return };
+    let o = SessionOptions::default();
+    let coco: Vec<String> = (0..80).map(|i| format!("c{i}")).collect();
+    // Declared output has 80 anchors where a 64x64 input needs 84.
+    let e = models::Yolox::with_classes(&d.join("yolox_bad_anchors.onnx"), coco.clone(), &o)
+        .err()
+        .unwrap();
+    let m = e.to_string();
+    assert!(
+        matches!(e, ModelError::TensorMismatch { .. })
+            && m.contains("`output`")
+            && m.contains("84"),
+        "{m}"
+    );
+    // Symbolic declared shape: rejected at load if ONNX Runtime infers it, else at run time.
+    let e = match models::Yolox::with_classes(&d.join("yolox_bad_runtime.onnx"), coco.clone(), &o) {
+        Err(e) => e,
+        Ok(mut y) => y
+            .detect_classes(&img(64, 64), &[0], &DetectOptions::default())
+            .unwrap_err(),
+    };
+    assert!(
+        matches!(e, ModelError::TensorMismatch { .. }) && e.to_string().contains("80, 85]"),
+        "{e}"
+    );
+    // The right shape runs (all-zero rows: objectness 0, nothing found).
+    let mut y = models::Yolox::with_classes(&d.join("yolox_tiny_ok.onnx"), coco, &o).unwrap();
+    assert_eq!(y.input_size(), (64, 64));
+    assert!(
+        y.detect_classes(&img(100, 30), &[0], &DetectOptions::default())
+            .unwrap()
+            .is_empty()
+    );
+    assert!(
+        y.detect_classes(&img(100, 30), &[80], &DetectOptions::default())
+            .is_err()
+    );
+}
