@@ -257,10 +257,10 @@ fn print_sizes() {
         bincode_len(&plain)
     );
     let map = grid_map();
-    let snap = wire::encode(&MapMessage::Snapshot(mapping::MapSnapshot {
+    let snap = wire::encode(&MapMessage::Snapshot(Box::new(mapping::MapSnapshot {
         seqs: Default::default(),
         map: map.clone(),
-    }));
+    })));
     let prior = mapping::write_prior_map(&map).len();
     println!(
         "  10k-region grid: snapshot {} bytes | prior-map JSON {prior} bytes\n",

@@ -30,7 +30,7 @@ pub enum MapMessage {
     /// A delta batch.
     Batch(DeltaBatch),
     /// A full snapshot.
-    Snapshot(MapSnapshot),
+    Snapshot(Box<MapSnapshot>),
 }
 
 /// Why bytes did not decode.

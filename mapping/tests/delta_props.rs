@@ -321,9 +321,9 @@ proptest! {
             replica.receive(batch.clone()).unwrap();
         }
         let snapshot = replica.snapshot();
-        let bytes = wire::encode(&MapMessage::Snapshot(snapshot.clone()));
+        let bytes = wire::encode(&MapMessage::Snapshot(Box::new(snapshot.clone())));
         let MapMessage::Snapshot(back) = wire::decode(&bytes).unwrap() else { panic!("not a snapshot") };
-        prop_assert_eq!(&back, &snapshot);
+        prop_assert_eq!(&*back, &snapshot);
         // Full state (versions, tombstones) survives too: merging continues identically.
         prop_assert_eq!(serde_json::to_value(&back.map).unwrap(), serde_json::to_value(&snapshot.map).unwrap());
     }
