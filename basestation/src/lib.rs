@@ -1,2 +1,5 @@
-//! The basestation: map aggregation, subtask generation, validation, assignment and refinement.
-//! Not implemented yet: see issue H.
+//! The basestation: map aggregation, subtask generation, validation, assignment and
+//! refinement (the paper's three stages). It runs no perception: only the common map and the
+//! planner.
+
+pub mod assignment;

@@ -1,0 +1,32 @@
+//! 200×200 assignment, side by side with scipy's `linear_sum_assignment` on the same matrix
+//! (run `bench/assignment.sh`, which also runs the Python side).
+
+use std::hint::black_box;
+
+use basestation::assignment::solve;
+use criterion::{Criterion, criterion_group, criterion_main};
+
+/// The same deterministic matrix the Python side builds: (i·7919 + j·104729) mod 1000.
+pub fn matrix(n: usize) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| ((i * 7919 + j * 104_729 + (i * j) % 97) % 1000) as f64)
+                .collect()
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    for n in [50, 200] {
+        let costs = matrix(n);
+        c.bench_function(&format!("assignment_{n}x{n}"), |b| {
+            b.iter(|| black_box(solve(black_box(&costs)).unwrap()))
+        });
+    }
+    let total = solve(&matrix(200)).unwrap().total;
+    println!("200x200 optimum total: {total}");
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
