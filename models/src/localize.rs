@@ -531,3 +531,68 @@ pub fn localize_box_lidar(
         }),
     )
 }
+
+/// Scales a box from an image of size `from` to one of size `to` (e.g. colour → depth
+/// resolution when both cover the same field of view).
+pub fn scale_box(b: [f32; 4], from: (u32, u32), to: (u32, u32)) -> [f32; 4] {
+    let sx = to.0 as f32 / from.0.max(1) as f32;
+    let sy = to.1 as f32 / from.1.max(1) as f32;
+    [b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy]
+}
+
+/// A detection with its 3D position (None when its box held too little valid depth).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LocalizedDetection {
+    /// The detection, box in colour-image pixels.
+    #[serde(flatten)]
+    pub detection: crate::detector::Detection,
+    /// Position in the camera optical frame, metres.
+    pub position_camera: Option<[f64; 3]>,
+    /// Position in the map frame when a pose was given.
+    pub position_map: Option<[f64; 3]>,
+    /// Depth statistics behind the position.
+    pub depth_stats: Option<DepthStats>,
+}
+
+/// Localises every detection of a colour image of size `color_size` in a registered depth
+/// image (boxes are rescaled when the resolutions differ; `k` is the depth camera's).
+pub fn localize_detections(
+    detections: &[crate::detector::Detection],
+    color_size: (u32, u32),
+    depth: &DepthImage,
+    k: &Intrinsics,
+    map_from_camera: Option<&Pose>,
+    opts: &LocalizeOptions,
+) -> Result<Vec<LocalizedDetection>> {
+    let (dw, dh) = (depth.width, depth.height);
+    if color_size.0 == 0 || color_size.1 == 0 {
+        return Err(ModelError::BadImage {
+            what: "colour image".into(),
+            message: format!("size {}x{}", color_size.0, color_size.1),
+        });
+    }
+    let ratio_c = color_size.0 as f64 / color_size.1 as f64;
+    let ratio_d = dw as f64 / dh.max(1) as f64;
+    if (ratio_c - ratio_d).abs() > 0.02 * ratio_c {
+        return Err(ModelError::BadImage {
+            what: "depth image".into(),
+            message: format!(
+                "{dw}x{dh} depth does not have the aspect ratio of the {}x{} colour image; register it first",
+                color_size.0, color_size.1
+            ),
+        });
+    }
+    detections
+        .iter()
+        .map(|d| {
+            let b = scale_box(d.box_xyxy, color_size, (dw, dh));
+            let l = localize_box(b, depth, k, map_from_camera, opts)?;
+            Ok(LocalizedDetection {
+                detection: d.clone(),
+                position_camera: l.map(|l| l.position_camera),
+                position_map: l.and_then(|l| l.position_map),
+                depth_stats: l.map(|l| l.stats),
+            })
+        })
+        .collect()
+}

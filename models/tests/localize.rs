@@ -233,3 +233,54 @@ fn tum_detections_localised_consistently_with_depth() {
         assert!(seen.contains(l), "no localised {l}");
     }
 }
+
+#[test]
+fn detections_localised_at_half_depth_resolution() {
+    let (d, b) = scene();
+    // Depth at half resolution, intrinsics scaled accordingly.
+    let (w, h) = (d.width / 2, d.height / 2);
+    let mut half = vec![0f32; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            half[(y * w + x) as usize] = d.data[((2 * y + 1) * d.width + 2 * x + 1) as usize];
+        }
+    }
+    let half = DepthImage::new(w, h, half).unwrap();
+    let k2 = Intrinsics {
+        fx: K.fx / 2.0,
+        fy: K.fy / 2.0,
+        cx: (K.cx - 0.5) / 2.0,
+        cy: (K.cy - 0.5) / 2.0,
+    };
+    let det = models::Detection {
+        label: "box".into(),
+        class: "box".into(),
+        score: 0.9,
+        box_xyxy: b,
+    };
+    let r = models::localize::localize_detections(
+        std::slice::from_ref(&det),
+        (640, 480),
+        &half,
+        &k2,
+        None,
+        &LocalizeOptions::default(),
+    )
+    .unwrap();
+    let p = r[0].position_camera.unwrap();
+    assert!((p[2] - 1.5).abs() < 0.03, "{p:?}");
+    let j = serde_json::to_value(&r[0]).unwrap();
+    assert_eq!(j["label"], "box");
+    assert!(j["position_camera"].is_array() && j["box_xyxy"].is_array());
+    // Mismatched aspect ratio is refused.
+    let e = models::localize::localize_detections(
+        &[det],
+        (640, 360),
+        &half,
+        &k2,
+        None,
+        &LocalizeOptions::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("register"), "{e}");
+}
