@@ -1,6 +1,6 @@
 //! OWL-ViT / OWLv2 open-vocabulary detector for the usual Hugging Face / optimum ONNX export
 //! (`zero-shot-object-detection`): inputs `input_ids` and `attention_mask` int64
-//! `[num_queries, seq]` (CLIP tokens, padded to 16), `pixel_values` float `[1, 3, S, S]`;
+//! `[num_queries, seq]` (CLIP tokens, padded to 16 with the tokenizer's pad id), `pixel_values` float `[1, 3, S, S]`;
 //! outputs `logits` `[1, patches, num_queries]` and `pred_boxes` `[1, patches, 4]`
 //! (normalised cx, cy, w, h); `text_embeds`/`image_embeds` may be present and are ignored.
 //!
@@ -73,6 +73,14 @@ impl OwlVit {
         opts: &SessionOptions,
     ) -> Result<Self> {
         let mut tokenizer = load_tokenizer(tokenizer_path, OWL_HINT)?;
+        // The tokenizer's own pad id (HF OWL-ViT pads with "!", id 0), else "!", else EOS.
+        let pad_id = tokenizer
+            .get_padding()
+            .map(|p| p.pad_id)
+            .or_else(|| tokenizer.token_to_id("!"))
+            .or_else(|| tokenizer.token_to_id("<|endoftext|>"))
+            .or_else(|| tokenizer.token_to_id("[PAD]"))
+            .unwrap_or(0) as i64;
         tokenizer.with_padding(None);
         let _ = tokenizer.with_truncation(None);
         let what = match variant {
@@ -101,11 +109,6 @@ impl OwlVit {
         let fixed_queries = (ids[0] > 0)
             .then_some(ids[0] as usize)
             .or((lg[2] > 0).then_some(lg[2] as usize));
-        let pad_id = tokenizer
-            .token_to_id("<|endoftext|>")
-            .or_else(|| tokenizer.token_to_id("[PAD]"))
-            .or_else(|| tokenizer.token_to_id("<pad>"))
-            .unwrap_or(0) as i64;
         Ok(Self {
             model,
             tokenizer,
