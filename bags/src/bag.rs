@@ -507,6 +507,10 @@ fn read_mcap(file: &Bytes, label: &str, c: &mut Collector, pb: &indicatif::Progr
                     "{label}: offset {pos}: {problem}; {} messages read before it",
                     c.messages.len()
                 ));
+                let salvaged = st.salvage_chunk(pos, c);
+                if salvaged > 0 {
+                    c.errors.push(format!("{label}: offset {pos}: salvaged {salvaged} complete messages from the cut-off chunk"));
+                }
                 damage_at = Some(pos);
                 break;
             }
@@ -605,26 +609,7 @@ impl McapState<'_> {
                             c.errors.push(format!("{label}: chunk at offset {pos}: CRC mismatch (stored {:08x}, computed {crc:08x}): its messages may be corrupt", header.uncompressed_crc));
                         }
                     }
-                    let mut p = rstart;
-                    while p < rend {
-                        match frame(&self.file[..rend], p) {
-                            Ok((iop, s, e)) => {
-                                if iop == 0x05 {
-                                    self.message(s, e, p, c);
-                                } else if matches!(iop, 0x03 | 0x04) {
-                                    match mcap::parse_record(iop, &self.file[s..e]) {
-                                        Ok(r) => self.define(r, c),
-                                        Err(err) => c.errors.push(format!("{label}: offset {p} (in chunk at {pos}): record opcode 0x{iop:02x} does not parse: {err}")),
-                                    }
-                                }
-                                p = e;
-                            }
-                            Err(problem) => {
-                                c.errors.push(format!("{label}: offset {p} (in chunk at {pos}): {problem}; {} messages read from this chunk before it", c.messages.len() - before));
-                                break;
-                            }
-                        }
-                    }
+                    self.chunk_records(rstart, rend, pos, c);
                 } else {
                     let reader = match mcap::read::ChunkReader::new(header, &data) {
                         Ok(r) => r,
@@ -672,6 +657,58 @@ impl McapState<'_> {
             r => self.define(r, c),
         }
         false
+    }
+
+    /// Reads the records of an uncompressed chunk lying in `file[rstart..rend]`.
+    fn chunk_records(
+        &mut self,
+        rstart: usize,
+        rend: usize,
+        pos: usize,
+        c: &mut Collector,
+    ) -> usize {
+        let label = self.label;
+        let before = c.messages.len();
+        let mut p = rstart;
+        while p < rend {
+            match frame(&self.file[..rend], p) {
+                Ok((iop, s, e)) => {
+                    if iop == 0x05 {
+                        self.message(s, e, p, c);
+                    } else if matches!(iop, 0x03 | 0x04) {
+                        match mcap::parse_record(iop, &self.file[s..e]) {
+                            Ok(r) => self.define(r, c),
+                            Err(err) => c.errors.push(format!("{label}: offset {p} (in chunk at {pos}): record opcode 0x{iop:02x} does not parse: {err}")),
+                        }
+                    }
+                    p = e;
+                }
+                Err(problem) => {
+                    c.errors.push(format!("{label}: offset {p} (in chunk at {pos}): {problem}; {} messages read from this chunk before it", c.messages.len() - before));
+                    break;
+                }
+            }
+        }
+        c.messages.len() - before
+    }
+
+    /// A chunk cut short by the end of the file: if it is uncompressed, its complete records
+    /// are still readable. Returns how many messages were salvaged.
+    fn salvage_chunk(&mut self, pos: usize, c: &mut Collector) -> usize {
+        let b: &[u8] = self.file;
+        let s = pos + 9;
+        if b.get(pos) != Some(&0x06) || b.len() < s + 40 {
+            return 0;
+        }
+        let compression_len = u32::from_le_bytes([b[s + 28], b[s + 29], b[s + 30], b[s + 31]]);
+        if compression_len != 0 {
+            return 0; // a compressed stream cut short cannot be decoded
+        }
+        let rstart = s + 40;
+        let rend = rstart
+            .saturating_add(le_u64(b, s + 32) as usize)
+            .min(b.len());
+        self.chunk_records(rstart, rend, pos, c)
     }
 
     /// A message record whose body is `file[start..end]`.

@@ -13,6 +13,8 @@
 //! - [`McapWriter`], [`Db3Writer`], [`Rosbag2Writer`]: record ROS 2 messages that ROS 2 tools
 //!   and Foxglove open.
 
+#![warn(missing_docs)]
+
 pub mod bag;
 pub mod cdr;
 pub mod defs;
