@@ -315,3 +315,148 @@ impl CompressedImage {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msgs::PointField;
+
+    #[test]
+    fn big_endian_cloud_with_mixed_types_and_counts() {
+        // int8 a @0, int16 b @2, float64 c @4 (count 2), uint32 d @20, padding to 28.
+        let fields = vec![
+            PointField {
+                name: "a".into(),
+                offset: 0,
+                datatype: 1,
+                count: 1,
+            },
+            PointField {
+                name: "b".into(),
+                offset: 2,
+                datatype: 3,
+                count: 1,
+            },
+            PointField {
+                name: "c".into(),
+                offset: 4,
+                datatype: 8,
+                count: 2,
+            },
+            PointField {
+                name: "d".into(),
+                offset: 20,
+                datatype: 6,
+                count: 1,
+            },
+        ];
+        let mut data = Vec::new();
+        for i in 0..4i32 {
+            let mut p = vec![0u8; 28];
+            p[0] = (-i) as i8 as u8;
+            p[2..4].copy_from_slice(&(-300 * i as i16).to_be_bytes());
+            p[4..12].copy_from_slice(&(i as f64 + 0.5).to_be_bytes());
+            p[12..20].copy_from_slice(&f64::NAN.to_be_bytes());
+            p[20..24].copy_from_slice(&(70_000u32 + i as u32).to_be_bytes());
+            data.extend(p);
+        }
+        data.extend([0u8; 8]); // row padding
+        let cloud = PointCloud2 {
+            height: 2,
+            width: 2,
+            fields,
+            is_bigendian: true,
+            point_step: 28,
+            row_step: 60,
+            data: data_with_rows(&data, 2, 56, 60),
+            ..Default::default()
+        };
+        let t = cloud.points().unwrap();
+        assert_eq!(t.names, ["a", "b", "c[0]", "c[1]", "d"]);
+        assert_eq!(t.get(3, "a"), Some(-3.0));
+        assert_eq!(t.get(2, "b"), Some(-600.0));
+        assert_eq!(t.get(1, "c[0]"), Some(1.5));
+        assert!(t.get(1, "c[1]").unwrap().is_nan());
+        assert_eq!(t.get(3, "d"), Some(70_003.0));
+        let mut short = cloud.clone();
+        short.data.truncate(50);
+        assert!(short.points().unwrap_err().to_string().contains("need"));
+        let mut bad = cloud;
+        bad.fields[3].offset = 26;
+        assert!(bad.points().unwrap_err().to_string().contains("point_step"));
+    }
+
+    fn data_with_rows(
+        points: &[u8],
+        rows: usize,
+        row_bytes: usize,
+        row_step: usize,
+    ) -> bytes::Bytes {
+        let mut out = Vec::new();
+        for r in 0..rows {
+            out.extend_from_slice(&points[r * row_bytes..(r + 1) * row_bytes]);
+            out.resize((r + 1) * row_step, 0);
+        }
+        out.into()
+    }
+
+    fn img(encoding: &str, w: u32, h: u32, step: u32, big: u8, data: Vec<u8>) -> Image {
+        Image {
+            encoding: encoding.into(),
+            width: w,
+            height: h,
+            step,
+            is_bigendian: big,
+            data: data.into(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn raw_image_encodings() {
+        let rgb = img("rgb8", 1, 2, 4, 0, vec![1, 2, 3, 0, 4, 5, 6, 0])
+            .decode()
+            .unwrap();
+        assert_eq!(rgb.pixels, Pixels::Rgb8(vec![1, 2, 3, 4, 5, 6]));
+        let m8 = img("mono8", 2, 1, 2, 0, vec![9, 10]).decode().unwrap();
+        assert_eq!(m8.pixels, Pixels::Mono8(vec![9, 10]));
+        let m16 = img("mono16", 2, 1, 4, 1, vec![0x01, 0x02, 0xff, 0xff])
+            .decode()
+            .unwrap();
+        assert_eq!(m16.pixels, Pixels::Mono16(vec![0x0102, 0xffff]));
+        let mut f = Vec::new();
+        f.extend(1.5f32.to_le_bytes());
+        f.extend(f32::NAN.to_le_bytes());
+        let d = img("32FC1", 2, 1, 8, 0, f).decode().unwrap();
+        let Pixels::DepthM(v) = d.pixels else {
+            panic!()
+        };
+        assert_eq!(v[0], 1.5);
+        assert!(v[1].is_nan());
+        let mm = img("16UC1", 1, 1, 2, 0, vec![0xd2, 0x04]).decode().unwrap();
+        assert_eq!(mm.pixels, Pixels::DepthM(vec![1.234]));
+        assert!(
+            img("yuv422", 1, 1, 2, 0, vec![0, 0])
+                .decode()
+                .unwrap_err()
+                .to_string()
+                .contains("unsupported")
+        );
+        assert!(img("rgb8", 2, 2, 6, 0, vec![0; 7]).decode().is_err());
+    }
+
+    #[test]
+    fn compressed_image_errors_are_clear() {
+        let c = CompressedImage {
+            format: "jpeg".into(),
+            data: vec![1, 2, 3].into(),
+            ..Default::default()
+        };
+        assert!(
+            c.decode()
+                .unwrap_err()
+                .to_string()
+                .contains("CompressedImage")
+        );
+    }
+}
