@@ -3,3 +3,8 @@
 //! planner.
 
 pub mod assignment;
+pub mod offline;
+pub mod plan;
+pub mod prompt;
+pub mod team;
+pub mod validate;

@@ -5,7 +5,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 /// A robot platform of the team.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Platform {
     /// Clearpath Jackal: medium speed, LiDAR + RGB-D.
@@ -59,7 +59,7 @@ impl Platform {
         match self {
             Platform::Jackal => vec![Drive, Lidar, Camera],
             Platform::Husky => vec![Drive, Lidar, RoughTerrain],
-            Platform::Spot => vec![Drive, Camera, RoughTerrain],
+            Platform::Spot => vec![Drive, Camera],
             Platform::Warthog => vec![Drive, Lidar, Camera, RoughTerrain],
             Platform::Uav => vec![Fly, OverheadCamera],
         }

@@ -1,0 +1,608 @@
+//! The offline planner: no network, no LLM. It reads the mission and team itself, grounds
+//! mission terms in map nodes (names, labels, descriptions; optionally a text embedder), and
+//! writes the paper's JSON output for the mission families of the paper's tables: inspect,
+//! find, deliver, establish comms, block, report, map, triage and explore a coordinate. Each
+//! refinement round extends the plan from outcomes and map updates.
+
+use std::collections::BTreeSet;
+
+use behaviors::{BehaviorCall, Capability, Platform, RobotSelector};
+use mapping::{NodeKind, SemanticMap};
+
+use crate::plan::PlannerOutput;
+use crate::team::TeamMember;
+use crate::validate::candidates;
+
+/// Scores how well a mission phrase matches a text (1 = same meaning); an embedding model
+/// (MiniLM) plugs in here, the built-in scorer is lexical.
+pub trait Similarity {
+    /// Similarity of `a` and `b` in [0, 1].
+    fn similarity(&self, a: &str, b: &str) -> f64;
+}
+
+/// Token overlap with light stemming and synonyms: the built-in, dependency-free scorer.
+pub struct LexicalSimilarity;
+
+const SYNONYMS: [(&str, &str); 16] = [
+    ("people", "person"),
+    ("persons", "person"),
+    ("human", "person"),
+    ("intruder", "person"),
+    ("victim", "person"),
+    ("automobile", "car"),
+    ("vehicle", "car"),
+    ("vehicles", "car"),
+    ("cars", "car"),
+    ("ship", "ship"),
+    ("ships", "ship"),
+    ("boat", "ship"),
+    ("headquarters", "hq"),
+    ("drum", "barrel"),
+    ("comms", "radio"),
+    ("communication", "radio"),
+];
+
+fn stem(word: &str) -> String {
+    let w = word.to_lowercase();
+    if let Some((_, to)) = SYNONYMS.iter().find(|(from, _)| *from == w) {
+        return to.to_string();
+    }
+    let w = w
+        .strip_suffix("es")
+        .filter(|s| s.ends_with('s') || s.ends_with("ch"))
+        .unwrap_or(&w);
+    let w = w.strip_suffix('s').filter(|s| s.len() > 2).unwrap_or(w);
+    w.to_string()
+}
+
+fn words(text: &str) -> BTreeSet<String> {
+    text.split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty() && !STOP.contains(&w.to_lowercase().as_str()))
+        .map(stem)
+        .collect()
+}
+
+const STOP: [&str; 24] = [
+    "the", "a", "an", "of", "at", "to", "and", "or", "in", "on", "near", "around", "from", "uav",
+    "is", "are", "there", "for", "with", "go", "report", "any", "some", "that",
+];
+
+impl Similarity for LexicalSimilarity {
+    fn similarity(&self, a: &str, b: &str) -> f64 {
+        let (wa, wb) = (words(a), words(b));
+        if wa.is_empty() || wb.is_empty() {
+            return 0.0;
+        }
+        let shared = wa.intersection(&wb).count() as f64;
+        shared / wa.len().min(wb.len()) as f64
+    }
+}
+
+/// What the planner knows between rounds.
+#[derive(Debug, Clone, Default)]
+pub struct PlanningState {
+    /// Call strings already planned (executed or running), cumulative.
+    pub planned: Vec<String>,
+    /// Outcome lines of finished subtasks.
+    pub outcomes: Vec<String>,
+    /// Answers gathered (VLM answers, descriptions).
+    pub answers: Vec<String>,
+    /// Refinement round (0 = first plan).
+    pub round: usize,
+}
+
+/// Entity words the mission families care about.
+const ENTITIES: [&str; 20] = [
+    "barrel",
+    "chemical",
+    "spill",
+    "person",
+    "ambulance",
+    "car",
+    "ship",
+    "dock",
+    "factory",
+    "office",
+    "hq",
+    "gate",
+    "container",
+    "overpass",
+    "building",
+    "site",
+    "package",
+    "intruder",
+    "fire",
+    "traffic",
+];
+
+fn mentions(mission: &str, word: &str) -> bool {
+    words(mission).contains(&stem(word))
+}
+
+/// The mission's (x, y) coordinates, e.g. "around (45, 100)".
+pub fn coordinates(mission: &str) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    let mut rest = mission;
+    while let Some(open) = rest.find('(') {
+        let Some(close) = rest[open..].find(')') else {
+            break;
+        };
+        let inner = &rest[open + 1..open + close];
+        let parts: Vec<&str> = inner.split(',').map(str::trim).collect();
+        if parts.len() == 2
+            && let (Ok(x), Ok(y)) = (parts[0].parse::<f64>(), parts[1].parse::<f64>())
+        {
+            out.push((x, y));
+        }
+        rest = &rest[open + close..];
+    }
+    out
+}
+
+/// Nodes matching a phrase, best first, with scores (≥ 0.5).
+pub fn ground(
+    phrase: &str,
+    map: &SemanticMap,
+    scorer: &dyn Similarity,
+    kind: Option<NodeKind>,
+) -> Vec<(String, f64)> {
+    let mut scored: Vec<(String, f64)> = map
+        .nodes()
+        .filter(|n| kind.is_none_or(|k| n.kind == k))
+        .map(|n| {
+            let text = format!(
+                "{} {} {}",
+                n.name.replace('_', " "),
+                n.label,
+                n.description.clone().unwrap_or_default()
+            );
+            (n.name.clone(), scorer.similarity(phrase, &text))
+        })
+        .filter(|(_, s)| *s >= 0.5)
+        .collect();
+    scored.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    scored
+}
+
+/// "terrain 1" in a mission → node `terrain_1` when it exists.
+fn named_nodes(mission: &str, map: &SemanticMap) -> Vec<String> {
+    let tokens: Vec<String> = mission
+        .split(|c: char| !c.is_alphanumeric() && c != '_')
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
+        .collect();
+    let mut out = Vec::new();
+    for (i, t) in tokens.iter().enumerate() {
+        if map.contains(t) && !out.contains(t) {
+            out.push(t.clone());
+        }
+        if let Some(n) = tokens.get(i + 1).filter(|n| n.parse::<u32>().is_ok()) {
+            let name = format!("{t}_{n}");
+            if map.contains(&name) && !out.contains(&name) {
+                out.push(name);
+            }
+        }
+    }
+    out
+}
+
+fn member_with<'a>(team: &'a [TeamMember], capability: &Capability) -> Option<&'a TeamMember> {
+    team.iter().find(|m| m.robot.has(capability))
+}
+
+fn selector_for(member: &TeamMember, team: &[TeamMember]) -> RobotSelector {
+    let same_platform = team
+        .iter()
+        .filter(|m| m.robot.platform == member.robot.platform)
+        .count();
+    if same_platform == 1 {
+        RobotSelector::Platform(member.robot.platform)
+    } else {
+        RobotSelector::Robot(member.robot.name.clone())
+    }
+}
+
+/// A "central northern" region: among regions in the north third of the map that lie in its
+/// middle third east–west, the northernmost (else the one closest to the centre line).
+fn central_north(map: &SemanticMap) -> Option<String> {
+    let regions: Vec<&mapping::Node> = map.regions().collect();
+    if regions.is_empty() {
+        return None;
+    }
+    let (min_y, max_y) = regions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), n| {
+            (lo.min(n.position.y), hi.max(n.position.y))
+        });
+    let mid_x = regions.iter().map(|n| n.position.x).sum::<f64>() / regions.len() as f64;
+    let cut = max_y - (max_y - min_y) / 3.0;
+    let (min_x, max_x) = regions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), n| {
+            (lo.min(n.position.x), hi.max(n.position.x))
+        });
+    let band = (max_x - min_x) / 3.0;
+    let north: Vec<&&mapping::Node> = regions.iter().filter(|n| n.position.y >= cut).collect();
+    north
+        .iter()
+        .filter(|n| (n.position.x - mid_x).abs() <= band)
+        .max_by(|a, b| a.position.y.total_cmp(&b.position.y))
+        .or_else(|| {
+            north.iter().min_by(|a, b| {
+                (a.position.x - mid_x)
+                    .abs()
+                    .total_cmp(&(b.position.x - mid_x).abs())
+            })
+        })
+        .map(|n| n.name.clone())
+}
+
+/// The offline planner.
+pub struct OfflinePlanner {
+    scorer: Box<dyn Similarity + Send + Sync>,
+}
+
+impl Default for OfflinePlanner {
+    fn default() -> Self {
+        OfflinePlanner {
+            scorer: Box::new(LexicalSimilarity),
+        }
+    }
+}
+
+impl OfflinePlanner {
+    /// A planner grounding with `scorer` (e.g. MiniLM embeddings).
+    pub fn with_similarity(scorer: Box<dyn Similarity + Send + Sync>) -> Self {
+        OfflinePlanner { scorer }
+    }
+
+    /// One planning round in the paper's output format.
+    pub fn plan(
+        &self,
+        mission: &str,
+        team: &[TeamMember],
+        map: &SemanticMap,
+        state: &PlanningState,
+    ) -> PlannerOutput {
+        let lower = mission.to_lowercase();
+        let mut tasks: Vec<BehaviorCall> = Vec::new();
+        let mut deps: Vec<(usize, usize)> = Vec::new();
+        let mut grounding = Vec::new();
+        // One task per (behavior, target): a later, less specific duplicate is dropped.
+        let push = |tasks: &mut Vec<BehaviorCall>, call: BehaviorCall| -> usize {
+            if let Some(i) = tasks.iter().position(|t| {
+                *t == call
+                    || t.name() == call.name()
+                        && t.target_node().is_some()
+                        && t.target_node() == call.target_node()
+            }) {
+                return i;
+            }
+            tasks.push(call);
+            tasks.len() - 1
+        };
+        let ugvs: Vec<&TeamMember> = team
+            .iter()
+            .filter(|m| m.robot.platform.is_ground())
+            .collect();
+        let uav = team.iter().find(|m| m.robot.platform == Platform::Uav);
+        let locations = Default::default();
+        let feasible = |call: &BehaviorCall| !candidates(call, team, &locations, map).0.is_empty();
+
+        // 1. Comms first: the radio robot to a central (northern) location.
+        let comms = ["comms", "communication", "radio"]
+            .iter()
+            .any(|w| lower.contains(w));
+        let mut enabling = None;
+        if comms {
+            let radio = member_with(team, &Capability::Radio).or(ugvs.first().copied());
+            let target = central_north(map);
+            if let (Some(radio), Some(target)) = (radio, target) {
+                grounding.push(format!(
+                    "comms: {} (radio) to {target}, a central northern region",
+                    radio.robot.name
+                ));
+                let call = BehaviorCall::UgvNavigate {
+                    region_node: target,
+                    ugv_type: selector_for(radio, team),
+                };
+                if feasible(&call) {
+                    enabling = Some(push(&mut tasks, call));
+                }
+            }
+        }
+
+        // 2. Coordinates: the UAV maps far coordinates; ground robots explore near ones.
+        for (x, y) in coordinates(mission) {
+            let near = map
+                .nearest_region(x, y)
+                .filter(|(_, d)| *d <= 10.0)
+                .map(|(n, _)| n.name.clone());
+            match (near, uav) {
+                (Some(region), _) => {
+                    grounding.push(format!("({x}, {y}) is within 10 m of {region}"));
+                    push(
+                        &mut tasks,
+                        BehaviorCall::UgvMapRegion {
+                            region_node: region,
+                            ugv_type: RobotSelector::Any,
+                        },
+                    );
+                }
+                (None, Some(_)) => {
+                    grounding.push(format!(
+                        "({x}, {y}) is far from every node: the UAV maps it"
+                    ));
+                    push(&mut tasks, BehaviorCall::UavExploreTo { x, y });
+                }
+                (None, None) => {
+                    push(
+                        &mut tasks,
+                        BehaviorCall::UgvExploreToCoord {
+                            x,
+                            y,
+                            ugv_type: RobotSelector::Any,
+                        },
+                    );
+                }
+            }
+        }
+
+        // 3. Named regions ("terrain 1"): map them, rough terrain with a rugged robot.
+        for region in named_nodes(mission, map) {
+            let Some(node) = map.node(&region) else {
+                continue;
+            };
+            let rough = node.description.as_deref().unwrap_or("").contains("rough")
+                || region.contains("terrain");
+            let rugged = |m: &&TeamMember| m.robot.has(&Capability::RoughTerrain);
+            let robot = if rough {
+                team.iter()
+                    .filter(rugged)
+                    .find(|m| m.robot.platform == Platform::Husky)
+                    .or_else(|| team.iter().find(rugged))
+            } else {
+                None
+            };
+            grounding.push(format!(
+                "\"{region}\" is named in the mission{}",
+                if rough { " and is rough terrain" } else { "" }
+            ));
+            let call = if node.kind == NodeKind::Object {
+                BehaviorCall::UgvInspect {
+                    object_node: region.clone(),
+                    query: inspection_query(mission),
+                    ugv_type: RobotSelector::Any,
+                }
+            } else {
+                BehaviorCall::UgvMapRegion {
+                    region_node: region.clone(),
+                    ugv_type: robot
+                        .map(|m| selector_for(m, team))
+                        .unwrap_or(RobotSelector::Any),
+                }
+            };
+            if feasible(&call) {
+                push(&mut tasks, call);
+            }
+        }
+
+        // 4. Entities of the mission grounded in map nodes: inspect objects, map regions.
+        let mut entity_objects = Vec::new();
+        for entity in ENTITIES.iter().filter(|e| mentions(mission, e)) {
+            for (name, score) in ground(entity, map, self.scorer.as_ref(), None)
+                .into_iter()
+                .take(2)
+            {
+                let node = map.node(&name).expect("grounded nodes exist");
+                grounding.push(format!("\"{entity}\" → {name} (score {score:.2})"));
+                let call = match node.kind {
+                    NodeKind::Object => {
+                        entity_objects.push(name.clone());
+                        BehaviorCall::UgvInspect {
+                            object_node: name,
+                            query: inspection_query(mission),
+                            ugv_type: RobotSelector::Any,
+                        }
+                    }
+                    NodeKind::Region => BehaviorCall::UgvMapRegion {
+                        region_node: name,
+                        ugv_type: RobotSelector::Any,
+                    },
+                };
+                if feasible(&call) {
+                    let i = push(&mut tasks, call);
+                    if let Some(e) = enabling
+                        && e != i
+                    {
+                        deps.push((e, i));
+                    }
+                }
+            }
+        }
+
+        // 5. Deliver: the payload robot goes to the found object's region after it is found.
+        if ["deliver", "package", "containment"]
+            .iter()
+            .any(|w| lower.contains(w))
+            && let Some(carrier) = team
+                .iter()
+                .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
+            && let Some(object) = entity_objects.first()
+            && let Ok(regions) = map.regions_seeing(object)
+            && let Some(region) = regions.first()
+        {
+            let call = BehaviorCall::UgvNavigate {
+                region_node: region.name.clone(),
+                ugv_type: selector_for(carrier, team),
+            };
+            let inspect = tasks
+                .iter()
+                .position(|t| t.target_node() == Some(object.as_str()));
+            let i = push(&mut tasks, call);
+            if let Some(p) = inspect
+                && p != i
+            {
+                deps.push((p, i));
+            }
+            grounding.push(format!(
+                "deliver: {} carries the package",
+                carrier.robot.name
+            ));
+        }
+
+        // 6. Block: a robot to the grounded gate/road region.
+        if lower.contains("block") || lower.contains("oncoming traffic") {
+            let target = ground("gate", map, self.scorer.as_ref(), Some(NodeKind::Region))
+                .into_iter()
+                .chain(ground(
+                    "road",
+                    map,
+                    self.scorer.as_ref(),
+                    Some(NodeKind::Region),
+                ))
+                .next();
+            if let Some((region, _)) = target {
+                push(
+                    &mut tasks,
+                    BehaviorCall::UgvNavigate {
+                        region_node: region,
+                        ugv_type: RobotSelector::Any,
+                    },
+                );
+            }
+        }
+
+        // 7. Refinement: objects discovered since (not in the plan yet) that the mission is
+        //    about get inspected; UAV regions get explored by the named robot ("Use the Spot…").
+        if state.round > 0 {
+            for object in map.objects() {
+                let relevant = ENTITIES.iter().any(|e| {
+                    mentions(mission, e)
+                        && self.scorer.similarity(
+                            e,
+                            &format!("{} {}", object.label, object.name.replace('_', " ")),
+                        ) >= 0.5
+                });
+                if relevant
+                    && !map
+                        .regions_seeing(&object.name)
+                        .unwrap_or_default()
+                        .is_empty()
+                {
+                    let call = BehaviorCall::UgvInspect {
+                        object_node: object.name.clone(),
+                        query: inspection_query(mission),
+                        ugv_type: RobotSelector::Any,
+                    };
+                    if feasible(&call) {
+                        push(&mut tasks, call);
+                    }
+                }
+            }
+            if let Some(platform) = Platform::ALL
+                .into_iter()
+                .find(|p| lower.contains(&format!("use the {p} to map uav")))
+            {
+                for region in map
+                    .regions()
+                    .filter(|n| {
+                        n.name.contains("from_uav") || n.description.as_deref() == Some("from_uav")
+                    })
+                    .take(1)
+                {
+                    let call = BehaviorCall::UgvExploreToNode {
+                        region_node: region.name.clone(),
+                        ugv_type: RobotSelector::Platform(platform),
+                    };
+                    if feasible(&call) {
+                        push(&mut tasks, call);
+                    }
+                }
+            }
+        }
+
+        // 8. Nothing grounded: map around the start so the next round has more to go on.
+        if tasks.is_empty()
+            && let Some(start) = map.init_location()
+        {
+            push(
+                &mut tasks,
+                BehaviorCall::UgvMapRegion {
+                    region_node: start.to_string(),
+                    ugv_type: RobotSelector::Any,
+                },
+            );
+        }
+
+        // Drop tasks already planned in earlier rounds (the plan is cumulative).
+        let already: BTreeSet<&str> = state.planned.iter().map(String::as_str).collect();
+        let strings: Vec<String> = tasks.iter().map(|t| t.to_string()).collect();
+        let fresh: Vec<usize> = (0..tasks.len())
+            .filter(|&i| !already.contains(strings[i].as_str()))
+            .collect();
+        let finished = state.round > 0 && fresh.is_empty();
+        let mission_answer = if finished {
+            let mut answer = if state.answers.is_empty() {
+                "Mission complete; no further findings.".to_string()
+            } else {
+                state.answers.join(" ")
+            };
+            if !state.outcomes.is_empty() {
+                answer.push_str(&format!(" Outcomes: {}", state.outcomes.join("; ")));
+            }
+            answer
+        } else {
+            String::new()
+        };
+        let dependency_graph = deps
+            .iter()
+            .filter(|(a, b)| fresh.contains(a) && fresh.contains(b))
+            .map(|(a, b)| vec![strings[*a].clone(), strings[*b].clone()])
+            .collect();
+        PlannerOutput {
+            conceptual_checklist: vec![
+                "Ground mission terms in graph nodes".into(),
+                "Schedule enabling tasks (comms) first".into(),
+                "Send the UAV to far coordinates, ground robots to nearby regions".into(),
+                "Match robots to capabilities (terrain, payload, radio, camera)".into(),
+                "Refine from outcomes; answer when done".into(),
+            ],
+            robot_team: team
+                .iter()
+                .map(|m| format!("{} ({})", m.robot.name, m.robot.platform))
+                .collect::<Vec<_>>()
+                .join(", "),
+            reasoning: format!("offline planner, round {}", state.round),
+            relevant_regions: tasks
+                .iter()
+                .filter_map(|t| t.target_node().map(str::to_string))
+                .collect(),
+            grounding_explanation: grounding.join("; "),
+            tasking_explaination: "robots chosen by stated capability; the rest by assignment cost"
+                .into(),
+            relevant_graph: serde_json::Value::String(String::new()),
+            mission_answer,
+            tasks: fresh.iter().map(|&i| strings[i].clone()).collect(),
+            dependency_reasoning: "comms before dependent work; find before deliver".into(),
+            dependency_graph,
+            is_extended: state.round > 0,
+        }
+    }
+}
+
+/// The VLM query for inspections, from the mission's wording.
+fn inspection_query(mission: &str) -> String {
+    let lower = mission.to_lowercase();
+    if lower.contains("chemical") || lower.contains("spill") {
+        "signs of chemical leakage, spills or people in distress".into()
+    } else if lower.contains("intruder") {
+        "signs of an intruder".into()
+    } else if lower.contains("damage") || lower.contains("tsunami") {
+        "visible damage".into()
+    } else if lower.contains("missing person") || lower.contains("person") {
+        "is a person present, and are they injured".into()
+    } else {
+        "describe its condition and anything unusual".into()
+    }
+}
