@@ -15,6 +15,7 @@ pub mod prior;
 pub mod query;
 pub mod render;
 pub mod replica;
+pub mod uav;
 pub mod version;
 pub mod viz;
 pub mod wire;

@@ -2,3 +2,4 @@
 
 pub mod bag_info;
 pub mod map_info;
+pub mod uav_fly;

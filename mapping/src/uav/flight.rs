@@ -1,0 +1,418 @@
+//! A virtual UAV flight over an orthoimage: nadir camera footprints along a lawnmower path
+//! with overlap, each rendered as the camera at that altitude would see it (every camera
+//! pixel's ray met with the ground and sampled from the orthoimage and its mask), segmented
+//! by the mask backend, georegistered from a simulated GPS fix and attitude, and added to
+//! the road graph; one delta batch per footprint.
+//!
+//! Ground frame: x = column × gsd (east), y = −row × gsd (north), origin at the
+//! orthoimage's top-left corner; this is the ENU frame of `origin`.
+
+use std::time::Instant;
+
+use bags::{Header, NavSatFix};
+use models::{LabelMap, RgbImage, Segmenter};
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::delta::DeltaBatch;
+use crate::diff::diff;
+use crate::map::SemanticMap;
+
+use super::geo::{
+    CameraPose, DEFAULT_MAX_RANGE_M, EnuOrigin, Georegistration, Intrinsics, body_from_camera_nadir,
+};
+use super::graph::RoadGraph;
+use super::mask_backend::MaskSegmenter;
+use super::objects::{add_objects, object_sightings};
+use super::paper::{PaperGraph, PaperParams};
+use super::raster::BinaryMask;
+use super::skeleton::{SkeletonGraph, SkeletonParams};
+use super::{Result, UavError, bad};
+
+/// Which road-graph algorithm to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// The paper's: one node per image, joined incrementally.
+    Paper,
+    /// The full skeleton per image, merged across images.
+    Skeleton,
+}
+
+/// Settings of a flight.
+#[derive(Debug, Clone)]
+pub struct FlightConfig {
+    /// Orthoimage metres per pixel.
+    pub gsd_m: f64,
+    /// Flight altitude above the ground, metres.
+    pub altitude_m: f64,
+    /// The virtual camera.
+    pub camera: Intrinsics,
+    /// Overlap of neighbouring footprints, both directions, in [0, 0.9].
+    pub overlap: f64,
+    /// The road-graph algorithm.
+    pub variant: Variant,
+    /// Geodetic origin of the ENU frame (the orthoimage's top-left corner).
+    pub origin: EnuOrigin,
+    /// The UAV's robot name in the map.
+    pub robot: String,
+    /// Paper-variant settings.
+    pub paper: PaperParams,
+    /// Skeleton-variant settings.
+    pub skeleton: SkeletonParams,
+    /// Object components smaller than this (camera pixels) are ignored.
+    pub min_object_px: usize,
+}
+
+impl FlightConfig {
+    /// Defaults: 640×480 camera with a 60° horizontal FOV, 30 % overlap, robot `uav_1`.
+    pub fn new(gsd_m: f64, altitude_m: f64, variant: Variant) -> Self {
+        FlightConfig {
+            gsd_m,
+            altitude_m,
+            camera: Intrinsics::from_hfov(640, 480, 60.0).expect("valid default camera"),
+            overlap: 0.3,
+            variant,
+            origin: EnuOrigin {
+                lat_deg: 0.0,
+                lon_deg: 0.0,
+                alt_m: 0.0,
+            },
+            robot: "uav_1".into(),
+            paper: PaperParams::default(),
+            skeleton: SkeletonParams::default(),
+            min_object_px: 20,
+        }
+    }
+}
+
+/// One camera footprint of the flight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Footprint {
+    /// Camera centre and heading `[x, y, yaw]` (ENU metres, radians from east).
+    pub waypoint: [f64; 3],
+    /// Ground corners (ENU) of the image's top-left, top-right, bottom-right, bottom-left.
+    pub corners: [[f64; 2]; 4],
+    /// Camera pixels whose ground point lies outside the orthoimage.
+    pub outside_px: usize,
+    /// Road pixels the segmenter returned.
+    pub road_px: usize,
+    /// Graph nodes after this footprint.
+    pub nodes_after: usize,
+}
+
+/// Seconds spent, summed over footprints.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FlightTimings {
+    /// Rendering the camera view.
+    pub render_s: f64,
+    /// The segmenter.
+    pub segment_s: f64,
+    /// Georegistration and road graph (and objects).
+    pub graph_s: f64,
+    /// Map snapshot and diff into a delta batch.
+    pub delta_s: f64,
+}
+
+/// What a flight produced.
+#[derive(Debug, Clone)]
+pub struct FlightResult {
+    /// Footprints in flight order.
+    pub footprints: Vec<Footprint>,
+    /// One delta batch per footprint (seq 1, 2, …).
+    pub batches: Vec<DeltaBatch>,
+    /// The final road graph.
+    pub graph: RoadGraph,
+    /// The final semantic map (all batches applied).
+    pub map: SemanticMap,
+    /// Things worth a warning (footprints without road, pixels outside the image).
+    pub warnings: Vec<String>,
+    /// Time spent.
+    pub timings: FlightTimings,
+}
+
+/// Lawnmower waypoints `[x, y, yaw]` covering a `width_m`×`height_m` area (x east from 0,
+/// y south from 0 as negative north) with lanes along east, alternating direction, for a
+/// footprint `along_m` long (flight direction) and `across_m` wide.
+pub fn lawnmower(
+    width_m: f64,
+    height_m: f64,
+    along_m: f64,
+    across_m: f64,
+    overlap: f64,
+) -> Vec<[f64; 3]> {
+    let positions = |extent: f64, size: f64| -> Vec<f64> {
+        if size >= extent {
+            return vec![extent / 2.0];
+        }
+        let step = size * (1.0 - overlap);
+        let n = ((extent - size) / step).ceil() as usize + 1;
+        (0..n)
+            .map(|k| size / 2.0 + (extent - size) * k as f64 / (n - 1) as f64)
+            .collect()
+    };
+    let xs = positions(width_m, along_m);
+    let ys = positions(height_m, across_m);
+    let mut out = Vec::new();
+    for (lane, &y) in ys.iter().enumerate() {
+        let east = lane % 2 == 0;
+        let yaw = if east { 0.0 } else { std::f64::consts::PI };
+        let row: Vec<f64> = if east {
+            xs.clone()
+        } else {
+            xs.iter().rev().copied().collect()
+        };
+        for x in row {
+            out.push([x, -y, yaw]);
+        }
+    }
+    out
+}
+
+/// Flies over `grey` (orthoimage, 8-bit, row-major) with ground-truth `labels` (same size,
+/// class names as the segmenter's), segmenting each footprint with `segmenter`.
+pub fn fly(
+    grey: &[u8],
+    labels: &LabelMap,
+    cfg: &FlightConfig,
+    segmenter: &mut MaskSegmenter,
+) -> Result<FlightResult> {
+    let (w, h) = (labels.width, labels.height);
+    if w == 0
+        || h == 0
+        || grey.len() != w as usize * h as usize
+        || labels.labels.len() != grey.len()
+    {
+        return Err(UavError::WrongSize {
+            what: "orthoimage mask".into(),
+            expected_w: w,
+            expected_h: h,
+            found_w: labels.width,
+            found_h: if w == 0 {
+                0
+            } else {
+                (grey.len() / w.max(1) as usize) as u32
+            },
+        });
+    }
+    if !(cfg.gsd_m > 0.0 && cfg.gsd_m.is_finite()) {
+        return Err(bad(
+            "--gsd",
+            format!("{} m per pixel must be positive", cfg.gsd_m),
+        ));
+    }
+    if !(cfg.altitude_m > 0.0 && cfg.altitude_m.is_finite()) {
+        return Err(bad(
+            "--altitude",
+            format!("{} m must be positive", cfg.altitude_m),
+        ));
+    }
+    if !(0.0..=0.9).contains(&cfg.overlap) {
+        return Err(bad(
+            "--overlap",
+            format!("{} must be in [0, 0.9]", cfg.overlap),
+        ));
+    }
+    let road_class = segmenter
+        .classes()
+        .iter()
+        .position(|c| c == "road")
+        .ok_or_else(|| bad("mask backend", "no class named \"road\""))? as u16;
+    if !labels.labels.contains(&road_class) {
+        return Err(UavError::EmptyMask {
+            what: "orthoimage mask".into(),
+            class: "road".into(),
+        });
+    }
+    let classes: Vec<String> = segmenter.classes().to_vec();
+    let cam = cfg.camera;
+    let (width_m, height_m) = (w as f64 * cfg.gsd_m, h as f64 * cfg.gsd_m);
+    let along = cam.height as f64 * cfg.altitude_m / cam.fy;
+    let across = cam.width as f64 * cfg.altitude_m / cam.fx;
+    let mut warnings = Vec::new();
+    if along > width_m || across > height_m {
+        warnings.push(format!(
+            "footprint {along:.0}×{across:.0} m is larger than the image ({width_m:.0}×{height_m:.0} m): \
+             parts of the view lie outside it"
+        ));
+    }
+    let m_per_px_cam = cam.ground_sample_distance(cfg.altitude_m);
+    if m_per_px_cam < cfg.gsd_m * 0.5 {
+        warnings.push(format!(
+            "camera resolution {m_per_px_cam:.3} m/px is finer than the orthoimage's {:.3} m/px: \
+             the view is upsampled",
+            cfg.gsd_m
+        ));
+    }
+    let waypoints = lawnmower(width_m, height_m, along, across, cfg.overlap);
+    let mut paper = PaperGraph::new(cfg.paper);
+    let mut skeleton = SkeletonGraph::new(cfg.skeleton);
+    let mut footprints = Vec::new();
+    let mut batches = Vec::new();
+    let mut timings = FlightTimings::default();
+    let mut previous = SemanticMap::new();
+    let mut current = SemanticMap::new();
+    for (k, wp) in waypoints.iter().enumerate() {
+        let what = format!("footprint {k}");
+        let stamp = k as f64 + 1.0;
+        // Simulated GPS fix and attitude, then the real georegistration path.
+        let (lat, lon, alt) =
+            cfg.origin
+                .geodetic_from_enu(&Vector3::new(wp[0], wp[1], cfg.altitude_m));
+        let fix = NavSatFix {
+            header: Header {
+                stamp: bags::Time::from_nanos((stamp * 1e9) as u64),
+                frame_id: "gps".into(),
+            },
+            status: 0,
+            service: 1,
+            latitude: lat,
+            longitude: lon,
+            altitude: alt,
+            ..Default::default()
+        };
+        let attitude = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wp[2]);
+        let pose = CameraPose::from_fix(
+            &cfg.origin,
+            &fix,
+            &attitude,
+            &body_from_camera_nadir(),
+            DEFAULT_MAX_RANGE_M,
+        )?;
+        let geo = Georegistration {
+            intrinsics: cam,
+            pose,
+            ground_z: 0.0,
+        };
+        let t0 = Instant::now();
+        let (image, truth, outside) = render(grey, labels, cfg.gsd_m, &geo, &what)?;
+        let t1 = Instant::now();
+        segmenter.push(&what, truth)?;
+        let seg = segmenter
+            .segment(&image)
+            .map_err(|source| UavError::Segmenter {
+                what: what.clone(),
+                source: Box::new(source),
+            })?;
+        let t2 = Instant::now();
+        let road = BinaryMask::from_labels(&seg, road_class);
+        let road_px = road.count();
+        if road_px == 0 {
+            warnings.push(format!("{what}: empty mask, no road pixels"));
+        }
+        let objects: Vec<(String, BinaryMask)> = (0..classes.len() as u16)
+            .filter(|&c| c != road_class && classes[c as usize] != "background")
+            .map(|c| {
+                (
+                    classes[c as usize].clone(),
+                    BinaryMask::from_labels(&seg, c),
+                )
+            })
+            .filter(|(_, m)| m.count() > 0)
+            .collect();
+        let graph = match cfg.variant {
+            Variant::Paper => {
+                let others = BinaryMask {
+                    width: road.width,
+                    height: road.height,
+                    data: road.data.iter().map(|&b| !b).collect(),
+                };
+                paper.add_image(&what, k, &road, &others, &geo)?;
+                &mut paper.graph
+            }
+            Variant::Skeleton => {
+                if road_px > 0 {
+                    skeleton.add_image(&what, k, &road, &geo)?;
+                }
+                &mut skeleton.graph
+            }
+        };
+        let sightings = object_sightings(&road, &objects, cfg.min_object_px);
+        add_objects(
+            graph,
+            &sightings,
+            &geo,
+            &what,
+            m_per_px_cam * m_per_px_cam,
+            3.0,
+        )?;
+        let t3 = Instant::now();
+        current = graph.to_semantic_map(&cfg.robot, stamp)?;
+        let batch = diff(&previous, &current, &cfg.robot, k as u64 + 1, stamp);
+        batches.push(batch);
+        previous = current.clone();
+        let t4 = Instant::now();
+        timings.render_s += (t1 - t0).as_secs_f64();
+        timings.segment_s += (t2 - t1).as_secs_f64();
+        timings.graph_s += (t3 - t2).as_secs_f64();
+        timings.delta_s += (t4 - t3).as_secs_f64();
+        if outside > 0 {
+            warnings.push(format!(
+                "{what}: {outside} camera pixels fall outside the orthoimage"
+            ));
+        }
+        let corners = [
+            [0.0, 0.0],
+            [cam.width as f64, 0.0],
+            [cam.width as f64, cam.height as f64],
+            [0.0, cam.height as f64],
+        ]
+        .map(|p| geo.ground_from_pixel(&what, p).unwrap_or([wp[0], wp[1]]));
+        footprints.push(Footprint {
+            waypoint: *wp,
+            corners,
+            outside_px: outside,
+            road_px,
+            nodes_after: graph.nodes.len(),
+        });
+    }
+    let graph = match cfg.variant {
+        Variant::Paper => paper.graph,
+        Variant::Skeleton => skeleton.graph,
+    };
+    Ok(FlightResult {
+        footprints,
+        batches,
+        graph,
+        map: current,
+        warnings,
+        timings,
+    })
+}
+
+/// The camera's view of the orthoimage: grey image, true labels, and the number of pixels
+/// whose ground point is outside the orthoimage (grey 0, label 0 there).
+pub fn render(
+    grey: &[u8],
+    labels: &LabelMap,
+    gsd: f64,
+    geo: &Georegistration,
+    what: &str,
+) -> Result<(RgbImage, LabelMap, usize)> {
+    let cam = geo.intrinsics;
+    let (w, h) = (labels.width as i64, labels.height as i64);
+    let mut img = RgbImage::new(cam.width, cam.height);
+    let mut out = vec![0u16; cam.width as usize * cam.height as usize];
+    let mut outside = 0;
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let g = geo.ground_from_pixel(what, [u as f64 + 0.5, v as f64 + 0.5])?;
+            let (c, r) = ((g[0] / gsd).floor() as i64, (-g[1] / gsd).floor() as i64);
+            if c < 0 || r < 0 || c >= w || r >= h {
+                outside += 1;
+                continue;
+            }
+            let i = (r * w + c) as usize;
+            img.put_pixel(u, v, image::Rgb([grey[i]; 3]));
+            out[(v * cam.width + u) as usize] = labels.labels[i];
+        }
+    }
+    Ok((
+        img,
+        LabelMap {
+            width: cam.width,
+            height: cam.height,
+            labels: out,
+            classes: labels.classes.clone(),
+        },
+        outside,
+    ))
+}

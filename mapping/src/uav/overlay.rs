@@ -1,0 +1,98 @@
+//! A picture of the road graph on the orthoimage: the image in grey, the road mask tinted,
+//! footprints outlined, ground-truth centre lines (if given) in green, graph edges in yellow,
+//! nodes as dots (red road, blue junction, orange end) and objects as magenta squares.
+
+use image::{Rgb, RgbImage};
+use imageproc::drawing::{
+    draw_filled_circle_mut, draw_filled_rect_mut, draw_hollow_polygon_mut, draw_line_segment_mut,
+};
+use imageproc::point::Point;
+use imageproc::rect::Rect;
+
+use super::graph::{RoadGraph, RoadNodeKind};
+use super::raster::BinaryMask;
+
+/// What to draw besides the graph.
+#[derive(Debug, Clone, Default)]
+pub struct OverlayLayers<'a> {
+    /// The road mask (orthoimage pixels), tinted orange.
+    pub road: Option<&'a BinaryMask>,
+    /// Footprint corners (ENU), outlined in cyan.
+    pub footprints: Vec<[[f64; 2]; 4]>,
+    /// Ground-truth centre lines (ENU), in green.
+    pub truth: &'a [Vec<[f64; 2]>],
+}
+
+/// Draws the overlay on an 8-bit grey orthoimage of `width`×`height` pixels at `gsd` m/px.
+pub fn overlay(
+    grey: &[u8],
+    width: u32,
+    height: u32,
+    gsd: f64,
+    graph: &RoadGraph,
+    layers: &OverlayLayers,
+) -> RgbImage {
+    let mut img = RgbImage::from_fn(width, height, |x, y| {
+        let g = grey.get((y * width + x) as usize).copied().unwrap_or(0) / 2 + 40;
+        Rgb([g, g, g])
+    });
+    if let Some(road) = layers
+        .road
+        .filter(|r| r.width == width && r.height == height)
+    {
+        for (i, &on) in road.data.iter().enumerate() {
+            if on {
+                let p = img.get_pixel_mut(i as u32 % width, i as u32 / width);
+                *p = Rgb([
+                    (p[0] as u16 * 2 / 3 + 85) as u8,
+                    (p[1] as u16 * 2 / 3 + 40) as u8,
+                    p[2] * 2 / 3,
+                ]);
+            }
+        }
+    }
+    let px = |p: [f64; 2]| ((p[0] / gsd) as f32, (-p[1] / gsd) as f32);
+    for fp in &layers.footprints {
+        let pts: Vec<Point<f32>> = fp
+            .iter()
+            .map(|&c| {
+                let (x, y) = px(c);
+                Point::new(x, y)
+            })
+            .collect();
+        draw_hollow_polygon_mut(&mut img, &pts, Rgb([0, 200, 220]));
+    }
+    for line in layers.truth {
+        for seg in line.windows(2) {
+            draw_line_segment_mut(&mut img, px(seg[0]), px(seg[1]), Rgb([0, 230, 0]));
+        }
+    }
+    let thick = |img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>| {
+        for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)] {
+            draw_line_segment_mut(img, (a.0 + dx, a.1 + dy), (b.0 + dx, b.1 + dy), c);
+        }
+    };
+    for (a, b) in graph.segments() {
+        thick(&mut img, px(a), px(b), Rgb([255, 230, 0]));
+    }
+    for n in &graph.nodes {
+        let (x, y) = px(n.xy);
+        let (r, c) = match n.kind {
+            RoadNodeKind::Road => (3, Rgb([230, 30, 30])),
+            RoadNodeKind::Junction => (6, Rgb([40, 90, 255])),
+            RoadNodeKind::End => (4, Rgb([255, 140, 0])),
+        };
+        draw_filled_circle_mut(&mut img, (x as i32, y as i32), r, c);
+    }
+    for o in &graph.objects {
+        let (x, y) = px(o.xy);
+        let (rx, ry) = px(graph.nodes[o.region].xy);
+        draw_line_segment_mut(&mut img, (x, y), (rx, ry), Rgb([255, 0, 255]));
+        draw_filled_rect_mut(
+            &mut img,
+            Rect::at(x as i32 - 4, y as i32 - 4).of_size(9, 9),
+            Rgb([255, 0, 255]),
+        );
+    }
+    img
+}

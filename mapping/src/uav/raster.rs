@@ -1,0 +1,254 @@
+//! Binary masks and the raster operations the road graph needs: connected components,
+//! Euclidean distance transform, morphological closing, Zhang–Suen thinning.
+
+use image::{GrayImage, Luma};
+use imageproc::distance_transform::{Norm, euclidean_squared_distance_transform};
+use models::LabelMap;
+
+use super::{Result, UavError};
+
+/// A binary mask, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BinaryMask {
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// `true` where set.
+    pub data: Vec<bool>,
+}
+
+impl BinaryMask {
+    /// An all-clear mask.
+    pub fn new(width: u32, height: u32) -> Self {
+        BinaryMask {
+            width,
+            height,
+            data: vec![false; width as usize * height as usize],
+        }
+    }
+
+    /// The pixels of class `class` in a label map.
+    pub fn from_labels(labels: &LabelMap, class: u16) -> Self {
+        BinaryMask {
+            width: labels.width,
+            height: labels.height,
+            data: labels.labels.iter().map(|&l| l == class).collect(),
+        }
+    }
+
+    /// Errors unless the mask is `width`×`height`.
+    pub fn check_size(&self, what: &str, width: u32, height: u32) -> Result<()> {
+        if self.width != width
+            || self.height != height
+            || self.data.len() != (width * height) as usize
+        {
+            return Err(UavError::WrongSize {
+                what: what.to_string(),
+                expected_w: width,
+                expected_h: height,
+                found_w: self.width,
+                found_h: self.height,
+            });
+        }
+        Ok(())
+    }
+
+    /// Value at (x, y); `false` outside.
+    pub fn get(&self, x: i64, y: i64) -> bool {
+        x >= 0
+            && y >= 0
+            && (x as u32) < self.width
+            && (y as u32) < self.height
+            && self.data[y as usize * self.width as usize + x as usize]
+    }
+
+    /// Number of set pixels.
+    pub fn count(&self) -> usize {
+        self.data.iter().filter(|&&b| b).count()
+    }
+
+    /// 8-connected components, each as the list of its pixel indices, largest first.
+    pub fn components(&self) -> Vec<Vec<usize>> {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let mut seen = vec![false; self.data.len()];
+        let mut out = Vec::new();
+        for start in 0..self.data.len() {
+            if !self.data[start] || seen[start] {
+                continue;
+            }
+            seen[start] = true;
+            let mut comp = vec![start];
+            let mut k = 0;
+            while k < comp.len() {
+                let i = comp[k];
+                k += 1;
+                let (x, y) = ((i as i64) % w, (i as i64) / w);
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (nx, ny) = (x + dx, y + dy);
+                        if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                            continue;
+                        }
+                        let j = (ny * w + nx) as usize;
+                        if self.data[j] && !seen[j] {
+                            seen[j] = true;
+                            comp.push(j);
+                        }
+                    }
+                }
+            }
+            out.push(comp);
+        }
+        out.sort_by_key(|c| std::cmp::Reverse(c.len()));
+        out
+    }
+
+    /// The mask of its largest 8-connected component (`None` when empty).
+    pub fn largest_component(&self) -> Option<BinaryMask> {
+        let comps = self.components();
+        let first = comps.first()?;
+        let mut m = BinaryMask::new(self.width, self.height);
+        for &i in first {
+            m.data[i] = true;
+        }
+        Some(m)
+    }
+
+    /// The mask without components smaller than `min_area` pixels.
+    pub fn without_small_components(&self, min_area: usize) -> BinaryMask {
+        let mut m = BinaryMask::new(self.width, self.height);
+        for comp in self
+            .components()
+            .into_iter()
+            .filter(|c| c.len() >= min_area)
+        {
+            for i in comp {
+                m.data[i] = true;
+            }
+        }
+        m
+    }
+
+    fn to_gray(&self) -> GrayImage {
+        GrayImage::from_fn(self.width, self.height, |x, y| {
+            Luma([if self.data[(y * self.width + x) as usize] {
+                255
+            } else {
+                0
+            }])
+        })
+    }
+
+    fn from_gray(g: &GrayImage) -> BinaryMask {
+        BinaryMask {
+            width: g.width(),
+            height: g.height(),
+            data: g.pixels().map(|p| p[0] > 0).collect(),
+        }
+    }
+
+    /// Euclidean distance (pixels) from every pixel to the nearest set pixel; `None` when no
+    /// pixel is set.
+    pub fn distance_to_set(&self) -> Option<Vec<f64>> {
+        if !self.data.iter().any(|&b| b) {
+            return None;
+        }
+        let d = euclidean_squared_distance_transform(&self.to_gray());
+        Some(d.pixels().map(|p| p[0].sqrt()).collect())
+    }
+
+    /// Morphological closing (dilate then erode) with a square of half-size `radius`.
+    pub fn closed(&self, radius: u8) -> BinaryMask {
+        if radius == 0 {
+            return self.clone();
+        }
+        Self::from_gray(&imageproc::morphology::close(
+            &self.to_gray(),
+            Norm::LInf,
+            radius,
+        ))
+    }
+
+    /// The pixels set in `self` but not in `other` (same size).
+    pub fn minus(&self, other: &BinaryMask) -> BinaryMask {
+        BinaryMask {
+            width: self.width,
+            height: self.height,
+            data: self
+                .data
+                .iter()
+                .zip(&other.data)
+                .map(|(&a, &b)| a && !b)
+                .collect(),
+        }
+    }
+
+    /// Zhang–Suen thinning to a one-pixel-wide 8-connected skeleton.
+    pub fn thinned(&self) -> BinaryMask {
+        let (w, h) = (self.width as usize, self.height as usize);
+        // Padded copy so neighbours never leave the buffer.
+        let pw = w + 2;
+        let mut img = vec![0u8; pw * (h + 2)];
+        for y in 0..h {
+            for x in 0..w {
+                img[(y + 1) * pw + x + 1] = self.data[y * w + x] as u8;
+            }
+        }
+        let mut active: Vec<usize> = (0..img.len()).filter(|&i| img[i] == 1).collect();
+        let mut remove = Vec::new();
+        loop {
+            let mut changed = false;
+            for step in 0..2 {
+                remove.clear();
+                for &i in &active {
+                    if img[i] == 0 {
+                        continue;
+                    }
+                    // P2..P9 clockwise from north.
+                    let p = [
+                        img[i - pw],
+                        img[i - pw + 1],
+                        img[i + 1],
+                        img[i + pw + 1],
+                        img[i + pw],
+                        img[i + pw - 1],
+                        img[i - 1],
+                        img[i - pw - 1],
+                    ];
+                    let b: u8 = p.iter().sum();
+                    if !(2..=6).contains(&b) {
+                        continue;
+                    }
+                    let a = (0..8).filter(|&k| p[k] == 0 && p[(k + 1) % 8] == 1).count();
+                    if a != 1 {
+                        continue;
+                    }
+                    let ok = if step == 0 {
+                        p[0] * p[2] * p[4] == 0 && p[2] * p[4] * p[6] == 0
+                    } else {
+                        p[0] * p[2] * p[6] == 0 && p[0] * p[4] * p[6] == 0
+                    };
+                    if ok {
+                        remove.push(i);
+                    }
+                }
+                for &i in &remove {
+                    img[i] = 0;
+                }
+                changed |= !remove.is_empty();
+            }
+            active.retain(|&i| img[i] == 1);
+            if !changed {
+                break;
+            }
+        }
+        let mut out = BinaryMask::new(self.width, self.height);
+        for y in 0..h {
+            for x in 0..w {
+                out.data[y * w + x] = img[(y + 1) * pw + x + 1] == 1;
+            }
+        }
+        out
+    }
+}
