@@ -48,6 +48,7 @@ fn main() {
         }
         let mut best = f64::INFINITY;
         let mut best_points = f64::INFINITY;
+        let (mut best_open, mut best_dyn) = (f64::INFINITY, f64::INFINITY);
         let mut out = (0, 0, 0);
         for _ in 0..runs {
             let t = Instant::now();
@@ -62,10 +63,19 @@ fn main() {
                 }
             }
             best_points = best_points.min(t.elapsed().as_secs_f64());
+            // Breakdown: open (read + index) alone, and dynamic (schema-driven) decoding alone.
+            let t = Instant::now();
+            let bag = Bag::open(&p).unwrap();
+            best_open = best_open.min(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            for m in bag.messages(&MessageFilter::all()) {
+                std::hint::black_box(m.decode().unwrap());
+            }
+            best_dyn = best_dyn.min(t.elapsed().as_secs_f64());
         }
         let (n, bytes, _) = out;
         println!(
-            "{{\"impl\":\"rust-bags\",\"bag\":\"{name}\",\"messages\":{n},\"mb\":{:.3},\"seconds\":{best:.5},\"msgs_per_s\":{:.0},\"mb_per_s\":{:.1},\"cloud_points_seconds\":{best_points:.5}}}",
+            "{{\"impl\":\"rust-bags\",\"bag\":\"{name}\",\"messages\":{n},\"mb\":{:.3},\"seconds\":{best:.5},\"msgs_per_s\":{:.0},\"mb_per_s\":{:.1},\"cloud_points_seconds\":{best_points:.5},\"open_seconds\":{best_open:.5},\"dynamic_decode_seconds\":{best_dyn:.5}}}",
             bytes as f64 / 1e6,
             n as f64 / best,
             bytes as f64 / 1e6 / best

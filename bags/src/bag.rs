@@ -130,14 +130,16 @@ impl<'a> MessageRef<'a> {
 
     /// Decodes into a typed message, checking that the topic carries that type.
     pub fn decode_as<T: RosMessage>(&self) -> Result<T, BagError> {
-        if canonical_type(&self.topic.type_name, "") != T::TYPE_NAME {
+        if self.topic.type_name != T::TYPE_NAME
+            && canonical_type(&self.topic.type_name, "") != T::TYPE_NAME
+        {
             return Err(BagError::Type {
                 type_name: self.topic.type_name.clone(),
                 problem: format!("topic {} is not {}", self.topic.name, T::TYPE_NAME),
             });
         }
         let s = self.decode()?;
-        T::from_struct(&s).map_err(|source| BagError::Message {
+        T::from_owned(s).map_err(|source| BagError::Message {
             topic: self.topic.name.clone(),
             log_time: self.log_time,
             source,

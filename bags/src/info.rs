@@ -49,13 +49,13 @@ pub struct BagReport {
     pub errors: Vec<String>,
 }
 
-fn typed_check<T: RosMessage>(s: &crate::cdr::Struct) -> Result<(), String> {
-    T::from_struct(s).map(|_| ()).map_err(|e| e.to_string())
+fn typed_check<T: RosMessage>(s: crate::cdr::Struct) -> Result<(), String> {
+    T::from_owned(s).map(|_| ()).map_err(|e| e.to_string())
 }
 
-fn check_typed(type_name: &str, s: &crate::cdr::Struct) -> Result<(), String> {
+fn check_typed(type_name: &str, s: crate::cdr::Struct) -> Result<(), String> {
     match type_name {
-        msgs::PointCloud2::TYPE_NAME => msgs::PointCloud2::from_struct(s)
+        msgs::PointCloud2::TYPE_NAME => msgs::PointCloud2::from_owned(s)
             .map_err(|e| e.to_string())
             .and_then(|c| c.points().map(|_| ()).map_err(|e| e.to_string())),
         msgs::LaserScan::TYPE_NAME => typed_check::<msgs::LaserScan>(s),
@@ -122,7 +122,7 @@ impl BagReport {
                 continue; // already listed as undecodable
             }
             let r = m.decode().map_err(|e| e.to_string()).and_then(|s| {
-                check_typed(&canonical_type(&m.topic.type_name, ""), &s).map_err(|e| {
+                check_typed(&canonical_type(&m.topic.type_name, ""), s).map_err(|e| {
                     format!(
                         "topic {} message at log time {} ns: {e}",
                         m.topic.name, m.log_time

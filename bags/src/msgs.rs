@@ -11,8 +11,12 @@ use crate::error::DecodeError;
 pub trait RosMessage: Sized {
     /// The canonical type name, `pkg/msg/Type`.
     const TYPE_NAME: &'static str;
-    /// Converts a schema-decoded message.
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError>;
+    /// Converts a schema-decoded message, consuming it (no copies of arrays or strings).
+    fn from_owned(s: Struct) -> Result<Self, DecodeError>;
+    /// Converts a borrowed schema-decoded message.
+    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
+        Self::from_owned(s.clone())
+    }
     /// Appends the CDR fields (no encapsulation header) to `w`.
     fn encode(&self, w: &mut CdrWriter);
     /// The whole CDR message, little endian, with its encapsulation header.
@@ -23,12 +27,14 @@ pub trait RosMessage: Sized {
     }
 }
 
-/// Field access with errors naming the type and field.
-struct Fields<'a> {
-    s: &'a Struct,
+/// Field access that moves values out, with errors naming the type and field.
+struct Fields {
+    s: Struct,
+    /// Where the next lookup starts: conversions read fields in declaration order.
+    hint: std::cell::Cell<usize>,
 }
 
-impl<'a> Fields<'a> {
+impl Fields {
     fn err(&self, field: &str, problem: impl Into<String>) -> DecodeError {
         DecodeError::Field {
             type_name: self.s.def.name.clone(),
@@ -36,13 +42,39 @@ impl<'a> Fields<'a> {
             problem: problem.into(),
         }
     }
-    fn get(&self, f: &str) -> Result<&'a Value, DecodeError> {
-        self.s
-            .get(f)
-            .ok_or_else(|| self.err(f, "missing from the schema"))
+    fn new(s: Struct) -> Fields {
+        Fields {
+            s,
+            hint: std::cell::Cell::new(0),
+        }
     }
-    fn opt(&self, f: &str) -> Option<&'a Value> {
-        self.s.get(f)
+    fn index(&self, f: &str) -> Option<usize> {
+        let fields = &self.s.def.fields;
+        let h = self.hint.get();
+        let i = if fields.get(h).is_some_and(|d| d.name == f) {
+            Some(h)
+        } else {
+            self.s.def.field_index(f)
+        };
+        if let Some(i) = i {
+            self.hint.set(i + 1);
+        }
+        i
+    }
+    fn has(&self, f: &str) -> bool {
+        self.s.def.field_index(f).is_some()
+    }
+    fn get(&self, f: &str) -> Result<&Value, DecodeError> {
+        match self.index(f) {
+            Some(i) => Ok(&self.s.values[i]),
+            None => Err(self.err(f, "missing from the schema")),
+        }
+    }
+    fn take(&mut self, f: &str) -> Result<Value, DecodeError> {
+        match self.index(f) {
+            Some(i) => Ok(std::mem::replace(&mut self.s.values[i], Value::Bool(false))),
+            None => Err(self.err(f, "missing from the schema")),
+        }
     }
     fn f64(&self, f: &str) -> Result<f64, DecodeError> {
         let v = self.get(f)?;
@@ -68,24 +100,24 @@ impl<'a> Fields<'a> {
                 .ok_or_else(|| self.err(f, format!("expected bool, found {}", v.kind()))),
         }
     }
-    fn string(&self, f: &str) -> Result<String, DecodeError> {
-        match self.get(f)? {
-            Value::String(s) => Ok(s.clone()),
+    fn string(&mut self, f: &str) -> Result<String, DecodeError> {
+        match self.take(f)? {
+            Value::String(s) => Ok(s),
             v => Err(self.err(f, format!("expected string, found {}", v.kind()))),
         }
     }
-    fn strukt(&self, f: &str) -> Result<&'a Struct, DecodeError> {
-        match self.get(f)? {
-            Value::Struct(s) => Ok(s),
+    fn strukt(&mut self, f: &str) -> Result<Fields, DecodeError> {
+        match self.take(f)? {
+            Value::Struct(s) => Ok(Fields::new(s)),
             v => Err(self.err(f, format!("expected a message, found {}", v.kind()))),
         }
     }
-    fn sub<T: Sub>(&self, f: &str) -> Result<T, DecodeError> {
-        T::from_struct(self.strukt(f)?)
+    fn sub<T: Sub>(&mut self, f: &str) -> Result<T, DecodeError> {
+        T::from_owned(self.strukt(f)?.s)
     }
-    fn bytes(&self, f: &str) -> Result<Bytes, DecodeError> {
-        match self.get(f)? {
-            Value::Bytes(b) => Ok(b.clone()),
+    fn bytes(&mut self, f: &str) -> Result<Bytes, DecodeError> {
+        match self.take(f)? {
+            Value::Bytes(b) => Ok(b),
             Value::Array(a) => a
                 .iter()
                 .map(|v| {
@@ -97,9 +129,9 @@ impl<'a> Fields<'a> {
             v => Err(self.err(f, format!("expected uint8[], found {}", v.kind()))),
         }
     }
-    fn f64s(&self, f: &str) -> Result<Vec<f64>, DecodeError> {
-        match self.get(f)? {
-            Value::F64s(v) => Ok(v.clone()),
+    fn f64s(&mut self, f: &str) -> Result<Vec<f64>, DecodeError> {
+        match self.take(f)? {
+            Value::F64s(v) => Ok(v),
             Value::F32s(v) => Ok(v.iter().map(|&x| x as f64).collect()),
             Value::Array(a) => a
                 .iter()
@@ -108,23 +140,32 @@ impl<'a> Fields<'a> {
             v => Err(self.err(f, format!("expected a number array, found {}", v.kind()))),
         }
     }
-    fn f32s(&self, f: &str) -> Result<Vec<f32>, DecodeError> {
-        match self.get(f)? {
-            Value::F32s(v) => Ok(v.clone()),
-            _ => Ok(self.f64s(f)?.into_iter().map(|x| x as f32).collect()),
+    fn f32s(&mut self, f: &str) -> Result<Vec<f32>, DecodeError> {
+        match self.take(f)? {
+            Value::F32s(v) => Ok(v),
+            Value::F64s(v) => Ok(v.into_iter().map(|x| x as f32).collect()),
+            Value::Array(a) => a
+                .iter()
+                .map(|v| {
+                    v.as_f64()
+                        .map(|x| x as f32)
+                        .ok_or_else(|| self.err(f, "expected numbers"))
+                })
+                .collect(),
+            v => Err(self.err(f, format!("expected a number array, found {}", v.kind()))),
         }
     }
-    fn fixed<const N: usize>(&self, f: &str) -> Result<[f64; N], DecodeError> {
+    fn fixed<const N: usize>(&mut self, f: &str) -> Result<[f64; N], DecodeError> {
         let v = self.f64s(f)?;
         v.try_into()
             .map_err(|v: Vec<f64>| self.err(f, format!("expected {N} numbers, found {}", v.len())))
     }
-    fn list<T: Sub>(&self, f: &str) -> Result<Vec<T>, DecodeError> {
-        match self.get(f)? {
+    fn list<T: Sub>(&mut self, f: &str) -> Result<Vec<T>, DecodeError> {
+        match self.take(f)? {
             Value::Array(a) => a
-                .iter()
+                .into_iter()
                 .map(|v| match v {
-                    Value::Struct(s) => T::from_struct(s),
+                    Value::Struct(s) => T::from_owned(s),
                     other => Err(self.err(f, format!("expected messages, found {}", other.kind()))),
                 })
                 .collect(),
@@ -135,8 +176,8 @@ impl<'a> Fields<'a> {
 
 /// A nested message type (converted from a [`Struct`] and encoded inline).
 pub trait Sub: Sized {
-    /// Converts from a decoded nested message.
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError>;
+    /// Converts from a decoded nested message, consuming it.
+    fn from_owned(s: Struct) -> Result<Self, DecodeError>;
     /// Appends its CDR fields.
     fn encode(&self, w: &mut CdrWriter);
 }
@@ -145,8 +186,8 @@ macro_rules! message {
     ($t:ty, $name:literal) => {
         impl RosMessage for $t {
             const TYPE_NAME: &'static str = $name;
-            fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-                <$t as Sub>::from_struct(s)
+            fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+                <$t as Sub>::from_owned(s)
             }
             fn encode(&self, w: &mut CdrWriter) {
                 <$t as Sub>::encode(self, w)
@@ -183,15 +224,15 @@ impl Time {
 }
 
 impl Sub for Time {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let f = Fields::new(s);
         // ROS 1 style `secs`/`nsecs` variants also convert.
-        let sec = if f.opt("sec").is_some() {
+        let sec = if f.has("sec") {
             f.int("sec")?
         } else {
             f.int("secs")?
         };
-        let nanosec = if f.opt("nanosec").is_some() {
+        let nanosec = if f.has("nanosec") {
             f.int("nanosec")?
         } else {
             f.int("nsecs")?
@@ -214,8 +255,8 @@ pub struct Header {
 }
 
 impl Sub for Header {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Header {
             stamp: f.sub("stamp")?,
             frame_id: f.string("frame_id")?,
@@ -239,8 +280,8 @@ pub struct Vector3 {
 }
 
 impl Sub for Vector3 {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let f = Fields::new(s);
         Ok(Vector3 {
             x: f.f64("x")?,
             y: f.f64("y")?,
@@ -282,8 +323,8 @@ impl Default for Quaternion {
 }
 
 impl Sub for Quaternion {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let f = Fields::new(s);
         Ok(Quaternion {
             x: f.f64("x")?,
             y: f.f64("y")?,
@@ -309,8 +350,8 @@ pub struct Pose {
 }
 
 impl Sub for Pose {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Pose {
             position: f.sub("position")?,
             orientation: f.sub("orientation")?,
@@ -332,8 +373,8 @@ pub struct PoseStamped {
 }
 
 impl Sub for PoseStamped {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(PoseStamped {
             header: f.sub("header")?,
             pose: f.sub("pose")?,
@@ -356,8 +397,8 @@ pub struct Twist {
 }
 
 impl Sub for Twist {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Twist {
             linear: f.sub("linear")?,
             angular: f.sub("angular")?,
@@ -400,14 +441,10 @@ impl Default for Odometry {
 }
 
 impl Sub for Odometry {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
-        let p = Fields {
-            s: f.strukt("pose")?,
-        };
-        let t = Fields {
-            s: f.strukt("twist")?,
-        };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
+        let mut p = f.strukt("pose")?;
+        let mut t = f.strukt("twist")?;
         Ok(Odometry {
             header: f.sub("header")?,
             child_frame_id: f.string("child_frame_id")?,
@@ -438,8 +475,8 @@ pub struct Transform {
 }
 
 impl Sub for Transform {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Transform {
             translation: f.sub("translation")?,
             rotation: f.sub("rotation")?,
@@ -464,8 +501,8 @@ pub struct TransformStamped {
 }
 
 impl Sub for TransformStamped {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(TransformStamped {
             header: f.sub("header")?,
             child_frame_id: f.string("child_frame_id")?,
@@ -488,9 +525,9 @@ pub struct TfMessage {
 }
 
 impl Sub for TfMessage {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
         Ok(TfMessage {
-            transforms: Fields { s }.list("transforms")?,
+            transforms: Fields::new(s).list("transforms")?,
         })
     }
     fn encode(&self, w: &mut CdrWriter) {
@@ -516,8 +553,8 @@ pub struct PointField {
 }
 
 impl Sub for PointField {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(PointField {
             name: f.string("name")?,
             offset: f.int("offset")?,
@@ -557,8 +594,8 @@ pub struct PointCloud2 {
 }
 
 impl Sub for PointCloud2 {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(PointCloud2 {
             header: f.sub("header")?,
             height: f.int("height")?,
@@ -614,8 +651,8 @@ pub struct LaserScan {
 }
 
 impl Sub for LaserScan {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(LaserScan {
             header: f.sub("header")?,
             angle_min: f.f32("angle_min")?,
@@ -668,8 +705,8 @@ pub struct Image {
 }
 
 impl Sub for Image {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Image {
             header: f.sub("header")?,
             height: f.int("height")?,
@@ -704,8 +741,8 @@ pub struct CompressedImage {
 }
 
 impl Sub for CompressedImage {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(CompressedImage {
             header: f.sub("header")?,
             format: f.string("format")?,
@@ -736,8 +773,8 @@ pub struct RegionOfInterest {
 }
 
 impl Sub for RegionOfInterest {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let f = Fields::new(s);
         Ok(RegionOfInterest {
             x_offset: f.int("x_offset")?,
             y_offset: f.int("y_offset")?,
@@ -783,19 +820,25 @@ pub struct CameraInfo {
 }
 
 impl Sub for CameraInfo {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         // ROS 1 names (D, K, R, P) also convert.
-        let name = |a: &'static str, b: &'static str| if f.opt(a).is_some() { a } else { b };
+        let pick = |f: &Fields, a: &'static str, b: &'static str| if f.has(a) { a } else { b };
+        let (dn, kn, rn, pn) = (
+            pick(&f, "d", "D"),
+            pick(&f, "k", "K"),
+            pick(&f, "r", "R"),
+            pick(&f, "p", "P"),
+        );
         Ok(CameraInfo {
             header: f.sub("header")?,
             height: f.int("height")?,
             width: f.int("width")?,
             distortion_model: f.string("distortion_model")?,
-            d: f.f64s(name("d", "D"))?,
-            k: f.fixed(name("k", "K"))?,
-            r: f.fixed(name("r", "R"))?,
-            p: f.fixed(name("p", "P"))?,
+            d: f.f64s(dn)?,
+            k: f.fixed(kn)?,
+            r: f.fixed(rn)?,
+            p: f.fixed(pn)?,
             binning_x: f.int("binning_x")?,
             binning_y: f.int("binning_y")?,
             roi: f.sub("roi")?,
@@ -839,11 +882,9 @@ pub struct NavSatFix {
 }
 
 impl Sub for NavSatFix {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
-        let st = Fields {
-            s: f.strukt("status")?,
-        };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
+        let st = f.strukt("status")?;
         Ok(NavSatFix {
             header: f.sub("header")?,
             status: st.int("status")?,
@@ -888,8 +929,8 @@ pub struct Imu {
 }
 
 impl Sub for Imu {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Imu {
             header: f.sub("header")?,
             orientation: f.sub("orientation")?,
@@ -926,8 +967,8 @@ pub struct ColorRgba {
 }
 
 impl Sub for ColorRgba {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let f = Fields::new(s);
         Ok(ColorRgba {
             r: f.f32("r")?,
             g: f.f32("g")?,
@@ -991,8 +1032,8 @@ pub const MARKER_TEXT_VIEW_FACING: i32 = 9;
 pub const MARKER_DELETEALL: i32 = 3;
 
 impl Sub for Marker {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
-        let f = Fields { s };
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
+        let mut f = Fields::new(s);
         Ok(Marker {
             header: f.sub("header")?,
             ns: f.string("ns")?,
@@ -1049,9 +1090,9 @@ pub struct MarkerArray {
 }
 
 impl Sub for MarkerArray {
-    fn from_struct(s: &Struct) -> Result<Self, DecodeError> {
+    fn from_owned(s: Struct) -> Result<Self, DecodeError> {
         Ok(MarkerArray {
-            markers: Fields { s }.list("markers")?,
+            markers: Fields::new(s).list("markers")?,
         })
     }
     fn encode(&self, w: &mut CdrWriter) {
