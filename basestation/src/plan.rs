@@ -81,8 +81,11 @@ impl Plan {
 /// Extracts the JSON object from a model reply (bare, or inside ``` fences / prose).
 fn json_object(reply: &str) -> Option<&str> {
     let start = reply.find('{')?;
-    let end = reply.rfind('}')?;
-    (end > start).then(|| &reply[start..=end])
+    match reply.rfind('}') {
+        Some(end) if end > start => Some(&reply[start..=end]),
+        // Cut off: hand the rest to the JSON parser, which says where it ends.
+        _ => Some(&reply[start..]),
+    }
 }
 
 /// Parses a planner reply into a plan, or the feedback explaining every problem found.
