@@ -36,24 +36,26 @@ pub fn object_sightings(
             .into_iter()
             .filter(|c| c.len() >= min_area_px)
         {
+            let n = comp.len() as f64;
+            let cx = comp.iter().map(|&i| (i % w) as f64).sum::<f64>() / n;
+            let cy = comp.iter().map(|&i| (i / w) as f64).sum::<f64>() / n;
+            let from_centre =
+                |i: usize| ((i % w) as f64 - cx).powi(2) + ((i / w) as f64 - cy).powi(2);
+            // Closest to the road; among ties (within half a pixel), closest to the centroid,
+            // so that the point does not jump along the object's edge between views.
             let best = match &road_distance {
-                Some(d) => *comp
-                    .iter()
-                    .min_by(|&&a, &&b| d[a].total_cmp(&d[b]))
-                    .expect("non-empty component"),
-                None => {
-                    let n = comp.len() as f64;
-                    let cx = comp.iter().map(|&i| (i % w) as f64).sum::<f64>() / n;
-                    let cy = comp.iter().map(|&i| (i / w) as f64).sum::<f64>() / n;
+                Some(d) => {
+                    let dmin = comp.iter().map(|&i| d[i]).fold(f64::INFINITY, f64::min);
                     *comp
                         .iter()
-                        .min_by(|&&a, &&b| {
-                            let da = ((a % w) as f64 - cx).powi(2) + ((a / w) as f64 - cy).powi(2);
-                            let db = ((b % w) as f64 - cx).powi(2) + ((b / w) as f64 - cy).powi(2);
-                            da.total_cmp(&db)
-                        })
+                        .filter(|&&i| d[i] <= dmin + 0.5)
+                        .min_by(|&&a, &&b| from_centre(a).total_cmp(&from_centre(b)))
                         .expect("non-empty component")
                 }
+                None => *comp
+                    .iter()
+                    .min_by(|&&a, &&b| from_centre(a).total_cmp(&from_centre(b)))
+                    .expect("non-empty component"),
             };
             out.push(ObjectSighting {
                 label: label.clone(),
