@@ -3,6 +3,7 @@
 //! planner.
 
 pub mod assignment;
+pub mod dispatch;
 pub mod llm;
 pub mod offline;
 pub mod plan;
