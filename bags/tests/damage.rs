@@ -283,3 +283,50 @@ fn wrong_encoding_and_unknown_schema_are_listed() {
         .unwrap_err();
     assert!(err.to_string().contains("/scan"), "{err}");
 }
+
+#[test]
+fn crc_mismatch_in_our_own_bags_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("crc.mcap");
+    let mut w = McapWriter::create(&p).unwrap();
+    for k in 0..20u64 {
+        w.write("/scan", k, &common::scan(k)).unwrap();
+    }
+    w.finish().unwrap();
+    let mut bytes = std::fs::read(&p).unwrap();
+    // Flip a byte inside the first range value of the first scan (a payload byte).
+    let needle = 1.0f32.to_le_bytes();
+    let at = bytes.windows(4).position(|w| w == needle).unwrap();
+    bytes[at] ^= 0x55;
+    let bag = Bag::from_mcap_bytes(&bytes, "crc.mcap");
+    assert_eq!(bag.message_count(), 20, "the messages are still returned");
+    assert!(
+        bag.errors()
+            .iter()
+            .any(|e| e.contains("CRC mismatch") && e.contains("offset")),
+        "{:?}",
+        bag.errors()
+    );
+}
+
+#[test]
+fn corrupt_metadata_yaml_is_an_error_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rec");
+    let mut w = Rosbag2Writer::create(&dir, Storage::Sqlite3, 100).unwrap();
+    w.write("/scan", 1, &common::scan(1)).unwrap();
+    w.finish().unwrap();
+    std::fs::write(
+        dir.join("metadata.yaml"),
+        "rosbag2_bagfile_information: [unclosed",
+    )
+    .unwrap();
+    let r = BagReport::for_path(&dir, false);
+    assert_eq!(r.exit_code(), 2);
+    assert!(r.errors[0].contains("metadata.yaml"), "{:?}", r.errors);
+    // Without metadata.yaml the splits in the directory are still read, with a warning.
+    std::fs::remove_file(dir.join("metadata.yaml")).unwrap();
+    let bag = Bag::open(&dir).unwrap();
+    assert_eq!(bag.message_count(), 1);
+    assert!(bag.errors()[0].contains("metadata.yaml"));
+}
