@@ -175,6 +175,22 @@ impl PointCloud2 {
     }
 }
 
+impl crate::msgs::LaserScan {
+    /// Beam endpoints `[x, y]` in the scan frame (m), skipping ranges outside
+    /// `[range_min, range_max]` and non-finite ones.
+    pub fn points_xy(&self) -> Vec<[f32; 2]> {
+        self.ranges
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.is_finite() && **r >= self.range_min && **r <= self.range_max)
+            .map(|(i, &r)| {
+                let a = self.angle_min + i as f32 * self.angle_increment;
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect()
+    }
+}
+
 /// Pixels of a decoded [`Image`].
 #[derive(Debug, Clone, PartialEq)]
 pub enum Pixels {
@@ -443,6 +459,22 @@ mod tests {
                 .contains("unsupported")
         );
         assert!(img("rgb8", 2, 2, 6, 0, vec![0; 7]).decode().is_err());
+    }
+
+    #[test]
+    fn scan_points_skip_invalid_ranges() {
+        let scan = crate::msgs::LaserScan {
+            angle_min: 0.0,
+            angle_increment: std::f32::consts::FRAC_PI_2,
+            range_min: 0.5,
+            range_max: 10.0,
+            ranges: vec![1.0, 2.0, f32::INFINITY, 0.1, 20.0],
+            ..Default::default()
+        };
+        let p = scan.points_xy();
+        assert_eq!(p.len(), 2);
+        assert!((p[0][0] - 1.0).abs() < 1e-6 && p[0][1].abs() < 1e-6);
+        assert!(p[1][0].abs() < 1e-6 && (p[1][1] - 2.0).abs() < 1e-6);
     }
 
     #[test]

@@ -23,6 +23,15 @@ pub fn to_isometry(t: &Transform) -> Isometry3<f64> {
     )
 }
 
+/// Converts a message pose to a nalgebra isometry (`frame_from_body`, e.g. an odometry pose
+/// is `odom_from_base_link`).
+pub fn pose_to_isometry(p: &crate::msgs::Pose) -> Isometry3<f64> {
+    to_isometry(&Transform {
+        translation: p.position,
+        rotation: p.orientation,
+    })
+}
+
 #[derive(Debug, Clone)]
 struct Edge {
     parent: String,
