@@ -292,3 +292,37 @@ fn python_mcap_ros2_reads_what_we_write() {
         assert_eq!(v["image"], serde_json::json!(["bgr8", 8, 16]));
     }
 }
+
+#[test]
+fn db3_message_definitions_table_drives_decoding() {
+    // Jazzy-style .db3: a `message_definitions` table carries the definition of a custom type.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("jazzy.db3");
+    let mut w = Db3Writer::create(&p).unwrap();
+    w.write("/scan", 1, &scan(1)).unwrap();
+    w.add_topic("/ping", "acme_msgs/msg/Ping").unwrap();
+    let mut c = CdrWriter::new(true);
+    c.u32(7);
+    c.string("pong");
+    w.write_raw("/ping", 2, &c.into_bytes()).unwrap();
+    w.finish().unwrap();
+    {
+        let conn = rusqlite::Connection::open(&p).unwrap();
+        conn.execute_batch(
+            "CREATE TABLE message_definitions(id INTEGER PRIMARY KEY, topic_type TEXT NOT NULL, encoding TEXT NOT NULL, encoded_message_definition TEXT NOT NULL, type_description_hash TEXT NOT NULL);
+             INSERT INTO message_definitions (topic_type, encoding, encoded_message_definition, type_description_hash) VALUES ('acme_msgs/msg/Ping', 'ros2msg', 'uint32 n\nstring reply\n', '');",
+        )
+        .unwrap();
+    }
+    let bag = Bag::open(&p).unwrap();
+    assert!(bag.errors().is_empty(), "{:?}", bag.errors());
+    let m = bag
+        .messages(&MessageFilter::all().topics(["/ping"]))
+        .next()
+        .unwrap()
+        .decode()
+        .unwrap();
+    assert_eq!(m.get("n"), Some(&Value::U32(7)));
+    assert_eq!(m.get("reply"), Some(&Value::String("pong".into())));
+    assert_eq!(bag.read_all::<LaserScan>("/scan").unwrap().len(), 1);
+}
