@@ -809,11 +809,21 @@ impl World {
         if !sensors::line_of_sight(&self.spec, &self.scene, eye, index, self.time()) {
             return no(format!("{} is out of sight", o.name));
         }
+        // Query words, crudely stemmed ("damaged" matches "damage", "leaks" matches "leaking").
         let words: Vec<String> = query
             .to_lowercase()
             .split(|c: char| !c.is_alphanumeric())
-            .filter(|w| w.len() > 2)
-            .map(String::from)
+            .filter(|w| w.len() > 2 && !STOP_WORDS.contains(w))
+            .map(|w| {
+                let mut w = w.to_string();
+                for suffix in ["ing", "ed", "es", "s"] {
+                    if w.len() > suffix.len() + 3 && w.ends_with(suffix) {
+                        w.truncate(w.len() - suffix.len());
+                        break;
+                    }
+                }
+                w
+            })
             .collect();
         let relevant: BTreeMap<String, serde_json::Value> = o
             .attributes
@@ -853,6 +863,10 @@ impl World {
         })
     }
 }
+
+const STOP_WORDS: [&str; 12] = [
+    "the", "and", "any", "are", "for", "has", "does", "there", "this", "that", "with", "what",
+];
 
 fn odometry(stamp: u64, frame: &str, p: [f64; 3], yaw: f64, v: f64, w: f64) -> Odometry {
     let mut pc = [0.0; 36];

@@ -461,14 +461,14 @@ impl WorldSpec {
                     format!("vertex {i} {:?} lies outside the world bounds", poly[i]),
                 ));
             }
-            if geom::area(poly) < 1e-6 {
-                return Err(bad(entry.into(), "polygon has zero area".into()));
-            }
             if let Some((i, j)) = geom::self_crossing(poly) {
                 return Err(bad(
                     entry.into(),
                     format!("polygon is not simple: edges {i} and {j} cross"),
                 ));
+            }
+            if geom::area(poly) < 1e-6 {
+                return Err(bad(entry.into(), "polygon has zero area".into()));
             }
             Ok(())
         };
