@@ -16,6 +16,7 @@ pub mod query;
 pub mod render;
 pub mod replica;
 pub mod uav;
+pub mod ugv;
 pub mod version;
 pub mod viz;
 pub mod wire;

@@ -20,6 +20,8 @@ enum Command {
     MapInfo(cli::map_info::Args),
     /// Summarise a ROS 2 bag (.mcap, .db3, rosbag2 directory): topics, counts, problems.
     BagInfo(cli::bag_info::Args),
+    /// Build a free-space region map from a bag's LiDAR and odometry (UGV mapping).
+    MapBag(cli::map_bag::Args),
     /// Fly a virtual UAV over an orthoimage and build the road graph (UAV mapping).
     UavFly(cli::uav_fly::Args),
 }
@@ -29,6 +31,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::MapInfo(args) => cli::map_info::run(args),
         Command::BagInfo(args) => cli::bag_info::run(args),
+        Command::MapBag(args) => cli::map_bag::run(args),
         Command::UavFly(args) => cli::uav_fly::run(args),
     };
     match result {

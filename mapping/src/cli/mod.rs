@@ -1,5 +1,6 @@
 //! One module per `mapping` subcommand.
 
 pub mod bag_info;
+pub mod map_bag;
 pub mod map_info;
 pub mod uav_fly;

@@ -1,0 +1,474 @@
+//! The 2D occupancy grid in the odometry frame: log-odds cells in square tiles created on
+//! demand, at most `max_tiles` of them (the farthest from the robot are dropped first), so
+//! memory stays bounded on long runs. Obstacles come from hits, free space from ray casting,
+//! and unknown is everything never observed.
+
+use std::collections::HashMap;
+
+/// Log-odds added for a hit (two hits make a cell occupied, so one stray return does not).
+pub const HIT: i8 = 9;
+/// Log-odds added for a ray passing through.
+pub const MISS: i8 = -3;
+/// Clamp of the log-odds (how much contrary evidence it takes to flip a cell).
+pub const CLAMP: i8 = 60;
+/// Above this a cell is occupied.
+pub const OCCUPIED_ABOVE: i8 = 12;
+/// Below this a cell is free.
+pub const FREE_BELOW: i8 = -6;
+
+/// What a cell is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellState {
+    /// Never (or not conclusively) observed.
+    Unknown,
+    /// Observed free.
+    Free,
+    /// Observed occupied.
+    Occupied,
+}
+
+/// State of a log-odds value.
+pub fn state_of(v: i8) -> CellState {
+    if v > OCCUPIED_ABOVE {
+        CellState::Occupied
+    } else if v < FREE_BELOW {
+        CellState::Free
+    } else {
+        CellState::Unknown
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Tile {
+    key: (i32, i32),
+    cells: Vec<i8>,
+}
+
+/// A tiled log-odds occupancy grid.
+#[derive(Debug, Clone)]
+pub struct OccupancyGrid {
+    cell: f64,
+    shift: u32,
+    max_tiles: usize,
+    tiles: Vec<Tile>,
+    index: HashMap<(i32, i32), usize>,
+    evicted: usize,
+}
+
+impl OccupancyGrid {
+    /// A grid of `cell`-metre cells in tiles of `tile_cells` (rounded up to a power of two)
+    /// cells a side, holding at most `max_tiles` tiles.
+    pub fn new(cell: f64, tile_cells: usize, max_tiles: usize) -> Self {
+        let side = tile_cells.max(8).next_power_of_two();
+        OccupancyGrid {
+            cell,
+            shift: side.trailing_zeros(),
+            max_tiles: max_tiles.max(4),
+            tiles: Vec::new(),
+            index: HashMap::new(),
+            evicted: 0,
+        }
+    }
+
+    /// Cell size, metres.
+    pub fn cell_size(&self) -> f64 {
+        self.cell
+    }
+
+    /// Tile side, cells.
+    pub fn tile_side(&self) -> usize {
+        1 << self.shift
+    }
+
+    /// Tiles in memory.
+    pub fn tile_count(&self) -> usize {
+        self.tiles.len()
+    }
+
+    /// Tiles dropped so far to respect `max_tiles`.
+    pub fn evicted_tiles(&self) -> usize {
+        self.evicted
+    }
+
+    /// Bytes held by the cells.
+    pub fn memory_bytes(&self) -> usize {
+        self.tiles.len() * (1usize << (2 * self.shift))
+    }
+
+    /// The cell holding point (x, y).
+    pub fn cell_of(&self, x: f64, y: f64) -> (i32, i32) {
+        (
+            (x / self.cell).floor() as i32,
+            (y / self.cell).floor() as i32,
+        )
+    }
+
+    /// Centre of cell `c`, metres.
+    pub fn center_of(&self, c: (i32, i32)) -> (f64, f64) {
+        (
+            (c.0 as f64 + 0.5) * self.cell,
+            (c.1 as f64 + 0.5) * self.cell,
+        )
+    }
+
+    #[inline]
+    fn split(&self, c: (i32, i32)) -> ((i32, i32), usize) {
+        let mask = (1i32 << self.shift) - 1;
+        let key = (c.0 >> self.shift, c.1 >> self.shift);
+        let local = ((c.1 & mask) as usize) << self.shift | (c.0 & mask) as usize;
+        (key, local)
+    }
+
+    fn tile_mut(&mut self, key: (i32, i32)) -> usize {
+        if let Some(&i) = self.index.get(&key) {
+            return i;
+        }
+        self.tiles.push(Tile {
+            key,
+            cells: vec![0; 1 << (2 * self.shift)],
+        });
+        let i = self.tiles.len() - 1;
+        self.index.insert(key, i);
+        i
+    }
+
+    /// Log-odds of cell `c` (0 when its tile is not in memory).
+    pub fn value(&self, c: (i32, i32)) -> i8 {
+        let (key, local) = self.split(c);
+        self.index
+            .get(&key)
+            .map_or(0, |&i| self.tiles[i].cells[local])
+    }
+
+    /// State of cell `c`.
+    pub fn state(&self, c: (i32, i32)) -> CellState {
+        state_of(self.value(c))
+    }
+
+    /// State of the cell holding (x, y).
+    pub fn state_at(&self, x: f64, y: f64) -> CellState {
+        self.state(self.cell_of(x, y))
+    }
+
+    /// Adds `delta` to cell `c`, clamped.
+    pub fn update(&mut self, c: (i32, i32), delta: i8) {
+        let (key, local) = self.split(c);
+        let t = self.tile_mut(key);
+        let v = &mut self.tiles[t].cells[local];
+        *v = v.saturating_add(delta).clamp(-CLAMP, CLAMP);
+    }
+
+    /// Sets cell `c` to at most `v` (the robot's own footprint is free, whatever was drawn).
+    pub fn force_free(&mut self, c: (i32, i32), v: i8) {
+        let (key, local) = self.split(c);
+        let t = self.tile_mut(key);
+        let cell = &mut self.tiles[t].cells[local];
+        *cell = (*cell).min(v);
+    }
+
+    /// Casts a ray from `from` to `to` (metres): every cell on the way gets a miss; the end
+    /// cell a hit when `hit`, else a miss. Bresenham over cells, one tile lookup per tile
+    /// crossed.
+    pub fn cast(&mut self, from: (f64, f64), to: (f64, f64), hit: bool) {
+        let a = self.cell_of(from.0, from.1);
+        let b = self.cell_of(to.0, to.1);
+        let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
+        let (sx, sy) = (
+            if a.0 < b.0 { 1 } else { -1 },
+            if a.1 < b.1 { 1 } else { -1 },
+        );
+        let mut err = dx + dy;
+        let (mut x, mut y) = a;
+        let mut last_key = (i32::MIN, i32::MIN);
+        let mut t = 0usize;
+        loop {
+            let at_end = x == b.0 && y == b.1;
+            let (key, local) = self.split((x, y));
+            if key != last_key {
+                t = self.tile_mut(key);
+                last_key = key;
+            }
+            let delta = if at_end && hit { HIT } else { MISS };
+            let v = &mut self.tiles[t].cells[local];
+            *v = v.saturating_add(delta).clamp(-CLAMP, CLAMP);
+            if at_end {
+                break;
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+
+    /// Drops the tiles farthest from (x, y) until at most `max_tiles` remain.
+    pub fn evict_far_from(&mut self, x: f64, y: f64) {
+        if self.tiles.len() <= self.max_tiles {
+            return;
+        }
+        let (rx, ry) = self.cell_of(x, y);
+        let (kx, ky) = (rx >> self.shift, ry >> self.shift);
+        let keep = self.max_tiles * 9 / 10;
+        self.tiles.sort_by_key(|t| {
+            let (dx, dy) = ((t.key.0 - kx) as i64, (t.key.1 - ky) as i64);
+            dx * dx + dy * dy
+        });
+        self.evicted += self.tiles.len() - keep;
+        self.tiles.truncate(keep);
+        self.index.clear();
+        for (i, t) in self.tiles.iter().enumerate() {
+            self.index.insert(t.key, i);
+        }
+    }
+
+    /// The cell bounds `(min, max)` of the tiles in memory (inclusive), or `None` when empty.
+    pub fn bounds(&self) -> Option<((i32, i32), (i32, i32))> {
+        let side = 1i32 << self.shift;
+        let mut it = self.tiles.iter().map(|t| t.key);
+        let first = it.next()?;
+        let (mut lo, mut hi) = (first, first);
+        for k in it {
+            lo = (lo.0.min(k.0), lo.1.min(k.1));
+            hi = (hi.0.max(k.0), hi.1.max(k.1));
+        }
+        Some((
+            (lo.0 * side, lo.1 * side),
+            ((hi.0 + 1) * side - 1, (hi.1 + 1) * side - 1),
+        ))
+    }
+
+    /// Counts of (free, occupied) cells in memory.
+    pub fn counts(&self) -> (usize, usize) {
+        let mut f = 0;
+        let mut o = 0;
+        for t in &self.tiles {
+            for &v in &t.cells {
+                match state_of(v) {
+                    CellState::Free => f += 1,
+                    CellState::Occupied => o += 1,
+                    CellState::Unknown => {}
+                }
+            }
+        }
+        (f, o)
+    }
+
+    /// Copies the states of the `w × h` cells from `origin` into a [`LocalView`] and computes
+    /// each cell's clearance (distance to the nearest occupied cell's edge).
+    pub fn view(&self, origin: (i32, i32), w: usize, h: usize) -> LocalView {
+        let mut state = vec![CellState::Unknown; w * h];
+        let mut last_key = (i32::MIN, i32::MIN);
+        let mut tile: Option<usize> = None;
+        for j in 0..h {
+            for i in 0..w {
+                let c = (origin.0 + i as i32, origin.1 + j as i32);
+                let (key, local) = self.split(c);
+                if key != last_key {
+                    tile = self.index.get(&key).copied();
+                    last_key = key;
+                }
+                if let Some(t) = tile {
+                    state[j * w + i] = state_of(self.tiles[t].cells[local]);
+                }
+            }
+        }
+        let clearance = distance_transform(&state, w, h, self.cell);
+        let not_free: Vec<CellState> = state
+            .iter()
+            .map(|s| {
+                if *s == CellState::Free {
+                    CellState::Free
+                } else {
+                    CellState::Occupied
+                }
+            })
+            .collect();
+        let clearance_known = distance_transform(&not_free, w, h, self.cell);
+        LocalView {
+            origin,
+            w,
+            h,
+            cell: self.cell,
+            state,
+            clearance,
+            clearance_known,
+        }
+    }
+}
+
+/// A window of the grid with clearances, for region placement and edge checks.
+#[derive(Debug, Clone)]
+pub struct LocalView {
+    /// Cell of the window's (0, 0).
+    pub origin: (i32, i32),
+    /// Width, cells.
+    pub w: usize,
+    /// Height, cells.
+    pub h: usize,
+    /// Cell size, metres.
+    pub cell: f64,
+    /// Cell states, row-major.
+    pub state: Vec<CellState>,
+    /// Distance from each cell centre to the nearest occupied cell's edge, metres
+    /// (infinite when the window holds none).
+    pub clearance: Vec<f32>,
+    /// Distance from each cell centre to the nearest cell that is not observed free
+    /// (occupied or unknown), metres: clearance in space known to be free.
+    pub clearance_known: Vec<f32>,
+}
+
+impl LocalView {
+    /// Window index of the cell holding (x, y), if inside.
+    pub fn index_of(&self, x: f64, y: f64) -> Option<usize> {
+        let cx = (x / self.cell).floor() as i64 - self.origin.0 as i64;
+        let cy = (y / self.cell).floor() as i64 - self.origin.1 as i64;
+        (cx >= 0 && cy >= 0 && (cx as usize) < self.w && (cy as usize) < self.h)
+            .then(|| cy as usize * self.w + cx as usize)
+    }
+
+    /// Centre of window cell `i`, metres.
+    pub fn center(&self, i: usize) -> (f64, f64) {
+        let (cx, cy) = (
+            (i % self.w) as i32 + self.origin.0,
+            (i / self.w) as i32 + self.origin.1,
+        );
+        ((cx as f64 + 0.5) * self.cell, (cy as f64 + 0.5) * self.cell)
+    }
+
+    /// `true` when (x, y) is at least `margin` metres inside the window.
+    pub fn inside(&self, x: f64, y: f64, margin: f64) -> bool {
+        let x0 = self.origin.0 as f64 * self.cell + margin;
+        let y0 = self.origin.1 as f64 * self.cell + margin;
+        let x1 = (self.origin.0 as f64 + self.w as f64) * self.cell - margin;
+        let y1 = (self.origin.1 as f64 + self.h as f64) * self.cell - margin;
+        x >= x0 && x <= x1 && y >= y0 && y <= y1
+    }
+
+    /// Clearance at (x, y) (0 outside the window).
+    pub fn clearance_at(&self, x: f64, y: f64) -> f64 {
+        self.index_of(x, y)
+            .map_or(0.0, |i| self.clearance[i] as f64)
+    }
+
+    /// State at (x, y) (unknown outside the window).
+    pub fn state_at(&self, x: f64, y: f64) -> CellState {
+        self.index_of(x, y)
+            .map_or(CellState::Unknown, |i| self.state[i])
+    }
+
+    /// `true` when the straight segment a–b keeps `radius` clear of every occupied cell,
+    /// or (with `known`) of every cell not observed free. Sampled at a third of a
+    /// cell; a segment leaving the window is not clear.
+    pub fn segment_clear(&self, a: (f64, f64), b: (f64, f64), radius: f64, known: bool) -> bool {
+        let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+        let steps = ((len / (self.cell / 3.0)).ceil() as usize).max(1);
+        for k in 0..=steps {
+            let t = k as f64 / steps as f64;
+            let (x, y) = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            let Some(i) = self.index_of(x, y) else {
+                return false;
+            };
+            let c = if known {
+                self.clearance_known[i]
+            } else {
+                self.clearance[i]
+            };
+            if (c as f64) < radius || self.state[i] == CellState::Occupied {
+                return false;
+            }
+            if known && self.state[i] != CellState::Free {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// Exact Euclidean distance transform (Felzenszwalb–Huttenlocher) to occupied cells, in
+/// metres from each cell centre to the nearest occupied cell's edge (centre distance less
+/// half a cell).
+pub fn distance_transform(state: &[CellState], w: usize, h: usize, cell: f64) -> Vec<f32> {
+    const INF: f32 = 1e20;
+    let mut f: Vec<f32> = state
+        .iter()
+        .map(|s| if *s == CellState::Occupied { 0.0 } else { INF })
+        .collect();
+    let n = w.max(h);
+    let mut d = vec![0f32; n];
+    let mut v = vec![0usize; n];
+    let mut z = vec![0f32; n + 1];
+    let mut line = vec![0f32; n];
+    // Columns then rows.
+    for x in 0..w {
+        for y in 0..h {
+            line[y] = f[y * w + x];
+        }
+        dt1(&line[..h], &mut d[..h], &mut v, &mut z);
+        for y in 0..h {
+            f[y * w + x] = d[y];
+        }
+    }
+    for y in 0..h {
+        line[..w].copy_from_slice(&f[y * w..(y + 1) * w]);
+        dt1(&line[..w], &mut d[..w], &mut v, &mut z);
+        f[y * w..(y + 1) * w].copy_from_slice(&d[..w]);
+    }
+    let c = cell as f32;
+    f.iter()
+        .map(|&d2| {
+            if d2 >= INF / 2.0 {
+                f32::INFINITY
+            } else {
+                (d2.sqrt() * c - 0.5 * c).max(0.0)
+            }
+        })
+        .collect()
+}
+
+fn dt1(f: &[f32], d: &mut [f32], v: &mut [usize], z: &mut [f32]) {
+    let n = f.len();
+    if n == 0 {
+        return;
+    }
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f32::NEG_INFINITY;
+    z[1] = f32::INFINITY;
+    for q in 1..n {
+        loop {
+            let p = v[k];
+            let s =
+                ((f[q] + (q * q) as f32) - (f[p] + (p * p) as f32)) / (2.0 * (q as f32 - p as f32));
+            if s <= z[k] && k > 0 {
+                k -= 1;
+                continue;
+            }
+            if s <= z[k] {
+                // k == 0: replace the first parabola.
+                v[0] = q;
+                z[0] = f32::NEG_INFINITY;
+                z[1] = f32::INFINITY;
+                break;
+            }
+            k += 1;
+            v[k] = q;
+            z[k] = s;
+            z[k + 1] = f32::INFINITY;
+            break;
+        }
+    }
+    k = 0;
+    for (q, dq) in d.iter_mut().enumerate().take(n) {
+        while z[k + 1] < q as f32 {
+            k += 1;
+        }
+        let p = v[k];
+        let diff = q as f32 - p as f32;
+        *dq = diff * diff + f[p];
+    }
+}

@@ -1,0 +1,234 @@
+//! Ground segmentation of 3D LiDAR clouds with an elevation grid (GroundGrid-like).
+//!
+//! Why an elevation grid rather than Patchwork++'s concentric zones: the ground height is
+//! *propagated* outwards from the sensor, cell by cell, with a bounded slope and step, so
+//! a slope is followed wherever it goes, a curb (a step up to `max_step`) stays ground, and
+//! a cell whose lowest return is far above its neighbours' ground (a car roof, a wall, a
+//! point on a car's body) inherits the interpolated ground from around it instead of
+//! becoming ground itself, so points under and on cars are measured against the road. It
+//! is also two passes over the points and one over the cells, with no plane fitting,
+//! which makes it fast. Points are then ground when they lie within `point_threshold` of
+//! the bilinearly interpolated ground height.
+
+use super::profile::GroundParams;
+
+/// Per-point output of [`GroundSegmenter::segment`].
+#[derive(Debug, Clone, Default)]
+pub struct GroundLabels {
+    /// `true` for ground points.
+    pub ground: Vec<bool>,
+    /// Height above the local ground, metres (NaN for non-finite points).
+    pub height: Vec<f32>,
+    /// Points with a NaN or infinite coordinate.
+    pub non_finite: usize,
+}
+
+impl GroundLabels {
+    /// Number of ground points.
+    pub fn ground_count(&self) -> usize {
+        self.ground.iter().filter(|g| **g).count()
+    }
+}
+
+/// The elevation-grid segmenter; keeps its buffers between clouds.
+#[derive(Debug, Clone)]
+pub struct GroundSegmenter {
+    params: GroundParams,
+    n: usize,
+    min_z: Vec<f32>,
+    ground: Vec<f32>,
+    age: Vec<u16>,
+}
+
+const EMPTY: f32 = f32::INFINITY;
+
+impl GroundSegmenter {
+    /// A segmenter with `params` (validated by the profile).
+    pub fn new(params: GroundParams) -> Self {
+        let n = (2.0 * params.range / params.cell_size).ceil().max(3.0) as usize | 1;
+        GroundSegmenter {
+            params,
+            n,
+            min_z: vec![EMPTY; n * n],
+            ground: vec![0.0; n * n],
+            age: vec![0; n * n],
+        }
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &GroundParams {
+        &self.params
+    }
+
+    #[inline]
+    fn cell_of(&self, x: f32, y: f32) -> Option<usize> {
+        let half = (self.n / 2) as f32;
+        let inv = 1.0 / self.params.cell_size as f32;
+        let cx = (x * inv + half + 0.5).floor();
+        let cy = (y * inv + half + 0.5).floor();
+        if cx < 0.0 || cy < 0.0 || cx >= self.n as f32 || cy >= self.n as f32 {
+            return None;
+        }
+        Some(cy as usize * self.n + cx as usize)
+    }
+
+    /// Labels `points` (sensor at the origin, z up, gravity-aligned). `sensor_height` is the
+    /// sensor's height above the ground under it when known; otherwise the ground under the
+    /// sensor is estimated from the lowest returns near it. Non-finite points are
+    /// non-ground with a NaN height; an empty cloud gives empty labels.
+    pub fn segment(
+        &mut self,
+        points: &[[f32; 3]],
+        sensor_height: Option<f64>,
+        out: &mut GroundLabels,
+    ) {
+        out.ground.clear();
+        out.height.clear();
+        out.non_finite = 0;
+        out.ground.resize(points.len(), false);
+        out.height.resize(points.len(), f32::NAN);
+        self.min_z.fill(EMPTY);
+        let p = &self.params;
+        let min_r2 = (p.min_range * p.min_range) as f32;
+        for q in points {
+            if !(q[0].is_finite() && q[1].is_finite() && q[2].is_finite()) {
+                out.non_finite += 1;
+                continue;
+            }
+            if q[0] * q[0] + q[1] * q[1] < min_r2 {
+                continue;
+            }
+            if let Some(c) = self.cell_of(q[0], q[1]) {
+                let m = &mut self.min_z[c];
+                if q[2] < *m {
+                    *m = q[2];
+                }
+            }
+        }
+        let seed = match sensor_height.filter(|h| h.is_finite()) {
+            Some(h) => -h as f32,
+            None => self.estimate_seed(),
+        };
+        self.propagate(seed);
+        self.classify(points, out);
+    }
+
+    /// Ground under the sensor from the 20th percentile of the cell minima within 12 m.
+    fn estimate_seed(&self) -> f32 {
+        let r = (12.0 / self.params.cell_size).ceil() as isize;
+        let c = (self.n / 2) as isize;
+        let mut v = Vec::new();
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let (x, y) = (c + dx, c + dy);
+                if x < 0 || y < 0 || x >= self.n as isize || y >= self.n as isize {
+                    continue;
+                }
+                let m = self.min_z[y as usize * self.n + x as usize];
+                if m.is_finite() {
+                    v.push(m);
+                }
+            }
+        }
+        if v.is_empty() {
+            return 0.0;
+        }
+        let k = v.len() / 5;
+        *v.select_nth_unstable_by(k, f32::total_cmp).1
+    }
+
+    /// Ring by ring from the sensor cell: each cell's ground is its lowest return when that
+    /// is within slope and step of the ground predicted from the inner ring, else the
+    /// prediction (with its age, which widens the tolerance for the next ring).
+    fn propagate(&mut self, seed: f32) {
+        let n = self.n as isize;
+        let c = n / 2;
+        let p = &self.params;
+        let slope_step = (p.max_slope * p.cell_size) as f32;
+        let step = p.max_step as f32;
+        let ci = (c * n + c) as usize;
+        self.ground[ci] = seed;
+        self.age[ci] = 1;
+        for r in 1..=c {
+            // Cells of ring r (Chebyshev distance r from the centre).
+            let mut visit = |x: isize, y: isize| {
+                let i = (y * n + x) as usize;
+                let mut sum = 0.0f32;
+                let mut wsum = 0.0f32;
+                let mut min_age = u16::MAX;
+                for (dx, dy) in [
+                    (-1, -1),
+                    (0, -1),
+                    (1, -1),
+                    (-1, 0),
+                    (1, 0),
+                    (-1, 1),
+                    (0, 1),
+                    (1, 1),
+                ] {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if (nx - c).abs().max((ny - c).abs()) >= r
+                        || nx < 0
+                        || ny < 0
+                        || nx >= n
+                        || ny >= n
+                    {
+                        continue;
+                    }
+                    let j = (ny * n + nx) as usize;
+                    let a = self.age[j];
+                    let w = 1.0 / (a as f32 * a as f32);
+                    sum += w * self.ground[j];
+                    wsum += w;
+                    min_age = min_age.min(a);
+                }
+                let pred = if wsum > 0.0 { sum / wsum } else { seed };
+                let tol = step + slope_step * min_age as f32;
+                let m = self.min_z[i];
+                if m.is_finite() && m <= pred + tol && m >= pred - tol - slope_step {
+                    self.ground[i] = m;
+                    self.age[i] = 1;
+                } else {
+                    self.ground[i] = pred;
+                    self.age[i] = min_age.saturating_add(1).min(60);
+                }
+            };
+            for x in (c - r)..=(c + r) {
+                visit(x, c - r);
+                visit(x, c + r);
+            }
+            for y in (c - r + 1)..(c + r) {
+                visit(c - r, y);
+                visit(c + r, y);
+            }
+        }
+    }
+
+    fn classify(&self, points: &[[f32; 3]], out: &mut GroundLabels) {
+        let n = self.n;
+        let half = (n / 2) as f32;
+        let inv = 1.0 / self.params.cell_size as f32;
+        let th = self.params.point_threshold as f32;
+        let min_r2 = (self.params.min_range * self.params.min_range) as f32;
+        for (k, q) in points.iter().enumerate() {
+            if !(q[0].is_finite() && q[1].is_finite() && q[2].is_finite()) {
+                continue;
+            }
+            // Bilinear interpolation between the four surrounding cell centres.
+            let fx = q[0] * inv + half;
+            let fy = q[1] * inv + half;
+            let (x0, y0) = (fx.floor(), fy.floor());
+            if x0 < 0.0 || y0 < 0.0 || x0 + 1.0 >= n as f32 || y0 + 1.0 >= n as f32 {
+                continue;
+            }
+            let (tx, ty) = (fx - x0, fy - y0);
+            let i = y0 as usize * n + x0 as usize;
+            let g = &self.ground;
+            let gz = (g[i] * (1.0 - tx) + g[i + 1] * tx) * (1.0 - ty)
+                + (g[i + n] * (1.0 - tx) + g[i + n + 1] * tx) * ty;
+            let h = q[2] - gz;
+            out.height[k] = h;
+            out.ground[k] = h < th && q[0] * q[0] + q[1] * q[1] >= min_r2;
+        }
+    }
+}

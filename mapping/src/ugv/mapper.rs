@@ -1,0 +1,657 @@
+//! The online UGV mapper: scans and poses in, delta batches out.
+//!
+//! Each scan is checked (finite pose, time moving forward, no odometry jump, finite points),
+//! integrated into the occupancy grid (laser beams directly; 3D clouds through ground
+//! segmentation and a virtual scan of the nearest obstacle per bearing), and every
+//! `update_period` the region graph is updated around the robot. Every `publish_period` the
+//! net change since the last batch becomes one minimal [`DeltaBatch`] (removals, additions,
+//! moves, edges, the robot's region), which is applied to the mapper's own
+//! [`SemanticMap`] first: a batch that would not apply is never sent.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
+use super::UgvError;
+use super::grid::OccupancyGrid;
+use super::ground::{GroundLabels, GroundSegmenter};
+use super::profile::RobotProfile;
+use super::regions::{PlacementParams, RegionGraph};
+use crate::delta::{Connection, DeltaBatch, DeltaOp, NodeUpdate};
+use crate::map::SemanticMap;
+use crate::node::{Node, NodeKind, Position};
+
+/// One sensor reading in the sensor's own frame.
+#[derive(Debug, Clone, Copy)]
+pub enum ScanData<'a> {
+    /// A planar laser scan (sensor_msgs/LaserScan).
+    Planar {
+        /// Bearing of the first beam, radians.
+        angle_min: f32,
+        /// Bearing step, radians.
+        angle_increment: f32,
+        /// Shorter ranges are invalid.
+        range_min: f32,
+        /// Longer ranges are no return.
+        range_max: f32,
+        /// One range per beam (NaN/inf allowed: skipped or no return).
+        ranges: &'a [f32],
+    },
+    /// A 3D point cloud (sensor_msgs/PointCloud2, x y z).
+    Cloud {
+        /// Points, possibly with NaN or infinite coordinates.
+        points: &'a [[f32; 3]],
+        /// Sensor height above the ground under it, when known.
+        sensor_height: Option<f64>,
+    },
+}
+
+/// A problem with one input; the scan it came with was skipped or trimmed, the map is intact.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MapWarning {
+    /// Points or ranges with NaN/inf coordinates were dropped.
+    NonFinitePoints {
+        /// How many.
+        count: usize,
+    },
+    /// The scan held no usable point.
+    EmptyScan,
+    /// The pose held NaN or infinite values; scan skipped.
+    BadPose,
+    /// The stamp is older than the previous scan's; scan skipped.
+    TimeBackwards {
+        /// Previous stamp, s.
+        previous: f64,
+        /// This stamp, s.
+        now: f64,
+    },
+    /// The odometry jumped; the jump was removed (the pose continues from before it).
+    OdometryJump {
+        /// Jump length, m.
+        distance: f64,
+        /// Heading change, rad.
+        yaw: f64,
+        /// Time since the previous scan, s.
+        dt: f64,
+    },
+}
+
+impl std::fmt::Display for MapWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MapWarning::NonFinitePoints { count } => {
+                write!(f, "{count} points with NaN or infinite coordinates dropped")
+            }
+            MapWarning::EmptyScan => write!(f, "scan has no usable point; skipped"),
+            MapWarning::BadPose => write!(f, "pose is not finite; scan skipped"),
+            MapWarning::TimeBackwards { previous, now } => write!(
+                f,
+                "time went backwards ({now:.3} s after {previous:.3} s); scan skipped"
+            ),
+            MapWarning::OdometryJump { distance, yaw, dt } => write!(
+                f,
+                "odometry jumped {distance:.2} m / {:.0}° in {dt:.3} s; jump removed",
+                yaw.to_degrees()
+            ),
+        }
+    }
+}
+
+/// Counters of what the mapper did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MapperStats {
+    /// Scans integrated.
+    pub scans: usize,
+    /// Scans skipped.
+    pub skipped: usize,
+    /// Warnings issued.
+    pub warnings: usize,
+    /// Batches emitted.
+    pub batches: usize,
+    /// Graph updates run.
+    pub updates: usize,
+    /// Nodes ever placed / moved / removed.
+    pub placed: usize,
+    /// Node moves.
+    pub moved: usize,
+    /// Node removals.
+    pub removed: usize,
+    /// Ground points / all points of 3D clouds.
+    pub ground_points: usize,
+    /// All points of 3D clouds.
+    pub cloud_points: usize,
+}
+
+/// A robot pose sample on the driven path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathSample {
+    /// Time, s.
+    pub stamp: f64,
+    /// Position in the odometry frame (jumps removed), m.
+    pub pos: (f64, f64),
+}
+
+/// The online mapper of one robot.
+#[derive(Debug, Clone)]
+pub struct UgvMapper {
+    profile: RobotProfile,
+    grid: OccupancyGrid,
+    graph: RegionGraph,
+    ground: GroundSegmenter,
+    labels: GroundLabels,
+    map: SemanticMap,
+    published_nodes: BTreeMap<u32, (f64, f64)>,
+    published_edges: BTreeSet<(u32, u32)>,
+    published_location: Option<u32>,
+    robot_node: Option<u32>,
+    seq: u64,
+    last_stamp: Option<f64>,
+    last_raw: Option<Isometry3<f64>>,
+    correction: Isometry3<f64>,
+    robot: Option<(f64, f64)>,
+    last_update: f64,
+    last_publish: f64,
+    path: Vec<PathSample>,
+    stats: MapperStats,
+    bins: Vec<(f32, f32)>,
+}
+
+const BINS: usize = 1440;
+
+impl UgvMapper {
+    /// A mapper with `profile` (validated here).
+    pub fn new(profile: RobotProfile) -> Result<Self, UgvError> {
+        profile.validate().map_err(|problem| UgvError::Profile {
+            origin: "profile".into(),
+            problem,
+        })?;
+        Ok(UgvMapper {
+            grid: OccupancyGrid::new(profile.cell_size, profile.tile_cells, profile.max_tiles),
+            graph: RegionGraph::new(profile.node_spacing),
+            ground: GroundSegmenter::new(profile.ground.clone()),
+            labels: GroundLabels::default(),
+            map: SemanticMap::new(),
+            published_nodes: BTreeMap::new(),
+            published_edges: BTreeSet::new(),
+            published_location: None,
+            robot_node: None,
+            seq: 0,
+            last_stamp: None,
+            last_raw: None,
+            correction: Isometry3::identity(),
+            robot: None,
+            last_update: f64::NEG_INFINITY,
+            last_publish: f64::NEG_INFINITY,
+            path: Vec::new(),
+            stats: MapperStats::default(),
+            bins: vec![(f32::INFINITY, 0.0); BINS],
+            profile,
+        })
+    }
+
+    /// The profile.
+    pub fn profile(&self) -> &RobotProfile {
+        &self.profile
+    }
+    /// The occupancy grid.
+    pub fn grid(&self) -> &OccupancyGrid {
+        &self.grid
+    }
+    /// The region graph.
+    pub fn graph(&self) -> &RegionGraph {
+        &self.graph
+    }
+    /// The map as published so far (every emitted batch applied).
+    pub fn map(&self) -> &SemanticMap {
+        &self.map
+    }
+    /// The driven path, one sample per 0.1 m (jumps removed).
+    pub fn path(&self) -> &[PathSample] {
+        &self.path
+    }
+    /// Counters.
+    pub fn stats(&self) -> &MapperStats {
+        &self.stats
+    }
+    /// The robot's position (odometry frame, jumps removed), once a scan was integrated.
+    pub fn robot_position(&self) -> Option<(f64, f64)> {
+        self.robot
+    }
+
+    /// Name of region `id`: `<robot>_region_<id>`.
+    pub fn region_name(&self, id: u32) -> String {
+        format!("{}_region_{id}", self.profile.robot)
+    }
+
+    /// Integrates one scan taken at `stamp` (s) with the sensor at `odom_from_sensor`.
+    /// Returns the warnings; a scan with a bad pose or stamp is skipped whole.
+    pub fn add_scan(
+        &mut self,
+        stamp: f64,
+        odom_from_sensor: &Isometry3<f64>,
+        scan: ScanData<'_>,
+    ) -> Vec<MapWarning> {
+        let mut warnings = Vec::new();
+        let t = odom_from_sensor.translation.vector;
+        let q = odom_from_sensor.rotation;
+        if !stamp.is_finite()
+            || !(t.iter().all(|v| v.is_finite()) && q.coords.iter().all(|v| v.is_finite()))
+        {
+            warnings.push(MapWarning::BadPose);
+            return self.skip(warnings);
+        }
+        if let Some(prev) = self.last_stamp
+            && stamp < prev
+        {
+            warnings.push(MapWarning::TimeBackwards {
+                previous: prev,
+                now: stamp,
+            });
+            return self.skip(warnings);
+        }
+        // Odometry jumps: faster than the robot can go, or turning > 90° between scans.
+        if let (Some(prev_raw), Some(prev_stamp)) = (self.last_raw, self.last_stamp) {
+            let dt = stamp - prev_stamp;
+            let step = prev_raw.inverse() * odom_from_sensor;
+            let d = step.translation.vector.xy().norm();
+            let yaw = step.rotation.euler_angles().2.abs();
+            if d > self.profile.max_speed * dt.max(0.05) + 0.5 || yaw > 3.0 * dt.max(0.05) + 0.5 {
+                warnings.push(MapWarning::OdometryJump {
+                    distance: d,
+                    yaw,
+                    dt,
+                });
+                // New correction: the corrected pose continues from the last one.
+                let prev_corrected = self.correction * prev_raw;
+                self.correction = prev_corrected * odom_from_sensor.inverse();
+            }
+        }
+        self.last_raw = Some(*odom_from_sensor);
+        self.last_stamp = Some(stamp);
+        let pose = self.correction * odom_from_sensor;
+        let origin = (pose.translation.vector.x, pose.translation.vector.y);
+        let used = match scan {
+            ScanData::Planar {
+                angle_min,
+                angle_increment,
+                range_min,
+                range_max,
+                ranges,
+            } => self.integrate_planar(
+                &pose,
+                angle_min,
+                angle_increment,
+                range_min,
+                range_max,
+                ranges,
+                &mut warnings,
+            ),
+            ScanData::Cloud {
+                points,
+                sensor_height,
+            } => self.integrate_cloud(&pose, points, sensor_height, &mut warnings),
+        };
+        if !used {
+            warnings.push(MapWarning::EmptyScan);
+        }
+        // The robot's footprint is free whatever was drawn there.
+        self.clear_footprint(origin);
+        self.robot = Some(origin);
+        if self
+            .path
+            .last()
+            .is_none_or(|s| (s.pos.0 - origin.0).hypot(s.pos.1 - origin.1) >= 0.1)
+        {
+            self.path.push(PathSample { stamp, pos: origin });
+        }
+        self.grid.evict_far_from(origin.0, origin.1);
+        self.stats.scans += 1;
+        self.stats.warnings += warnings.len();
+        if stamp - self.last_update >= self.profile.update_period {
+            self.update_graph(stamp);
+        }
+        warnings
+    }
+
+    fn skip(&mut self, warnings: Vec<MapWarning>) -> Vec<MapWarning> {
+        self.stats.skipped += 1;
+        self.stats.warnings += warnings.len();
+        warnings
+    }
+
+    fn clear_footprint(&mut self, at: (f64, f64)) {
+        let r = self.profile.footprint_radius;
+        let c = self.grid.cell_size();
+        let k = (r / c).ceil() as i32;
+        let cc = self.grid.cell_of(at.0, at.1);
+        for dy in -k..=k {
+            for dx in -k..=k {
+                let cell = (cc.0 + dx, cc.1 + dy);
+                let (x, y) = self.grid.center_of(cell);
+                if (x - at.0).hypot(y - at.1) <= r {
+                    self.grid.force_free(cell, -20);
+                }
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn integrate_planar(
+        &mut self,
+        pose: &Isometry3<f64>,
+        angle_min: f32,
+        inc: f32,
+        range_min: f32,
+        range_max: f32,
+        ranges: &[f32],
+        warnings: &mut Vec<MapWarning>,
+    ) -> bool {
+        let max = (self.profile.max_range as f32).min(if range_max > 0.0 {
+            range_max
+        } else {
+            f32::INFINITY
+        });
+        let o = (pose.translation.vector.x, pose.translation.vector.y);
+        let mut bad = 0;
+        let mut used = false;
+        if !(angle_min.is_finite() && inc.is_finite()) {
+            warnings.push(MapWarning::NonFinitePoints {
+                count: ranges.len(),
+            });
+            return false;
+        }
+        for (k, &r) in ranges.iter().enumerate() {
+            if r.is_nan() || r == f32::NEG_INFINITY {
+                bad += 1;
+                continue;
+            }
+            if r < range_min.max(0.0) {
+                continue;
+            }
+            let (hit, rr) = if r >= range_max || r.is_infinite() {
+                (false, max)
+            } else if r > max {
+                (false, max)
+            } else {
+                (true, r)
+            };
+            let a = angle_min + inc * k as f32;
+            let p = pose * Point3::new((rr * a.cos()) as f64, (rr * a.sin()) as f64, 0.0);
+            self.grid.cast(o, (p.x, p.y), hit);
+            used = true;
+        }
+        if bad > 0 {
+            warnings.push(MapWarning::NonFinitePoints { count: bad });
+        }
+        used
+    }
+
+    fn integrate_cloud(
+        &mut self,
+        pose: &Isometry3<f64>,
+        points: &[[f32; 3]],
+        sensor_height: Option<f64>,
+        warnings: &mut Vec<MapWarning>,
+    ) -> bool {
+        // Gravity-aligned, sensor at the origin.
+        let r: UnitQuaternion<f64> = pose.rotation;
+        let m = r.to_rotation_matrix();
+        let m = m.matrix();
+        let level: Vec<[f32; 3]> = points
+            .iter()
+            .map(|p| {
+                let v = m * Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                [v.x as f32, v.y as f32, v.z as f32]
+            })
+            .collect();
+        // A height set in the profile wins over the one from the transforms.
+        let sh = if self.profile.sensor_height > 0.0 {
+            Some(self.profile.sensor_height)
+        } else {
+            sensor_height
+        };
+        let mut labels = std::mem::take(&mut self.labels);
+        self.ground.segment(&level, sh, &mut labels);
+        if labels.non_finite > 0 {
+            warnings.push(MapWarning::NonFinitePoints {
+                count: labels.non_finite,
+            });
+        }
+        let o = (pose.translation.vector.x, pose.translation.vector.y);
+        let max = self.profile.max_range as f32;
+        let (hmin, hmax) = (
+            self.profile.obstacle_min_height as f32,
+            self.profile.obstacle_max_height as f32,
+        );
+        // Virtual scan: nearest obstacle and farthest ground per bearing.
+        self.bins.fill((f32::INFINITY, 0.0));
+        let mut obstacles = Vec::new();
+        let mut ground_cells = Vec::new();
+        let mut any = false;
+        for (k, p) in level.iter().enumerate() {
+            let h = labels.height[k];
+            if !h.is_finite() {
+                continue;
+            }
+            let d = (p[0] * p[0] + p[1] * p[1]).sqrt();
+            if d > max || d < self.profile.ground.min_range as f32 {
+                continue;
+            }
+            any = true;
+            let b = (((p[1].atan2(p[0]) + std::f32::consts::PI) / std::f32::consts::TAU)
+                * BINS as f32) as usize
+                % BINS;
+            if labels.ground[k] {
+                self.stats.ground_points += 1;
+                self.bins[b].1 = self.bins[b].1.max(d);
+                ground_cells.push((o.0 + p[0] as f64, o.1 + p[1] as f64));
+            } else if h >= hmin && h <= hmax {
+                self.bins[b].0 = self.bins[b].0.min(d);
+                obstacles.push((o.0 + p[0] as f64, o.1 + p[1] as f64));
+            }
+        }
+        self.stats.cloud_points += points.len();
+        for (b, &(obs, gmax)) in self.bins.iter().enumerate() {
+            let reach = obs.min(gmax);
+            if reach <= 0.0 || !reach.is_finite() {
+                continue;
+            }
+            let a = (b as f32 + 0.5) / BINS as f32 * std::f32::consts::TAU - std::f32::consts::PI;
+            let end = (
+                o.0 + (reach * a.cos()) as f64,
+                o.1 + (reach * a.sin()) as f64,
+            );
+            self.grid.cast(o, end, false);
+        }
+        for g in ground_cells {
+            let c = self.grid.cell_of(g.0, g.1);
+            self.grid.update(c, super::grid::MISS);
+        }
+        for ob in obstacles {
+            let c = self.grid.cell_of(ob.0, ob.1);
+            self.grid.update(c, super::grid::HIT);
+        }
+        self.labels = labels;
+        any
+    }
+
+    fn placement(&self) -> PlacementParams {
+        PlacementParams {
+            radius: self.profile.footprint_radius,
+            spacing: self.profile.node_spacing,
+            place_range: self.profile.place_range,
+        }
+    }
+
+    fn update_graph(&mut self, stamp: f64) {
+        let Some(robot) = self.robot else {
+            return;
+        };
+        self.last_update = stamp;
+        let p = self.placement();
+        let half = p.place_range + 2.5 * p.spacing + p.radius + 1.0;
+        let c = self.grid.cell_size();
+        let n = (2.0 * half / c).ceil() as usize;
+        let origin = self.grid.cell_of(robot.0 - half, robot.1 - half);
+        let view = self.grid.view(origin, n, n);
+        let (st, node) = self.graph.update(&view, robot, stamp, self.robot_node, &p);
+        self.robot_node = node.or(self
+            .robot_node
+            .filter(|id| self.graph.nodes().contains_key(id)));
+        self.stats.updates += 1;
+        self.stats.placed += st.added;
+        self.stats.moved += st.moved;
+        self.stats.removed += st.removed;
+    }
+
+    /// Checks every node and edge against the whole grid in memory (up to 64 M cells): what
+    /// later evidence contradicts moves or goes.
+    pub fn check_everywhere(&mut self) {
+        let Some((lo, hi)) = self.grid.bounds() else {
+            return;
+        };
+        let (w, h) = ((hi.0 - lo.0 + 1) as usize, (hi.1 - lo.1 + 1) as usize);
+        if w * h > 64 << 20 {
+            return;
+        }
+        let view = self.grid.view(lo, w, h);
+        let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
+        let mut st = super::regions::UpdateStats::default();
+        self.graph
+            .check(&view, &ids, &self.placement(), true, &mut st);
+        self.stats.moved += st.moved;
+        self.stats.removed += st.removed;
+        if let Some(id) = self.robot_node
+            && !self.graph.nodes().contains_key(&id)
+        {
+            self.robot_node = None;
+        }
+    }
+
+    /// The batch of changes since the last one, when `publish_period` has passed since it
+    /// and something changed (no batch is sent for no change).
+    pub fn poll(&mut self, stamp: f64) -> Result<Option<DeltaBatch>, UgvError> {
+        if stamp - self.last_publish < self.profile.publish_period {
+            return Ok(None);
+        }
+        self.last_publish = stamp;
+        self.emit(stamp)
+    }
+
+    /// A last graph update and the batch of whatever has not been sent.
+    pub fn finish(&mut self, stamp: f64) -> Result<Option<DeltaBatch>, UgvError> {
+        self.update_graph(stamp);
+        self.check_everywhere();
+        self.emit(stamp)
+    }
+
+    fn node(&self, id: u32, pos: (f64, f64), first_seen: f64) -> Node {
+        let mut n = Node::new(
+            self.region_name(id),
+            NodeKind::Region,
+            Position::xy(pos.0, pos.1),
+        );
+        n.label = "region".into();
+        n.robot = Some(self.profile.robot.clone());
+        n.first_seen = Some(first_seen);
+        n
+    }
+
+    fn emit(&mut self, stamp: f64) -> Result<Option<DeltaBatch>, UgvError> {
+        let round = |v: f64| (v * 100.0).round() / 100.0;
+        let nodes: BTreeMap<u32, (f64, f64)> = self
+            .graph
+            .nodes()
+            .iter()
+            .map(|(&id, r)| (id, (round(r.pos.0), round(r.pos.1))))
+            .collect();
+        let edges = self.graph.edges();
+        let location = self.robot_node.filter(|id| nodes.contains_key(id));
+        let removed: Vec<u32> = self
+            .published_nodes
+            .keys()
+            .filter(|id| !nodes.contains_key(id))
+            .copied()
+            .collect();
+        let mut added = Vec::new();
+        let mut moved = Vec::new();
+        for (&id, &pos) in &nodes {
+            match self.published_nodes.get(&id) {
+                None => added.push(id),
+                Some(&old) if old != pos => moved.push(id),
+                _ => {}
+            }
+        }
+        let edge_removals: Vec<(u32, u32)> = self
+            .published_edges
+            .iter()
+            .filter(|e| !edges.contains(e) && nodes.contains_key(&e.0) && nodes.contains_key(&e.1))
+            .copied()
+            .collect();
+        let edge_adds: Vec<(u32, u32)> = edges.difference(&self.published_edges).copied().collect();
+        let mut batch = DeltaBatch::new(self.profile.robot.clone(), self.seq + 1, stamp);
+        if !edge_removals.is_empty() {
+            batch.ops.push(DeltaOp::RemoveConnections(
+                edge_removals
+                    .iter()
+                    .map(|&(a, b)| (self.region_name(a), self.region_name(b)))
+                    .collect(),
+            ));
+        }
+        if !removed.is_empty() {
+            batch.ops.push(DeltaOp::RemoveNodes(
+                removed.iter().map(|&id| self.region_name(id)).collect(),
+            ));
+        }
+        if !added.is_empty() {
+            batch.ops.push(DeltaOp::AddNodes(
+                added
+                    .iter()
+                    .map(|&id| self.node(id, nodes[&id], self.graph.nodes()[&id].first_seen))
+                    .collect(),
+            ));
+        }
+        if !moved.is_empty() {
+            batch.ops.push(DeltaOp::UpdateNodeAttributes(
+                moved
+                    .iter()
+                    .map(|&id| NodeUpdate {
+                        name: self.region_name(id),
+                        position: Some(Position::xy(nodes[&id].0, nodes[&id].1)),
+                        ..NodeUpdate::default()
+                    })
+                    .collect(),
+            ));
+        }
+        if !edge_adds.is_empty() {
+            batch.ops.push(DeltaOp::AddConnections(
+                edge_adds
+                    .iter()
+                    .map(|&(a, b)| Connection::new(self.region_name(a), self.region_name(b)))
+                    .collect(),
+            ));
+        }
+        let location_lost = self
+            .published_location
+            .is_some_and(|id| removed.contains(&id));
+        if location != self.published_location || location_lost {
+            batch.ops.push(DeltaOp::UpdateRobotLocation {
+                robot: None,
+                region: location.map(|id| self.region_name(id)),
+            });
+        }
+        if batch.ops.is_empty() {
+            return Ok(None);
+        }
+        // Applied to our own map first: a batch that does not apply is not sent.
+        self.map
+            .apply(&batch)
+            .map_err(|e| UgvError::Batch(e.to_string()))?;
+        self.seq += 1;
+        self.stats.batches += 1;
+        self.published_nodes = nodes;
+        self.published_edges = edges;
+        self.published_location = location;
+        Ok(Some(batch))
+    }
+}

@@ -1,0 +1,574 @@
+//! Region placement: a sparse graph over free space, grown as the robot moves.
+//!
+//! Nodes sit on the ridge of the clearance field (the cells farther from obstacles than
+//! their neighbours: a discrete generalised Voronoi diagram), every `node_spacing` metres,
+//! plus a node wherever the robot is farther than `node_spacing` from every node, so the
+//! driven path is always covered. An edge joins two nodes only when the straight segment
+//! keeps `footprint_radius` clear of every occupied cell and crosses observed free space;
+//! edges that a shorter two-hop path already covers are left out. When later evidence
+//! contradicts a node (it is now occupied or too close to an obstacle) it moves to the
+//! clearest cell nearby, or is removed; an edge that is no longer clear is removed.
+//! Node ids (and so names) never change.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+use super::grid::{CellState, LocalView};
+
+/// A region node of the graph.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Region {
+    /// Stable id (the name is derived from it).
+    pub id: u32,
+    /// Position in the odometry frame, metres.
+    pub pos: (f64, f64),
+    /// Time it was placed, seconds.
+    pub first_seen: f64,
+    /// `true` when placed on the driven path rather than on the clearance ridge.
+    pub on_path: bool,
+}
+
+/// Placement and edge settings (from the robot profile).
+#[derive(Debug, Clone, Copy)]
+pub struct PlacementParams {
+    /// Footprint radius, metres.
+    pub radius: f64,
+    /// Node spacing, metres.
+    pub spacing: f64,
+    /// Nodes are placed at most this far from the robot.
+    pub place_range: f64,
+}
+
+impl PlacementParams {
+    /// Longest edge considered.
+    pub fn edge_range(&self) -> f64 {
+        2.0 * self.spacing
+    }
+}
+
+/// What one update changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UpdateStats {
+    /// Nodes placed.
+    pub added: usize,
+    /// Nodes moved.
+    pub moved: usize,
+    /// Nodes removed.
+    pub removed: usize,
+    /// Edges added.
+    pub edges_added: usize,
+    /// Edges removed.
+    pub edges_removed: usize,
+}
+
+/// The region graph.
+#[derive(Debug, Clone, Default)]
+pub struct RegionGraph {
+    nodes: BTreeMap<u32, Region>,
+    adj: HashMap<u32, BTreeSet<u32>>,
+    /// Edges the robot drove along (`(smaller, larger)`): they need only half the radius.
+    driven: std::collections::HashSet<(u32, u32)>,
+    buckets: HashMap<(i32, i32), Vec<u32>>,
+    bucket: f64,
+    next_id: u32,
+}
+
+fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
+    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
+}
+
+impl RegionGraph {
+    /// An empty graph whose spatial buckets are `bucket` metres wide.
+    pub fn new(bucket: f64) -> Self {
+        RegionGraph {
+            bucket,
+            ..Default::default()
+        }
+    }
+
+    /// Nodes by id.
+    pub fn nodes(&self) -> &BTreeMap<u32, Region> {
+        &self.nodes
+    }
+
+    /// Edges as `(smaller id, larger id)`, sorted.
+    pub fn edges(&self) -> BTreeSet<(u32, u32)> {
+        let mut out = BTreeSet::new();
+        for (&a, ns) in &self.adj {
+            for &b in ns {
+                if a < b {
+                    out.insert((a, b));
+                }
+            }
+        }
+        out
+    }
+
+    /// Number of edges.
+    pub fn edge_count(&self) -> usize {
+        self.adj.values().map(BTreeSet::len).sum::<usize>() / 2
+    }
+
+    /// `true` when a and b are joined.
+    pub fn has_edge(&self, a: u32, b: u32) -> bool {
+        self.adj.get(&a).is_some_and(|s| s.contains(&b))
+    }
+
+    fn key(&self, p: (f64, f64)) -> (i32, i32) {
+        (
+            (p.0 / self.bucket).floor() as i32,
+            (p.1 / self.bucket).floor() as i32,
+        )
+    }
+
+    /// Ids of nodes within `r` of `p`, with distances.
+    pub fn within(&self, p: (f64, f64), r: f64) -> Vec<(u32, f64)> {
+        let k = (r / self.bucket).ceil() as i32;
+        let c = self.key(p);
+        let mut out = Vec::new();
+        for dy in -k..=k {
+            for dx in -k..=k {
+                if let Some(ids) = self.buckets.get(&(c.0 + dx, c.1 + dy)) {
+                    for &id in ids {
+                        let d = dist(self.nodes[&id].pos, p);
+                        if d <= r {
+                            out.push((id, d));
+                        }
+                    }
+                }
+            }
+        }
+        out.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        out
+    }
+
+    /// The node nearest `p` within `r`.
+    pub fn nearest(&self, p: (f64, f64), r: f64) -> Option<(u32, f64)> {
+        self.within(p, r).into_iter().next()
+    }
+
+    fn insert(&mut self, pos: (f64, f64), stamp: f64, on_path: bool) -> u32 {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.nodes.insert(
+            id,
+            Region {
+                id,
+                pos,
+                first_seen: stamp,
+                on_path,
+            },
+        );
+        let k = self.key(pos);
+        self.buckets.entry(k).or_default().push(id);
+        id
+    }
+
+    fn unbucket(&mut self, id: u32) {
+        let k = self.key(self.nodes[&id].pos);
+        if let Some(v) = self.buckets.get_mut(&k) {
+            v.retain(|&x| x != id);
+            if v.is_empty() {
+                self.buckets.remove(&k);
+            }
+        }
+    }
+
+    fn remove(&mut self, id: u32) -> usize {
+        self.unbucket(id);
+        self.nodes.remove(&id);
+        let ns = self.adj.remove(&id).unwrap_or_default();
+        for n in &ns {
+            self.driven.remove(&(id.min(*n), id.max(*n)));
+            if let Some(s) = self.adj.get_mut(n) {
+                s.remove(&id);
+            }
+        }
+        ns.len()
+    }
+
+    fn move_to(&mut self, id: u32, pos: (f64, f64)) {
+        self.unbucket(id);
+        if let Some(n) = self.nodes.get_mut(&id) {
+            n.pos = pos;
+        }
+        let k = self.key(pos);
+        self.buckets.entry(k).or_default().push(id);
+    }
+
+    fn link(&mut self, a: u32, b: u32) {
+        self.adj.entry(a).or_default().insert(b);
+        self.adj.entry(b).or_default().insert(a);
+    }
+
+    fn link_driven(&mut self, a: u32, b: u32) {
+        self.link(a, b);
+        self.driven.insert((a.min(b), a.max(b)));
+    }
+
+    fn unlink(&mut self, a: u32, b: u32) {
+        self.driven.remove(&(a.min(b), a.max(b)));
+        if let Some(s) = self.adj.get_mut(&a) {
+            s.remove(&b);
+        }
+        if let Some(s) = self.adj.get_mut(&b) {
+            s.remove(&a);
+        }
+    }
+
+    /// `true` when a two-hop path a–c–b exists no longer than `factor` × |ab|.
+    fn detour(&self, a: u32, b: u32, factor: f64) -> bool {
+        let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+        let direct = dist(pa, pb);
+        let Some(na) = self.adj.get(&a) else {
+            return false;
+        };
+        let Some(nb) = self.adj.get(&b) else {
+            return false;
+        };
+        na.intersection(nb).any(|c| {
+            let pc = self.nodes[c].pos;
+            dist(pa, pc) + dist(pc, pb) <= factor * direct
+        })
+    }
+
+    /// Clearance an edge keeps: the footprint radius, half of it along the driven path (the
+    /// robot went there). Edges are added with half a cell more and removed below half a
+    /// cell less, so grid noise at the threshold does not toggle them.
+    fn edge_radius(&self, a: u32, b: u32, p: &PlacementParams) -> f64 {
+        if self.driven.contains(&(a.min(b), a.max(b)))
+            || self.nodes[&a].on_path && self.nodes[&b].on_path
+        {
+            0.5 * p.radius
+        } else {
+            p.radius
+        }
+    }
+
+    /// The nearest node within `r` of `p` that `p` sees (no occupied cell between them).
+    pub fn nearest_visible(&self, view: &LocalView, p: (f64, f64), r: f64) -> Option<u32> {
+        self.within(p, r)
+            .into_iter()
+            .find(|&(id, _)| view.segment_clear(p, self.nodes[&id].pos, 0.0, false))
+            .map(|(id, _)| id)
+    }
+
+    /// The clearest free cell within `r` of `p` with clearance ≥ `need`, if any.
+    fn clearest_near(view: &LocalView, p: (f64, f64), r: f64, need: f64) -> Option<(f64, f64)> {
+        let k = (r / view.cell).ceil() as i64;
+        let ci = view.index_of(p.0, p.1)?;
+        let (cx, cy) = ((ci % view.w) as i64, (ci / view.w) as i64);
+        let mut best: Option<(f32, usize)> = None;
+        for dy in -k..=k {
+            for dx in -k..=k {
+                let (x, y) = (cx + dx, cy + dy);
+                if x < 0 || y < 0 || x as usize >= view.w || y as usize >= view.h {
+                    continue;
+                }
+                if ((dx * dx + dy * dy) as f64).sqrt() * view.cell > r {
+                    continue;
+                }
+                let i = y as usize * view.w + x as usize;
+                if view.state[i] != CellState::Free || (view.clearance[i] as f64) < need {
+                    continue;
+                }
+                if best.is_none_or(|(c, _)| view.clearance[i] > c) {
+                    best = Some((view.clearance[i], i));
+                }
+            }
+        }
+        best.map(|(_, i)| view.center(i))
+    }
+
+    /// Moves or removes the nodes among `ids` that `view` now contradicts, and removes their
+    /// edges that are no longer clear (only where the window holds the whole footprint).
+    /// `relaxed` (the final pass over the whole map, where old evidence is least sure) only
+    /// removes nodes in occupied cells and edges crossing occupied cells.
+    pub fn check(
+        &mut self,
+        view: &LocalView,
+        ids: &[u32],
+        p: &PlacementParams,
+        relaxed: bool,
+        st: &mut UpdateStats,
+    ) {
+        let margin = p.radius + 2.0 * view.cell;
+        // 1. Contradicted nodes move to the clearest cell nearby, or go.
+        for id in ids {
+            if !self.nodes.contains_key(id) {
+                continue;
+            }
+            let pos = self.nodes[id].pos;
+            if !view.inside(pos.0, pos.1, margin + p.spacing / 2.0) {
+                continue;
+            }
+            // A node on the driven path was reachable: it tolerates a closer obstacle.
+            let need = if self.nodes[id].on_path {
+                0.5 * p.radius
+            } else {
+                p.radius - 0.5 * view.cell
+            };
+            let need = if relaxed { 0.0 } else { need };
+            let bad = view.state_at(pos.0, pos.1) == CellState::Occupied
+                || view.clearance_at(pos.0, pos.1) < need;
+            if !bad {
+                continue;
+            }
+            match Self::clearest_near(view, pos, p.spacing / 2.0, p.radius) {
+                Some(q) if self.within(q, p.spacing / 2.0).iter().all(|(o, _)| o == id) => {
+                    self.move_to(*id, q);
+                    st.moved += 1;
+                }
+                _ => {
+                    // Its neighbours are joined directly where clear, so a removal does not
+                    // cut the graph.
+                    let ns: Vec<u32> = self
+                        .adj
+                        .get(id)
+                        .map(|s| s.iter().copied().collect())
+                        .unwrap_or_default();
+                    st.edges_removed += self.remove(*id);
+                    st.removed += 1;
+                    for (i, &a) in ns.iter().enumerate() {
+                        for &b in &ns[i + 1..] {
+                            let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+                            if !self.has_edge(a, b)
+                                && dist(pa, pb) <= p.edge_range() * 1.5
+                                && view.segment_clear(pa, pb, self.edge_radius(a, b, p), false)
+                            {
+                                self.link(a, b);
+                                st.edges_added += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // 2. Edges near the robot that are no longer clear go.
+        let local: std::collections::HashSet<u32> = ids
+            .iter()
+            .copied()
+            .filter(|id| self.nodes.contains_key(id))
+            .collect();
+        for &a in ids {
+            if !self.nodes.contains_key(&a) {
+                continue;
+            }
+            let ns: Vec<u32> = self
+                .adj
+                .get(&a)
+                .map(|s| s.iter().copied().collect())
+                .unwrap_or_default();
+            for b in ns {
+                if b < a && local.contains(&b) {
+                    continue; // checked from b
+                }
+                let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+                if !(view.inside(pa.0, pa.1, margin) && view.inside(pb.0, pb.1, margin)) {
+                    continue;
+                }
+                let keep = if relaxed {
+                    0.0
+                } else {
+                    self.edge_radius(a, b, p) - 0.5 * view.cell
+                };
+                if !view.segment_clear(pa, pb, keep, false) {
+                    if std::env::var_os("UGV_DEBUG").is_some() {
+                        let len = dist(pa, pb);
+                        let n = (len / (view.cell / 3.0)).ceil() as usize;
+                        let mut why = String::new();
+                        for k in 0..=n {
+                            let t = k as f64 / n.max(1) as f64;
+                            let (x, y) = (pa.0 + t * (pb.0 - pa.0), pa.1 + t * (pb.1 - pa.1));
+                            let c = view.clearance_at(x, y);
+                            if c < self.edge_radius(a, b, p) - 0.5 * view.cell
+                                || view.state_at(x, y) == CellState::Occupied
+                            {
+                                why = format!(
+                                    "at ({x:.2},{y:.2}) clearance {c:.2} state {:?}",
+                                    view.state_at(x, y)
+                                );
+                                break;
+                            }
+                        }
+                        eprintln!(
+                            "DEBUG unlink {a}-{b} ({:.2},{:.2})-({:.2},{:.2}) driven {} r {} {why}",
+                            pa.0,
+                            pa.1,
+                            pb.0,
+                            pb.1,
+                            self.driven.contains(&(a.min(b), a.max(b))),
+                            self.edge_radius(a, b, p)
+                        );
+                    }
+                    self.unlink(a, b);
+                    st.edges_removed += 1;
+                }
+            }
+        }
+        // 3. Nodes left without edges: ridge nodes go; path nodes rejoin the nearest node
+        // they see clearly.
+        for &id in ids {
+            let Some(n) = self.nodes.get(&id).copied() else {
+                continue;
+            };
+            if self.adj.get(&id).is_some_and(|s| !s.is_empty())
+                || !view.inside(n.pos.0, n.pos.1, margin)
+            {
+                continue;
+            }
+            if !n.on_path {
+                self.remove(id);
+                st.removed += 1;
+                continue;
+            }
+            let near = self.within(n.pos, p.edge_range());
+            for (o, _) in near {
+                if o != id
+                    && view.segment_clear(
+                        n.pos,
+                        self.nodes[&o].pos,
+                        self.edge_radius(id, o, p),
+                        false,
+                    )
+                {
+                    self.link(id, o);
+                    st.edges_added += 1;
+                    break;
+                }
+            }
+        }
+    }
+
+    /// One update around the robot at `robot` (odometry frame) with the grid window `view`.
+    /// Returns the change counts and the id of the robot's node.
+    pub fn update(
+        &mut self,
+        view: &LocalView,
+        robot: (f64, f64),
+        stamp: f64,
+        prev_robot_node: Option<u32>,
+        p: &PlacementParams,
+    ) -> (UpdateStats, Option<u32>) {
+        let mut st = UpdateStats::default();
+        let margin = p.radius + 2.0 * view.cell;
+        let half = 0.5 * (view.w.max(view.h) as f64) * view.cell * std::f64::consts::SQRT_2;
+        let ids: Vec<u32> = self
+            .within(robot, half)
+            .into_iter()
+            .map(|(id, _)| id)
+            .collect();
+        self.check(view, &ids, p, false, &mut st);
+        // 3. The robot's own node: the nearest within spacing, else a new one where it is.
+        let mut robot_node = self.nearest_visible(view, robot, p.spacing);
+        if robot_node.is_none() && view.inside(robot.0, robot.1, margin) {
+            robot_node = Some(self.insert(robot, stamp, true));
+            st.added += 1;
+        }
+        // 4. Ridge cells of the clearance field near the robot, clearest first.
+        let mut cands: Vec<(f32, usize)> = Vec::new();
+        let r_cells = (p.place_range / view.cell).ceil() as i64;
+        if let Some(ci) = view.index_of(robot.0, robot.1) {
+            let (cx, cy) = ((ci % view.w) as i64, (ci / view.w) as i64);
+            for y in (cy - r_cells).max(1)..=(cy + r_cells).min(view.h as i64 - 2) {
+                for x in (cx - r_cells).max(1)..=(cx + r_cells).min(view.w as i64 - 2) {
+                    let i = y as usize * view.w + x as usize;
+                    let c = view.clearance_known[i];
+                    if view.state[i] != CellState::Free
+                        || !c.is_finite()
+                        || (c as f64) < p.radius + view.cell
+                    {
+                        continue;
+                    }
+                    let (dx, dy) = (x - cx, y - cy);
+                    if ((dx * dx + dy * dy) as f64).sqrt() * view.cell > p.place_range {
+                        continue;
+                    }
+                    let w = view.w as i64;
+                    let ridge = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+                        .iter()
+                        .filter(|(ox, oy)| {
+                            view.clearance_known[((y + oy) * w + x + ox) as usize] > c
+                        })
+                        .count()
+                        <= 1;
+                    if ridge {
+                        cands.push((c, i));
+                    }
+                }
+            }
+        }
+        cands.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        for (_, i) in cands {
+            let q = view.center(i);
+            // Only where it can join the graph: a clear segment to a node in edge range.
+            if self.nearest(q, p.spacing).is_none()
+                && self.within(q, p.edge_range()).iter().any(|&(o, _)| {
+                    view.segment_clear(q, self.nodes[&o].pos, p.radius + 0.5 * view.cell, true)
+                })
+            {
+                self.insert(q, stamp, false);
+                st.added += 1;
+            }
+        }
+        // 5. Edges among nearby nodes, shortest first, where clear and not already covered.
+        let near: Vec<u32> = self
+            .within(robot, p.place_range + p.spacing)
+            .into_iter()
+            .map(|(id, _)| id)
+            .collect();
+        let mut pairs = Vec::new();
+        for &a in &near {
+            let pa = self.nodes[&a].pos;
+            for (b, d) in self.within(pa, p.edge_range()) {
+                if b > a && !self.has_edge(a, b) {
+                    pairs.push((d, a, b));
+                }
+            }
+        }
+        pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+        for (_, a, b) in pairs {
+            let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+            if !(view.inside(pa.0, pa.1, margin) && view.inside(pb.0, pb.1, margin)) {
+                continue;
+            }
+            if self.detour(a, b, 1.3)
+                || !view.segment_clear(pa, pb, p.radius + 0.5 * view.cell, true)
+            {
+                continue;
+            }
+            self.link(a, b);
+            st.edges_added += 1;
+        }
+        // 6. The driven path stays connected: previous node to this one (the robot just
+        // drove between them), through a node where the robot is when the chord is blocked.
+        if let (Some(prev), Some(cur)) = (prev_robot_node, robot_node)
+            && prev != cur
+            && self.nodes.contains_key(&prev)
+            && self.has_edge(prev, cur)
+        {
+            // The robot drove along an existing edge: it is now a driven edge.
+            self.driven.insert((prev.min(cur), prev.max(cur)));
+        } else if let (Some(prev), Some(cur)) = (prev_robot_node, robot_node)
+            && prev != cur
+            && self.nodes.contains_key(&prev)
+        {
+            let (pp, pc) = (self.nodes[&prev].pos, self.nodes[&cur].pos);
+            let r = 0.5 * p.radius;
+            if view.segment_clear(pp, pc, r, false) {
+                self.link_driven(prev, cur);
+                st.edges_added += 1;
+            } else if dist(pc, robot) > p.spacing / 4.0
+                && view.segment_clear(pp, robot, r, false)
+                && view.segment_clear(robot, pc, r, false)
+            {
+                let mid = self.insert(robot, stamp, true);
+                st.added += 1;
+                self.link_driven(prev, mid);
+                self.link_driven(mid, cur);
+                st.edges_added += 2;
+                robot_node = Some(mid);
+            }
+        }
+        (st, robot_node)
+    }
+}
