@@ -1,2 +1,25 @@
-//! The per-robot agent: robot profile, ROS 2 I/O and the zenoh link to the basestation.
-//! Not implemented yet: see issue G.
+//! The per-robot SPINE-HT agent (paper §III-A, §IV): it receives subtasks from the
+//! basestation, runs the behaviors on a robot interface, and streams map deltas, outcomes
+//! and heartbeats back over a link that drops in and out.
+//!
+//! - [`profile`]: the robot profile (name, platform, capabilities, sensors, speeds, topics);
+//! - [`robot`]: the robot-interface trait and the simulator implementation;
+//! - [`exec`]: behavior execution (paths on the region graph, blocked edges, inspect,
+//!   map_region, explore);
+//! - [`outbox`]: the durable store-and-forward outbox (write-ahead, fsync, survives kill -9);
+//! - [`agent`]: the core tying them together, plain data in and out;
+//! - [`link`]: the zenoh session (loopback peer default, multicast scouting off).
+
+#![warn(missing_docs)]
+
+pub mod agent;
+pub mod exec;
+pub mod link;
+pub mod outbox;
+pub mod profile;
+pub mod robot;
+
+pub use agent::{Agent, AgentError, Timing};
+pub use outbox::Outbox;
+pub use profile::AgentProfile;
+pub use robot::{Motion, RobotInterface, SimRobot};

@@ -1,0 +1,630 @@
+//! The agent core: subtask queue, execution, region tracking along the driven path, the
+//! durable outbox and what to send. Plain logic: messages in, encoded messages out
+//! ([`Agent::take_outgoing`]); the binary moves bytes over zenoh.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::path::Path;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use behaviors::{BehaviorCall, FailureReason, Outcome, Robot};
+use mapping::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, SemanticMap};
+use protocol::to_agent::{self, Mode, Subtask};
+use protocol::to_basestation::{
+    self, AgentState, Announce, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2, SnapshotReply,
+};
+use protocol::{Stream, Topic};
+use thiserror::Error;
+
+use crate::exec::{AT_REGION_M, Context, Execution, Finished, region_at};
+use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
+use crate::profile::AgentProfile;
+use crate::robot::RobotInterface;
+
+/// Agent failures.
+#[derive(Debug, Error)]
+pub enum AgentError {
+    /// The outbox failed (disk).
+    #[error(transparent)]
+    Outbox(#[from] OutboxError),
+    /// A message that does not decode.
+    #[error("message on {key}: {source}")]
+    Decode {
+        /// Where it came from.
+        key: String,
+        /// Why.
+        source: protocol::DecodeError,
+    },
+}
+
+/// Timing of the agent's periodic messages, robot-time seconds.
+#[derive(Debug, Clone)]
+pub struct Timing {
+    /// Between heartbeats.
+    pub heartbeat: f64,
+    /// An unacknowledged entry is sent again after this long.
+    pub resend_after: f64,
+    /// Most entries resent per stream at once.
+    pub resend_max: usize,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Timing {
+            heartbeat: 1.0,
+            resend_after: 2.0,
+            resend_max: 256,
+        }
+    }
+}
+
+/// Counters for tests and benchmarks.
+#[derive(Debug, Clone, Default)]
+pub struct AgentStats {
+    /// Delta batches created.
+    pub batches: u64,
+    /// Outcomes created.
+    pub outcomes: u64,
+    /// Entries sent again.
+    pub resent: u64,
+    /// Messages that did not decode.
+    pub bad_messages: u64,
+    /// Own batches the local map rejected (dropped, logged).
+    pub rejected_batches: u64,
+}
+
+struct Running {
+    subtask: Subtask,
+    exec: Execution,
+    batches: Vec<u64>,
+}
+
+struct Tracker {
+    location: Option<String>,
+    last_pos: Option<[f64; 2]>,
+    driven: f64,
+    placed: u64,
+}
+
+/// One robot's agent.
+pub struct Agent {
+    profile: AgentProfile,
+    robot: Robot,
+    boot: u64,
+    outbox: Outbox,
+    recovery: Recovery,
+    map: SemanticMap,
+    current: Option<Running>,
+    queue: VecDeque<Subtask>,
+    seen: BTreeSet<u64>,
+    labels: Vec<String>,
+    tracker: Tracker,
+    outgoing: Vec<(String, Vec<u8>)>,
+    sent_at: BTreeMap<(Stream, u64), f64>,
+    next_heartbeat: f64,
+    heartbeats: u64,
+    timing: Timing,
+    stats: AgentStats,
+    log: Vec<String>,
+}
+
+fn unix_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+impl Agent {
+    /// An agent for `profile` planning on `map`, with its durable state in `state_dir`
+    /// (boot counter incremented, unacknowledged outbox entries restored for resending).
+    pub fn new(
+        profile: AgentProfile,
+        map: SemanticMap,
+        state_dir: &Path,
+        timing: Timing,
+    ) -> Result<Agent, AgentError> {
+        let boot = next_boot(state_dir)?;
+        let (outbox, recovery) = Outbox::open(state_dir)?;
+        let mut agent = Agent {
+            robot: profile.robot(),
+            profile,
+            boot,
+            outbox,
+            recovery,
+            map,
+            current: None,
+            queue: VecDeque::new(),
+            seen: BTreeSet::new(),
+            labels: Vec::new(),
+            tracker: Tracker {
+                location: None,
+                last_pos: None,
+                driven: 0.0,
+                placed: 0,
+            },
+            outgoing: Vec::new(),
+            sent_at: BTreeMap::new(),
+            next_heartbeat: f64::NEG_INFINITY,
+            heartbeats: 0,
+            timing,
+            stats: AgentStats::default(),
+            log: Vec::new(),
+        };
+        // Own unacknowledged batches are part of what the robot knows.
+        let own: Vec<Vec<u8>> = agent
+            .outbox
+            .unacked(Stream::Deltas)
+            .map(|(_, b)| b.to_vec())
+            .collect();
+        for bytes in own {
+            if let Ok(to_basestation::Message::Deltas(d)) = to_basestation::decode(&bytes) {
+                let _ = agent.map.apply(&d.batch);
+            }
+        }
+        Ok(agent)
+    }
+
+    /// The boot counter.
+    pub fn boot(&self) -> u64 {
+        self.boot
+    }
+
+    /// What opening the outbox restored.
+    pub fn recovery(&self) -> &Recovery {
+        &self.recovery
+    }
+
+    /// The agent's map.
+    pub fn map(&self) -> &SemanticMap {
+        &self.map
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> &AgentStats {
+        &self.stats
+    }
+
+    /// The outbox.
+    pub fn outbox(&self) -> &Outbox {
+        &self.outbox
+    }
+
+    /// `true` with no subtask running or queued.
+    pub fn idle(&self) -> bool {
+        self.current.is_none() && self.queue.is_empty()
+    }
+
+    /// The messages to publish, `(key, bytes)`, in order.
+    pub fn take_outgoing(&mut self) -> Vec<(String, Vec<u8>)> {
+        std::mem::take(&mut self.outgoing)
+    }
+
+    /// Log lines since the last call.
+    pub fn take_log(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.log)
+    }
+
+    fn send(&mut self, message: &to_basestation::Message) {
+        match message.key() {
+            Ok(key) => self.outgoing.push((key, to_basestation::encode(message))),
+            Err(e) => self.log.push(format!("cannot send: {e}")),
+        }
+    }
+
+    /// Decodes and handles one message received on `key`.
+    pub fn handle_bytes(
+        &mut self,
+        key: &str,
+        bytes: &[u8],
+        robot: &mut dyn RobotInterface,
+    ) -> Result<(), AgentError> {
+        match to_agent::decode(bytes) {
+            Ok(message) => self.handle(message, robot),
+            Err(source) => {
+                self.stats.bad_messages += 1;
+                Err(AgentError::Decode {
+                    key: key.to_string(),
+                    source,
+                })
+            }
+        }
+    }
+
+    /// Handles one message from the basestation.
+    pub fn handle(
+        &mut self,
+        message: to_agent::Message,
+        robot: &mut dyn RobotInterface,
+    ) -> Result<(), AgentError> {
+        let now = robot.time();
+        match message {
+            to_agent::Message::Subtask(subtask) => {
+                if !self.seen.insert(subtask.id) {
+                    return Ok(()); // a repeat
+                }
+                if subtask.mode == Mode::Preempt {
+                    if let Some(mut running) = self.current.take() {
+                        let f = running.exec.abort(robot, FailureReason::Preempted);
+                        self.finish(running.subtask, f, running.batches, now)?;
+                    }
+                    while let Some(queued) = self.queue.pop_front() {
+                        let f = Finished {
+                            success: false,
+                            reason: Some(FailureReason::Preempted),
+                            answer: None,
+                        };
+                        self.finish(queued, f, Vec::new(), now)?;
+                    }
+                }
+                self.queue.push_back(subtask);
+            }
+            to_agent::Message::Cancel { subtask } => {
+                let cancelled = Finished {
+                    success: false,
+                    reason: Some(FailureReason::Cancelled),
+                    answer: None,
+                };
+                if self
+                    .current
+                    .as_ref()
+                    .is_some_and(|r| r.subtask.id == subtask)
+                {
+                    let mut running = self.current.take().expect("checked");
+                    let f = running.exec.abort(robot, FailureReason::Cancelled);
+                    self.finish(running.subtask, f, running.batches, now)?;
+                } else if let Some(i) = self.queue.iter().position(|s| s.id == subtask) {
+                    let s = self.queue.remove(i).expect("found");
+                    self.finish(s, cancelled, Vec::new(), now)?;
+                }
+            }
+            to_agent::Message::Ack(ack) => {
+                self.outbox.ack(ack.stream, ack.up_to)?;
+                let acked = self.outbox.acked(ack.stream);
+                self.sent_at
+                    .retain(|(s, q), _| *s != ack.stream || *q > acked);
+            }
+            to_agent::Message::Labels { labels } => self.labels = labels,
+            to_agent::Message::SnapshotRequest { request } => {
+                let mut seqs = BTreeMap::new();
+                seqs.insert(
+                    self.robot.name.clone(),
+                    self.outbox.next_seq(Stream::Deltas) - 1,
+                );
+                let reply = to_basestation::Message::Snapshot(Box::new(SnapshotReply {
+                    robot: self.robot.name.clone(),
+                    request,
+                    snapshot: MapSnapshot {
+                        seqs,
+                        map: self.map.clone(),
+                    },
+                }));
+                self.send(&reply);
+            }
+            to_agent::Message::Resend { stream, from, to } => {
+                let entries: Vec<(u64, Vec<u8>)> = self
+                    .outbox
+                    .unacked(stream)
+                    .filter(|(s, _)| (from..=to).contains(s))
+                    .map(|(s, b)| (s, b.to_vec()))
+                    .collect();
+                for (seq, bytes) in entries {
+                    self.resend(stream, seq, bytes, now);
+                }
+            }
+            to_agent::Message::Map(snapshot) => {
+                self.map = snapshot.map;
+                let done = snapshot.seqs.get(&self.robot.name).copied().unwrap_or(0);
+                let own: Vec<Vec<u8>> = self
+                    .outbox
+                    .unacked(Stream::Deltas)
+                    .filter(|(s, _)| *s > done)
+                    .map(|(_, b)| b.to_vec())
+                    .collect();
+                for bytes in own {
+                    if let Ok(to_basestation::Message::Deltas(d)) = to_basestation::decode(&bytes) {
+                        let _ = self.map.apply(&d.batch);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn resend(&mut self, stream: Stream, seq: u64, bytes: Vec<u8>, now: f64) {
+        let topic = match stream {
+            Stream::Deltas => Topic::Deltas,
+            Stream::Outcomes => Topic::Outcomes,
+        };
+        if let Ok(key) = topic.key(&self.robot.name) {
+            self.outgoing.push((key, bytes));
+            self.sent_at.insert((stream, seq), now);
+            self.stats.resent += 1;
+        }
+    }
+
+    /// Creates, applies, stores durably and sends one delta batch; returns its seq.
+    fn emit(
+        &mut self,
+        ops: Vec<DeltaOp>,
+        now: f64,
+        subtask: Option<u64>,
+    ) -> Result<Option<u64>, AgentError> {
+        if ops.is_empty() {
+            return Ok(None);
+        }
+        let seq = self.outbox.next_seq(Stream::Deltas);
+        let batch = DeltaBatch {
+            robot: self.robot.name.clone(),
+            seq,
+            stamp: now,
+            ops,
+        };
+        if let Err(e) = self.map.apply(&batch) {
+            self.stats.rejected_batches += 1;
+            self.log
+                .push(format!("own batch rejected by the local map, dropped: {e}"));
+            return Ok(None);
+        }
+        let message = to_basestation::Message::Deltas(DeltaEnvelope {
+            batch,
+            created_unix_ns: unix_ns(),
+            subtask,
+        });
+        let bytes = to_basestation::encode(&message);
+        self.outbox.push(Stream::Deltas, seq, bytes.clone())?;
+        self.stats.batches += 1;
+        self.sent_at.insert((Stream::Deltas, seq), now);
+        self.outgoing
+            .push((Topic::Deltas.key(&self.robot.name).expect("valid"), bytes));
+        Ok(Some(seq))
+    }
+
+    fn finish(
+        &mut self,
+        subtask: Subtask,
+        finished: Finished,
+        batches: Vec<u64>,
+        now: f64,
+    ) -> Result<(), AgentError> {
+        let seq = self.outbox.next_seq(Stream::Outcomes);
+        let outcome = Outcome {
+            subtask: subtask.id,
+            robot: self.robot.name.clone(),
+            call: subtask.call.clone(),
+            success: finished.success,
+            reason: finished.reason,
+            answer: finished.answer,
+            map_batches: batches,
+        };
+        self.log.push(outcome.render());
+        let message = to_basestation::Message::Outcome(OutcomeReport::new(seq, now, outcome));
+        let bytes = to_basestation::encode(&message);
+        self.outbox.push(Stream::Outcomes, seq, bytes.clone())?;
+        self.stats.outcomes += 1;
+        self.sent_at.insert((Stream::Outcomes, seq), now);
+        self.outgoing
+            .push((Topic::Outcomes.key(&self.robot.name).expect("valid"), bytes));
+        Ok(())
+    }
+
+    /// Regions along the driven path: the location, connections the robot drove, new
+    /// regions where the map has none within the profile's spacing.
+    fn track(&mut self, pose: Pose2, now: f64) -> Vec<DeltaOp> {
+        let pos = [pose.x, pose.y];
+        let mut ops = Vec::new();
+        if let Some(last) = self.tracker.last_pos {
+            self.tracker.driven += dist(last, pos);
+        }
+        self.tracker.last_pos = Some(pos);
+        let spacing = self.profile.region_spacing;
+        let here = region_at(&self.map, pos);
+        let prev = self.tracker.location.clone();
+        let prev_pos = prev
+            .as_ref()
+            .and_then(|p| self.map.node(p))
+            .map(|n| [n.position.x, n.position.y]);
+        let connect = |ops: &mut Vec<DeltaOp>, map: &SemanticMap, a: &str, b: &str, driven: f64| {
+            if let (Some(na), Some(nb)) = (map.node(a), map.node(b)) {
+                let d = dist(
+                    [na.position.x, na.position.y],
+                    [nb.position.x, nb.position.y],
+                );
+                if map.edge(a, b).is_none() && driven <= 1.5 * d + 2.0 && d <= 2.5 * spacing {
+                    ops.push(DeltaOp::AddConnections(vec![Connection::new(a, b)]));
+                }
+            }
+        };
+        match here {
+            Some(region) if Some(&region) != prev.as_ref() => {
+                if let Some(p) = &prev {
+                    connect(&mut ops, &self.map, p, &region, self.tracker.driven);
+                }
+                ops.push(DeltaOp::UpdateRobotLocation {
+                    robot: None,
+                    region: Some(region.clone()),
+                });
+                self.tracker.location = Some(region);
+                self.tracker.driven = 0.0;
+            }
+            Some(_) => {}
+            None if self.robot.platform.is_ground() => {
+                let far = self
+                    .map
+                    .nearest_region(pos[0], pos[1])
+                    .is_none_or(|(_, d)| d >= spacing);
+                let left = prev_pos.is_none_or(|p| dist(p, pos) >= spacing);
+                if far && left {
+                    self.tracker.placed += 1;
+                    let name = format!(
+                        "{}_b{}_region_{}",
+                        self.robot.name, self.boot, self.tracker.placed
+                    );
+                    let mut node = Node::region(
+                        &name,
+                        (pos[0] * 100.0).round() / 100.0,
+                        (pos[1] * 100.0).round() / 100.0,
+                    );
+                    node.label = "region".into();
+                    node.robot = Some(self.robot.name.clone());
+                    node.first_seen = Some(now);
+                    node.description = Some("added along the driven path".into());
+                    ops.push(DeltaOp::AddNodes(vec![node]));
+                    if let Some(p) = &prev
+                        && self.tracker.driven <= 2.5 * spacing
+                    {
+                        ops.push(DeltaOp::AddConnections(vec![Connection::new(
+                            p.clone(),
+                            name.clone(),
+                        )]));
+                    }
+                    ops.push(DeltaOp::UpdateRobotLocation {
+                        robot: None,
+                        region: Some(name.clone()),
+                    });
+                    self.tracker.location = Some(name);
+                    self.tracker.driven = 0.0;
+                }
+            }
+            None => {}
+        }
+        ops
+    }
+
+    /// One control step after the robot advanced: track regions, run the subtask, emit a
+    /// batch of what changed, an outcome when it ended, heartbeats and resends when due.
+    pub fn tick(&mut self, robot: &mut dyn RobotInterface) -> Result<(), AgentError> {
+        let now = robot.time();
+        let pose = robot.pose();
+        let mut ops = match pose {
+            Some(p) if self.robot.platform.is_ground() => self.track(p, now),
+            _ => Vec::new(),
+        };
+        // Tracked edits first, so the execution sees them.
+        if !ops.is_empty() {
+            let subtask = self.current.as_ref().map(|r| r.subtask.id);
+            if let Some(seq) = self.emit(std::mem::take(&mut ops), now, subtask)?
+                && let Some(r) = &mut self.current
+            {
+                r.batches.push(seq);
+            }
+        }
+        if self.current.is_none()
+            && let Some(subtask) = self.queue.pop_front()
+        {
+            match BehaviorCall::parse(&subtask.call) {
+                Ok(BehaviorCall::SetLabels { labels, .. }) => {
+                    self.labels = labels;
+                    let f = Finished {
+                        success: true,
+                        reason: None,
+                        answer: None,
+                    };
+                    self.finish(subtask, f, Vec::new(), now)?;
+                }
+                Ok(call) => {
+                    let exec = Execution::new(subtask.id, call, now, subtask.deadline_s);
+                    self.current = Some(Running {
+                        subtask,
+                        exec,
+                        batches: Vec::new(),
+                    });
+                }
+                Err(e) => {
+                    let f = Finished {
+                        success: false,
+                        reason: Some(FailureReason::Other {
+                            message: e.to_string(),
+                        }),
+                        answer: None,
+                    };
+                    self.finish(subtask, f, Vec::new(), now)?;
+                }
+            }
+        }
+        if let Some(mut running) = self.current.take() {
+            let ctx = Context {
+                robot: self.robot.clone(),
+                nominal_speed: self.profile.speeds.nominal,
+                labels: self.labels.clone(),
+            };
+            let step = running.exec.step(robot, &self.map, &ctx);
+            if let Some(seq) = self.emit(step.ops, now, Some(running.subtask.id))? {
+                running.batches.push(seq);
+            }
+            match step.finished {
+                Some(f) => self.finish(running.subtask, f, running.batches, now)?,
+                None => self.current = Some(running),
+            }
+        }
+        if now >= self.next_heartbeat {
+            self.next_heartbeat = now + self.timing.heartbeat;
+            self.heartbeat(now, pose.unwrap_or_default());
+        }
+        for stream in Stream::ALL {
+            let due: Vec<(u64, Vec<u8>)> = self
+                .outbox
+                .unacked(stream)
+                .filter(|(seq, _)| {
+                    self.sent_at
+                        .get(&(stream, *seq))
+                        .is_none_or(|t| now - t >= self.timing.resend_after)
+                })
+                .take(self.timing.resend_max)
+                .map(|(s, b)| (s, b.to_vec()))
+                .collect();
+            for (seq, bytes) in due {
+                self.resend(stream, seq, bytes, now);
+            }
+        }
+        Ok(())
+    }
+
+    fn heartbeat(&mut self, now: f64, pose: Pose2) {
+        if self.heartbeats % 10 == 0 {
+            let announce = to_basestation::Message::Announce(Announce {
+                robot: self.robot.name.clone(),
+                platform: self.robot.platform,
+                capabilities: self.robot.capabilities.clone(),
+                sensors: self.profile.sensors.clone(),
+                boot: self.boot,
+            });
+            self.send(&announce);
+        }
+        self.heartbeats += 1;
+        let (subtask, call, progress, state) = match &self.current {
+            Some(r) => (
+                Some(r.subtask.id),
+                Some(r.subtask.call.clone()),
+                r.exec.progress(),
+                AgentState::Busy,
+            ),
+            None => (None, None, 0.0, AgentState::Idle),
+        };
+        let region = self.tracker.location.clone().filter(|r| {
+            self.map.node(r).is_some_and(|n| {
+                dist([n.position.x, n.position.y], [pose.x, pose.y]) <= AT_REGION_M
+            })
+        });
+        let hb = to_basestation::Message::Heartbeat(Heartbeat {
+            robot: self.robot.name.clone(),
+            boot: self.boot,
+            stamp: now,
+            pose,
+            region,
+            state,
+            subtask,
+            call,
+            progress,
+            queued: self.queue.len() as u32,
+            last_delta_seq: self.outbox.next_seq(Stream::Deltas) - 1,
+            unacked: [
+                self.outbox.len(Stream::Deltas) as u64,
+                self.outbox.len(Stream::Outcomes) as u64,
+            ],
+        });
+        self.send(&hb);
+    }
+}

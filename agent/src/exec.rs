@@ -1,0 +1,702 @@
+//! Behavior execution (paper §III-A): each subtask becomes an [`Execution`] that is stepped
+//! with the robot interface and the agent's map, and yields map edits and, at the end, an
+//! outcome. Navigation plans a path on the region graph and follows it leg by leg; a leg
+//! that the robot cannot drive (no path, blocked for long, a detour far longer than the
+//! edge, or far slower than expected) is a blocked edge: it is removed from the map
+//! (`remove_connections`) and the subtask fails with "path between A and B was blocked".
+
+use std::f64::consts::PI;
+
+use behaviors::catalog::spec;
+use behaviors::precondition::COORD_TOLERANCE_M;
+use behaviors::{BehaviorCall, FailureReason, Robot};
+use mapping::{Connection, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
+
+use crate::robot::{Detection, Motion, RobotInterface};
+
+/// A leg counts as reached within this distance of its region, metres.
+pub const ARRIVE_TOLERANCE_M: f64 = 1.2;
+/// Blocked for longer than this (robot time) is a blocked edge, seconds.
+pub const BLOCKED_FOR_S: f64 = 4.0;
+/// Distance within which the robot is "at" a region, metres.
+pub const AT_REGION_M: f64 = 1.6;
+
+/// How a finished subtask ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finished {
+    /// Whether it succeeded.
+    pub success: bool,
+    /// Why not.
+    pub reason: Option<FailureReason>,
+    /// Answer text.
+    pub answer: Option<String>,
+}
+
+impl Finished {
+    fn ok(answer: Option<String>) -> Self {
+        Finished {
+            success: true,
+            reason: None,
+            answer,
+        }
+    }
+
+    fn fail(reason: FailureReason, answer: Option<String>) -> Self {
+        Finished {
+            success: false,
+            reason: Some(reason),
+            answer,
+        }
+    }
+}
+
+/// What one step produced.
+#[derive(Debug, Default)]
+pub struct Step {
+    /// Map edits to publish (one batch).
+    pub ops: Vec<DeltaOp>,
+    /// Set when the subtask ended.
+    pub finished: Option<Finished>,
+}
+
+/// What the executor knows about the robot running it.
+#[derive(Debug, Clone)]
+pub struct Context {
+    /// The robot.
+    pub robot: Robot,
+    /// Nominal speed, m/s.
+    pub nominal_speed: f64,
+    /// The open-vocabulary labels the detectors look for (empty: everything).
+    pub labels: Vec<String>,
+}
+
+#[derive(Debug, Clone)]
+struct Leg {
+    from: Option<String>,
+    to: String,
+    goal: [f64; 2],
+    length: f64,
+}
+
+#[derive(Debug, Clone)]
+enum After {
+    Nothing,
+    LookAround { region: String },
+    Inspect { object: String, query: String },
+}
+
+#[derive(Debug, Clone)]
+enum Phase {
+    Start,
+    Legs {
+        legs: Vec<Leg>,
+        index: usize,
+        after: After,
+        leg_started: Option<f64>,
+        driven: f64,
+        blocked_since: Option<f64>,
+    },
+    LookAround {
+        region: String,
+        until: f64,
+        next_look: f64,
+        seen: Vec<Detection>,
+    },
+    Face {
+        object: String,
+        query: String,
+        target: [f64; 2],
+        until: f64,
+    },
+    Travel {
+        goal: [f64; 2],
+        tolerance: f64,
+        initial: f64,
+        started: bool,
+        stuck_since: Option<f64>,
+    },
+    Done,
+}
+
+/// One subtask being run.
+#[derive(Debug, Clone)]
+pub struct Execution {
+    /// Subtask id.
+    pub id: u64,
+    /// The parsed call.
+    pub call: BehaviorCall,
+    started: f64,
+    deadline_s: Option<f64>,
+    phase: Phase,
+    progress: f64,
+    last_pos: Option<[f64; 2]>,
+    new_objects: usize,
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+fn wrap(a: f64) -> f64 {
+    let mut a = a % (2.0 * PI);
+    if a > PI {
+        a -= 2.0 * PI;
+    } else if a <= -PI {
+        a += 2.0 * PI;
+    }
+    a
+}
+
+/// The region the robot is at (nearest within [`AT_REGION_M`]), if any.
+pub fn region_at(map: &SemanticMap, p: [f64; 2]) -> Option<String> {
+    map.nearest_region(p[0], p[1])
+        .filter(|(_, d)| *d <= AT_REGION_M)
+        .map(|(n, _)| n.name.clone())
+}
+
+/// Checks the call's capability requirements; `Some(missing)` names the first one unmet.
+pub fn missing_capability(call: &BehaviorCall, robot: &Robot) -> Option<String> {
+    let entry = spec(call.name())?;
+    entry
+        .requires
+        .iter()
+        .find(|r| !r.met_by(&robot.capabilities))
+        .map(|r| r.describe())
+}
+
+impl Execution {
+    /// A subtask starting at robot time `now`.
+    pub fn new(id: u64, call: BehaviorCall, now: f64, deadline_s: Option<f64>) -> Execution {
+        Execution {
+            id,
+            call,
+            started: now,
+            deadline_s,
+            phase: Phase::Start,
+            progress: 0.0,
+            last_pos: None,
+            new_objects: 0,
+        }
+    }
+
+    /// Progress, 0 to 1.
+    pub fn progress(&self) -> f64 {
+        self.progress.clamp(0.0, 1.0)
+    }
+
+    /// Stops the robot and ends the subtask with `reason` (cancel, pre-empt).
+    pub fn abort(&mut self, robot: &mut dyn RobotInterface, reason: FailureReason) -> Finished {
+        let _ = robot.stop();
+        self.phase = Phase::Done;
+        Finished::fail(reason, None)
+    }
+
+    /// Plans legs from the robot's position to `target` on the region graph.
+    fn plan(
+        &self,
+        map: &SemanticMap,
+        pos: [f64; 2],
+        target: &str,
+    ) -> Result<Vec<Leg>, FailureReason> {
+        let unreachable = || FailureReason::Unreachable {
+            target: target.to_string(),
+        };
+        let goal_node = map.node(target).ok_or_else(unreachable)?;
+        let mut legs = Vec::new();
+        let start = match region_at(map, pos) {
+            Some(r) => r,
+            None => {
+                // Approach the nearest region first.
+                let (near, d) = map.nearest_region(pos[0], pos[1]).ok_or_else(unreachable)?;
+                legs.push(Leg {
+                    from: None,
+                    to: near.name.clone(),
+                    goal: [near.position.x, near.position.y],
+                    length: d,
+                });
+                near.name.clone()
+            }
+        };
+        if start == target {
+            if legs.is_empty() {
+                legs.push(Leg {
+                    from: None,
+                    to: target.to_string(),
+                    goal: [goal_node.position.x, goal_node.position.y],
+                    length: dist(pos, [goal_node.position.x, goal_node.position.y]),
+                });
+            }
+            return Ok(legs);
+        }
+        let path = map
+            .shortest_path(&start, target)
+            .ok()
+            .flatten()
+            .ok_or_else(unreachable)?;
+        for pair in path.regions.windows(2) {
+            let (a, b) = (&pair[0], &pair[1]);
+            let (Some(na), Some(nb)) = (map.node(a), map.node(b)) else {
+                return Err(unreachable());
+            };
+            let (pa, pb) = (
+                [na.position.x, na.position.y],
+                [nb.position.x, nb.position.y],
+            );
+            legs.push(Leg {
+                from: Some(a.clone()),
+                to: b.clone(),
+                goal: pb,
+                length: dist(pa, pb),
+            });
+        }
+        Ok(legs)
+    }
+
+    fn start(&mut self, map: &SemanticMap, ctx: &Context, pos: [f64; 2]) -> Result<(), Finished> {
+        let location = region_at(map, pos);
+        if let Err(infeasible) = behaviors::check(&self.call, &ctx.robot, location.as_deref(), map)
+        {
+            let reason = if infeasible.capability {
+                FailureReason::Capability {
+                    missing: missing_capability(&self.call, &ctx.robot)
+                        .unwrap_or_else(|| "the platform this call asks for".into()),
+                }
+            } else {
+                match self.call.target_node() {
+                    Some(t) if infeasible.feedback.contains("unreachable") => {
+                        FailureReason::Unreachable { target: t.into() }
+                    }
+                    _ => FailureReason::Other {
+                        message: infeasible.feedback.clone(),
+                    },
+                }
+            };
+            return Err(Finished::fail(reason, Some(infeasible.feedback)));
+        }
+        let legs_to = |this: &Self, target: &str, after: After| -> Result<Phase, Finished> {
+            let legs = this
+                .plan(map, pos, target)
+                .map_err(|r| Finished::fail(r, None))?;
+            Ok(Phase::Legs {
+                legs,
+                index: 0,
+                after,
+                leg_started: None,
+                driven: 0.0,
+                blocked_since: None,
+            })
+        };
+        self.phase = match &self.call {
+            BehaviorCall::UgvNavigate { region_node, .. } => {
+                legs_to(self, region_node, After::Nothing)?
+            }
+            BehaviorCall::UgvMapRegion { region_node, .. } => legs_to(
+                self,
+                region_node,
+                After::LookAround {
+                    region: region_node.clone(),
+                },
+            )?,
+            BehaviorCall::UgvInspect {
+                object_node, query, ..
+            } => {
+                // The closest connected region by path length.
+                let viewpoints: Vec<String> = map
+                    .regions_seeing(object_node)
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|n| n.name.clone())
+                    .collect();
+                let mut best: Option<(f64, String)> = None;
+                for v in viewpoints {
+                    if let Ok(legs) = self.plan(map, pos, &v) {
+                        let len: f64 = legs.iter().map(|l| l.length).sum();
+                        if best.as_ref().is_none_or(|(b, _)| len < *b) {
+                            best = Some((len, v));
+                        }
+                    }
+                }
+                let Some((_, viewpoint)) = best else {
+                    return Err(Finished::fail(
+                        FailureReason::Unreachable {
+                            target: object_node.clone(),
+                        },
+                        None,
+                    ));
+                };
+                legs_to(
+                    self,
+                    &viewpoint,
+                    After::Inspect {
+                        object: object_node.clone(),
+                        query: query.clone(),
+                    },
+                )?
+            }
+            BehaviorCall::UgvExploreToCoord { x, y, .. } | BehaviorCall::UavExploreTo { x, y } => {
+                Phase::Travel {
+                    goal: [*x, *y],
+                    tolerance: COORD_TOLERANCE_M,
+                    initial: dist(pos, [*x, *y]).max(1e-6),
+                    started: false,
+                    stuck_since: None,
+                }
+            }
+            BehaviorCall::UgvExploreToNode { region_node, .. }
+            | BehaviorCall::UavMap { region_node } => {
+                let n = map.node(region_node).expect("checked by the precondition");
+                let goal = [n.position.x, n.position.y];
+                Phase::Travel {
+                    goal,
+                    tolerance: if ctx.robot.platform.is_ground() {
+                        AT_REGION_M
+                    } else {
+                        COORD_TOLERANCE_M
+                    },
+                    initial: dist(pos, goal).max(1e-6),
+                    started: false,
+                    stuck_since: None,
+                }
+            }
+            BehaviorCall::SetLabels { .. } => {
+                return Err(Finished::ok(None));
+            }
+        };
+        Ok(())
+    }
+
+    /// Advances the subtask by one control step at robot time `now`.
+    pub fn step(
+        &mut self,
+        robot: &mut dyn RobotInterface,
+        map: &SemanticMap,
+        ctx: &Context,
+    ) -> Step {
+        let mut step = Step::default();
+        let now = robot.time();
+        let Some(p) = robot.pose() else {
+            return step; // wait for localisation
+        };
+        let pos = [p.x, p.y];
+        let moved = self.last_pos.map_or(0.0, |l| dist(l, pos));
+        self.last_pos = Some(pos);
+        if let Some(limit) = self.deadline_s
+            && now - self.started > limit
+        {
+            step.finished = Some(self.abort(robot, FailureReason::Timeout { after_s: limit }));
+            return step;
+        }
+        if matches!(self.phase, Phase::Start)
+            && let Err(finished) = self.start(map, ctx, pos)
+        {
+            self.phase = Phase::Done;
+            step.finished = Some(finished);
+            return step;
+        }
+        let command = |r: Result<(), crate::robot::RobotError>| {
+            r.err().map(|e| {
+                Finished::fail(
+                    FailureReason::Other {
+                        message: e.to_string(),
+                    },
+                    None,
+                )
+            })
+        };
+        match &mut self.phase {
+            Phase::Start | Phase::Done => {}
+            Phase::Legs {
+                legs,
+                index,
+                after,
+                leg_started,
+                driven,
+                blocked_since,
+            } => {
+                let leg = legs[*index].clone();
+                if leg_started.is_none() {
+                    *leg_started = Some(now);
+                    *driven = 0.0;
+                    *blocked_since = None;
+                    if let Some(f) = command(robot.go_to(leg.goal[0], leg.goal[1])) {
+                        step.finished = Some(f);
+                        self.phase = Phase::Done;
+                        return step;
+                    }
+                    return step;
+                }
+                *driven += moved;
+                let elapsed = now - leg_started.unwrap_or(now);
+                let d = dist(pos, leg.goal);
+                let motion = robot.motion();
+                let arrived = d <= ARRIVE_TOLERANCE_M
+                    || (motion == Motion::Arrived && d <= 2.0 * ARRIVE_TOLERANCE_M);
+                if arrived {
+                    *index += 1;
+                    *leg_started = None;
+                    self.progress = *index as f64 / (legs.len() as f64 + 1.0);
+                    if *index == legs.len() {
+                        let _ = robot.stop();
+                        let after = after.clone();
+                        self.phase = match after {
+                            After::Nothing => {
+                                self.phase = Phase::Done;
+                                step.finished = Some(Finished::ok(None));
+                                return step;
+                            }
+                            After::LookAround { region } => Phase::LookAround {
+                                region,
+                                until: now + 2.0 * PI / 0.8,
+                                next_look: now,
+                                seen: Vec::new(),
+                            },
+                            After::Inspect { object, query } => {
+                                let target = map
+                                    .node(&object)
+                                    .map_or(pos, |n| [n.position.x, n.position.y]);
+                                Phase::Face {
+                                    object,
+                                    query,
+                                    target,
+                                    until: now + 15.0,
+                                }
+                            }
+                        };
+                    }
+                    return step;
+                }
+                if matches!(motion, Motion::Blocked { .. }) {
+                    blocked_since.get_or_insert(now);
+                } else {
+                    *blocked_since = None;
+                }
+                let expected = leg.length / ctx.nominal_speed.max(0.1);
+                let blocked = motion == Motion::NoPath
+                    || blocked_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
+                    || *driven > 2.0 * leg.length + 6.0
+                    || elapsed > 3.0 * expected + 20.0;
+                if blocked {
+                    let _ = robot.stop();
+                    self.phase = Phase::Done;
+                    match &leg.from {
+                        Some(from) => {
+                            step.ops.push(DeltaOp::RemoveConnections(vec![(
+                                from.clone(),
+                                leg.to.clone(),
+                            )]));
+                            step.finished = Some(Finished::fail(
+                                FailureReason::Blocked {
+                                    from: from.clone(),
+                                    to: leg.to.clone(),
+                                },
+                                None,
+                            ));
+                        }
+                        None => {
+                            step.finished = Some(Finished::fail(
+                                FailureReason::Unreachable {
+                                    target: leg.to.clone(),
+                                },
+                                None,
+                            ));
+                        }
+                    }
+                }
+            }
+            Phase::LookAround {
+                region,
+                until,
+                next_look,
+                seen,
+            } => {
+                if now >= *next_look {
+                    *next_look = now + 0.5;
+                    seen.extend(robot.detections());
+                    if let Some(f) = command(robot.set_velocity(0.0, 0.8)) {
+                        step.finished = Some(f);
+                        self.phase = Phase::Done;
+                        return step;
+                    }
+                }
+                if now >= *until {
+                    let _ = robot.stop();
+                    let (region, seen) = (region.clone(), std::mem::take(seen));
+                    let (ops, answer) = self.discover(map, ctx, &region, &seen, now);
+                    step.ops = ops;
+                    step.finished = Some(Finished::ok(Some(answer)));
+                    self.phase = Phase::Done;
+                }
+            }
+            Phase::Face {
+                object,
+                query,
+                target,
+                until,
+            } => {
+                let heading = (target[1] - p.y).atan2(target[0] - p.x);
+                let err = wrap(heading - p.yaw);
+                if err.abs() > 0.15 && now < *until {
+                    let _ = robot.set_velocity(0.0, (1.5 * err).clamp(-1.0, 1.0));
+                    return step;
+                }
+                let _ = robot.stop();
+                let (object, query) = (object.clone(), query.clone());
+                self.phase = Phase::Done;
+                step.finished = Some(match robot.inspect(&object, &query) {
+                    Ok(o) if o.visible => Finished::ok(Some(o.answer)),
+                    Ok(o) => Finished::fail(
+                        FailureReason::Other {
+                            message: format!("{object} was not in view: {}", o.answer),
+                        },
+                        Some(o.answer),
+                    ),
+                    Err(e) => Finished::fail(
+                        FailureReason::Other {
+                            message: e.to_string(),
+                        },
+                        None,
+                    ),
+                });
+            }
+            Phase::Travel {
+                goal,
+                tolerance,
+                initial,
+                started,
+                stuck_since,
+            } => {
+                if !*started {
+                    *started = true;
+                    if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
+                        step.finished = Some(f);
+                        self.phase = Phase::Done;
+                    }
+                    return step;
+                }
+                let d = dist(pos, *goal);
+                self.progress = 1.0 - d / *initial;
+                let motion = robot.motion();
+                if matches!(motion, Motion::Blocked { .. }) {
+                    stuck_since.get_or_insert(now);
+                } else {
+                    *stuck_since = None;
+                }
+                let ended = matches!(motion, Motion::Arrived | Motion::NoPath | Motion::Idle)
+                    || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S);
+                if d <= (*tolerance).min(2.0) || ended {
+                    let _ = robot.stop();
+                    let tol = *tolerance;
+                    self.phase = Phase::Done;
+                    step.finished = Some(if d <= tol {
+                        Finished::ok(Some(format!("reached within {d:.1} m")))
+                    } else {
+                        Finished::fail(FailureReason::NotReached { distance_m: d }, None)
+                    });
+                }
+            }
+        }
+        step
+    }
+
+    /// Turns the detections of a look-around into object nodes connected to `region` and a
+    /// region description.
+    fn discover(
+        &mut self,
+        map: &SemanticMap,
+        ctx: &Context,
+        region: &str,
+        seen: &[Detection],
+        now: f64,
+    ) -> (Vec<DeltaOp>, String) {
+        let wanted = |label: &str| {
+            ctx.labels.is_empty()
+                || ctx.labels.iter().any(|l| {
+                    let (l, label) = (l.to_lowercase(), label.to_lowercase());
+                    label.contains(&l) || l.contains(&label)
+                })
+        };
+        // Cluster by label within 1.5 m.
+        let mut clusters: Vec<(String, [f64; 2], usize, f64)> = Vec::new();
+        for d in seen.iter().filter(|d| wanted(&d.label)) {
+            match clusters
+                .iter_mut()
+                .find(|c| c.0 == d.label && dist(c.1, d.position) < 1.5)
+            {
+                Some(c) => {
+                    let n = c.2 as f64;
+                    c.1 = [
+                        (c.1[0] * n + d.position[0]) / (n + 1.0),
+                        (c.1[1] * n + d.position[1]) / (n + 1.0),
+                    ];
+                    c.2 += 1;
+                    c.3 = c.3.max(d.score);
+                }
+                None => clusters.push((d.label.clone(), d.position, 1, d.score)),
+            }
+        }
+        clusters.retain(|c| c.2 >= 2);
+        let mut add = Vec::new();
+        let mut connect = Vec::new();
+        let mut refresh = Vec::new();
+        let mut names = Vec::new();
+        for (label, p, _, score) in &clusters {
+            let existing = map
+                .nodes()
+                .filter(|n| n.kind == NodeKind::Object && n.label == *label)
+                .map(|n| (dist([n.position.x, n.position.y], *p), n.name.clone()))
+                .filter(|(d, _)| *d < 2.5)
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let name = match existing {
+                Some((_, name)) => {
+                    refresh.push(NodeUpdate {
+                        name: name.clone(),
+                        last_seen: Some(now),
+                        ..NodeUpdate::default()
+                    });
+                    name
+                }
+                None => {
+                    self.new_objects += 1;
+                    let slug: String = label
+                        .chars()
+                        .map(|c| if c.is_alphanumeric() { c } else { '_' })
+                        .collect();
+                    let name =
+                        format!("{slug}_{}_{}_{}", ctx.robot.name, self.id, self.new_objects);
+                    let mut node = Node::object(&name, p[0], p[1]);
+                    node.label = label.clone();
+                    node.confidence = Some(*score);
+                    node.robot = Some(ctx.robot.name.clone());
+                    node.first_seen = Some(now);
+                    node.last_seen = Some(now);
+                    add.push(node);
+                    name
+                }
+            };
+            if map.edge(&name, region).is_none() {
+                connect.push(Connection::new(name.clone(), region));
+            }
+            names.push(format!("{name} ({label})"));
+        }
+        let description = if names.is_empty() {
+            format!("{region}: no objects in view")
+        } else {
+            format!("{region}: in view: {}", names.join(", "))
+        };
+        refresh.push(NodeUpdate {
+            name: region.to_string(),
+            description: Some(description.clone()),
+            last_seen: Some(now),
+            ..NodeUpdate::default()
+        });
+        let mut ops = Vec::new();
+        if !add.is_empty() {
+            ops.push(DeltaOp::AddNodes(add));
+        }
+        if !connect.is_empty() {
+            ops.push(DeltaOp::AddConnections(connect));
+        }
+        ops.push(DeltaOp::UpdateNodeAttributes(refresh));
+        (ops, description)
+    }
+}

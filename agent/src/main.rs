@@ -1,0 +1,143 @@
+//! `agent --profile FILE [--zenoh-config FILE] [--sim WORLD]`: runs one robot's agent.
+//! With `--sim` the robot is simulated (issue F) in its own copy of the world; the prior map
+//! is `--map FILE` or the world's ground-truth map.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use agent::link::{DEFAULT_CONNECT, ZenohLink, default_config, load_config};
+use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+
+#[derive(Parser, Debug)]
+#[command(about = "The per-robot SPINE-HT agent")]
+struct Args {
+    /// Robot profile (JSON, see profiles/agents/).
+    #[arg(long)]
+    profile: PathBuf,
+    /// Zenoh JSON5 config; default: a loopback peer connecting to --connect, no scouting.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Run in the simulator on this world (built-in name or JSON file).
+    #[arg(long)]
+    sim: Option<String>,
+    /// Endpoints the default config connects to.
+    #[arg(long, default_values_t = [DEFAULT_CONNECT.to_string()])]
+    connect: Vec<String>,
+    /// Endpoints the default config listens on (none by default).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// State folder (outbox, boot counter); default from the profile.
+    #[arg(long)]
+    state: Option<PathBuf>,
+    /// Prior map JSON (default in simulation: the world's ground truth).
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Simulated seconds per wall-clock second (0: as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Control step, robot seconds.
+    #[arg(long, default_value_t = 0.05)]
+    dt: f64,
+    /// Run seed of the simulation.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Stop after this many robot seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Heartbeat period, robot seconds.
+    #[arg(long, default_value_t = 1.0)]
+    heartbeat: f64,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    if !(args.dt.is_finite() && args.dt > 0.0 && args.dt <= 1.0) {
+        bail!("--dt {} must be in (0, 1] seconds", args.dt);
+    }
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        bail!("--speed {} must be ≥ 0", args.speed);
+    }
+    let profile = AgentProfile::load(&args.profile)?;
+    let name = profile.name.clone();
+    let config = match &args.zenoh_config {
+        Some(path) => load_config(path)?,
+        None => default_config(&args.connect, &args.listen)?,
+    };
+    let Some(world_name) = &args.sim else {
+        bail!(
+            "only the simulator robot interface is built into this agent: pass --sim WORLD (the ROS 2 interface is not implemented yet)"
+        );
+    };
+    let spec = sim::WorldSpec::load(world_name).with_context(|| format!("--sim {world_name}"))?;
+    let prior = match &args.map {
+        Some(path) => mapping::read_prior_map_file(path)
+            .with_context(|| format!("--map {}", path.display()))?,
+        None => sim::truth_map(&spec).context("ground-truth map of the world")?,
+    };
+    let start = profile.sim_start.unwrap_or(spec.start);
+    let world = sim::World::new(spec, args.seed);
+    let mut robot = SimRobot::new(world, &profile, start)?;
+    let state = args.state.clone().unwrap_or_else(|| profile.state_dir());
+    let timing = Timing {
+        heartbeat: args.heartbeat,
+        ..Timing::default()
+    };
+    let mut agent = Agent::new(profile, prior, &state, timing)?;
+    let r = agent.recovery().clone();
+    eprintln!(
+        "[{name}] boot {} (state {}): restored {} delta batches and {} outcomes from the outbox{}",
+        agent.boot(),
+        state.display(),
+        r.restored[0],
+        r.restored[1],
+        if r.truncated_bytes > 0 {
+            format!(", cut a torn tail of {} bytes", r.truncated_bytes)
+        } else {
+            String::new()
+        }
+    );
+    let link = ZenohLink::for_agent(config, &name)?;
+    let t0 = Instant::now();
+    let start_time = robot.time();
+    loop {
+        for (key, bytes) in link.receive(Duration::ZERO) {
+            if let Err(e) = agent.handle_bytes(&key, &bytes, &mut robot) {
+                eprintln!("[{name}] {e}");
+            }
+        }
+        robot.advance(args.dt);
+        agent.tick(&mut robot)?;
+        for (key, bytes) in agent.take_outgoing() {
+            if let Err(e) = link.publish(&key, bytes) {
+                eprintln!("[{name}] {e}");
+            }
+        }
+        for line in agent.take_log() {
+            eprintln!("[{name}] t={:.1} {line}", robot.time());
+        }
+        let elapsed = robot.time() - start_time;
+        if args.duration.is_some_and(|d| elapsed >= d) {
+            break;
+        }
+        if args.speed > 0.0 {
+            let due = t0 + Duration::from_secs_f64(elapsed / args.speed);
+            let now = Instant::now();
+            if due > now {
+                // Sleep by waiting for messages, so subtasks are taken promptly.
+                let msgs = link.receive(due - now);
+                for (key, bytes) in msgs {
+                    if let Err(e) = agent.handle_bytes(&key, &bytes, &mut robot) {
+                        eprintln!("[{name}] {e}");
+                    }
+                }
+                let left = due.saturating_duration_since(Instant::now());
+                std::thread::sleep(left);
+            }
+        }
+    }
+    // Last messages out before the session closes.
+    std::thread::sleep(Duration::from_millis(200));
+    Ok(())
+}

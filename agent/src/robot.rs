@@ -1,0 +1,282 @@
+//! The robot interface the behaviors run on, and its simulator implementation
+//! ([`SimRobot`], issue F's `sim::World`). The ROS 2 implementation lives in [`crate::ros2`]
+//! when built with the `ros2` feature.
+
+use protocol::to_basestation::Pose2;
+use thiserror::Error;
+
+use crate::profile::AgentProfile;
+
+/// What the robot's motion controller reports.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Motion {
+    /// No goal.
+    Idle,
+    /// Driving to a goal or following a velocity command.
+    Moving,
+    /// The last goal was reached.
+    Arrived,
+    /// Stopped: something is in the way.
+    Blocked {
+        /// What (`hazard "debris_1"`).
+        by: String,
+    },
+    /// The goal cannot be reached (the local planner found no path).
+    NoPath,
+}
+
+/// One object detection in the map frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// Class label.
+    pub label: String,
+    /// Confidence, 0 to 1.
+    pub score: f64,
+    /// Position in the map frame, metres.
+    pub position: [f64; 2],
+}
+
+/// A planar laser scan with the sensor pose in the map frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scan {
+    /// Robot time, seconds.
+    pub stamp: f64,
+    /// Sensor pose.
+    pub pose: Pose2,
+    /// Sensor height above the ground, metres.
+    pub height: f64,
+    /// Bearing of the first beam, radians.
+    pub angle_min: f32,
+    /// Bearing step, radians.
+    pub angle_increment: f32,
+    /// Shorter ranges are invalid.
+    pub range_min: f32,
+    /// Longer ranges are no return.
+    pub range_max: f32,
+    /// One range per beam.
+    pub ranges: Vec<f32>,
+}
+
+/// What the VLM said about an object the robot looked at.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// `false` when the object was not in view (too far, occluded, no camera).
+    pub visible: bool,
+    /// The answer text.
+    pub answer: String,
+}
+
+/// Failures of the robot interface.
+#[derive(Debug, Error)]
+pub enum RobotError {
+    /// A command the robot refused (bad value, unknown object).
+    #[error("robot {robot}: {problem}")]
+    Refused {
+        /// Robot name.
+        robot: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The middleware failed.
+    #[error("robot {robot}: {problem}")]
+    Transport {
+        /// Robot name.
+        robot: String,
+        /// What failed.
+        problem: String,
+    },
+}
+
+/// What behaviors need from a robot: time, pose, goals, velocity, sensing and the VLM.
+pub trait RobotInterface {
+    /// Robot time, seconds (sim time in simulation).
+    fn time(&self) -> f64;
+    /// Advances by `dt` seconds of robot time (simulation: steps the world; real robot:
+    /// waits and takes the messages that arrived) and returns the new laser scans.
+    fn advance(&mut self, dt: f64) -> Vec<Scan>;
+    /// The pose in the map frame, once known.
+    fn pose(&self) -> Option<Pose2>;
+    /// The motion controller's state.
+    fn motion(&self) -> Motion;
+    /// Sends a navigation goal (Nav2 `NavigateToPose`, or the simulator's planner).
+    fn go_to(&mut self, x: f64, y: f64) -> Result<(), RobotError>;
+    /// Commands a velocity (m/s, rad/s) until the next command.
+    fn set_velocity(&mut self, v: f64, w: f64) -> Result<(), RobotError>;
+    /// Stops.
+    fn stop(&mut self) -> Result<(), RobotError>;
+    /// The detections of the forward camera now (empty without a camera).
+    fn detections(&mut self) -> Vec<Detection>;
+    /// Captures an image of `object` and asks the VLM `query` about it.
+    fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError>;
+}
+
+/// A robot in the simulator: its own copy of the world with this one robot, stepped in
+/// whole 10 ms ticks. Sensors are thinned for speed (LiDAR at 2 Hz, 4 channels; the camera
+/// is only read on demand).
+pub struct SimRobot {
+    world: sim::World,
+    id: sim::RobotId,
+    name: String,
+    lidar_height: f64,
+}
+
+impl SimRobot {
+    /// Puts the profile's robot into `world` at `start` (`[x, y, yaw]`).
+    pub fn new(
+        mut world: sim::World,
+        profile: &AgentProfile,
+        start: [f64; 3],
+    ) -> Result<SimRobot, RobotError> {
+        let mut sim_profile = sim::Profile::of(profile.platform);
+        sim_profile.capabilities = profile.capabilities();
+        sim_profile.max_speed = profile.speeds.max;
+        if !sim_profile
+            .capabilities
+            .contains(&behaviors::Capability::Lidar)
+        {
+            sim_profile.lidar = None;
+        }
+        if !sim_profile
+            .capabilities
+            .contains(&behaviors::Capability::Camera)
+        {
+            sim_profile.camera = None;
+        }
+        if let Some(l) = &mut sim_profile.lidar {
+            l.rate_hz = 2.0;
+            l.channels = 4;
+            l.azimuth_samples = 360;
+            l.scan_beams = 360;
+            l.max_range = l.max_range.min(20.0);
+        }
+        if let Some(c) = &mut sim_profile.camera {
+            c.rate_hz = 0.01;
+        }
+        let lidar_height = sim_profile.lidar.as_ref().map_or(0.0, |l| l.height);
+        let id = world
+            .add_robot(&profile.name, sim_profile, start)
+            .map_err(|e| RobotError::Refused {
+                robot: profile.name.clone(),
+                problem: e.to_string(),
+            })?;
+        Ok(SimRobot {
+            world,
+            id,
+            name: profile.name.clone(),
+            lidar_height,
+        })
+    }
+
+    /// The simulated world.
+    pub fn world(&self) -> &sim::World {
+        &self.world
+    }
+
+    fn robot(&self) -> &sim::Robot {
+        self.world.robot(self.id)
+    }
+}
+
+fn pose2(p: sim::Pose) -> Pose2 {
+    Pose2 {
+        x: p.x,
+        y: p.y,
+        yaw: p.yaw,
+    }
+}
+
+impl RobotInterface for SimRobot {
+    fn time(&self) -> f64 {
+        self.world.time()
+    }
+
+    fn advance(&mut self, dt: f64) -> Vec<Scan> {
+        let outputs = self.world.step(dt);
+        let pose = pose2(self.robot().pose());
+        let t = self.world.time();
+        outputs
+            .into_iter()
+            .filter_map(|o| match o.msg {
+                sim::Msg::Scan(s) => Some(Scan {
+                    stamp: t,
+                    pose,
+                    height: self.lidar_height,
+                    angle_min: s.angle_min,
+                    angle_increment: s.angle_increment,
+                    range_min: s.range_min,
+                    range_max: s.range_max,
+                    ranges: s.ranges,
+                }),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn pose(&self) -> Option<Pose2> {
+        Some(pose2(self.robot().pose()))
+    }
+
+    fn motion(&self) -> Motion {
+        match self.robot().status() {
+            sim::MotionStatus::Idle => Motion::Idle,
+            sim::MotionStatus::Moving => Motion::Moving,
+            sim::MotionStatus::Arrived => Motion::Arrived,
+            sim::MotionStatus::Blocked { by } => Motion::Blocked { by: by.clone() },
+            sim::MotionStatus::NoPath { .. } => Motion::NoPath,
+        }
+    }
+
+    fn go_to(&mut self, x: f64, y: f64) -> Result<(), RobotError> {
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(RobotError::Refused {
+                robot: self.name.clone(),
+                problem: format!("goal ({x}, {y}) is not finite"),
+            });
+        }
+        self.world.robot_mut(self.id).set_goal(x, y);
+        Ok(())
+    }
+
+    fn set_velocity(&mut self, v: f64, w: f64) -> Result<(), RobotError> {
+        self.world.robot_mut(self.id).set_velocity(v, w);
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), RobotError> {
+        self.world.robot_mut(self.id).stop();
+        Ok(())
+    }
+
+    fn detections(&mut self) -> Vec<Detection> {
+        let pose = self.robot().pose();
+        let frame = self.world.detections(self.id);
+        frame
+            .detections
+            .into_iter()
+            .map(|d| {
+                // Optical frame: x right, y down, z forward.
+                let (fwd, left) = (d.position[2], -d.position[0]);
+                let (s, c) = pose.yaw.sin_cos();
+                Detection {
+                    label: d.label,
+                    score: d.score,
+                    position: [pose.x + fwd * c - left * s, pose.y + fwd * s + left * c],
+                }
+            })
+            .collect()
+    }
+
+    fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError> {
+        let answer = self
+            .world
+            .vlm(self.id, object, query)
+            .map_err(|e| RobotError::Refused {
+                robot: self.name.clone(),
+                problem: e.to_string(),
+            })?;
+        Ok(Observation {
+            visible: answer.visible,
+            answer: answer.answer,
+        })
+    }
+}
