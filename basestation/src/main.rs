@@ -132,28 +132,38 @@ fn plan(mission: &str, team: &str, prior: &PathBuf, llm: Llm, as_json: bool) -> 
             "planner": planner,
             "grounding_explanation": output.grounding_explanation,
         });
-        println!("{report}");
+        print_out(&format!("{report}\n"));
     } else {
-        println!("team: {}", output.robot_team);
-        println!("grounding: {}", output.grounding_explanation);
-        println!("tasks:");
+        let mut out = format!(
+            "team: {}\ngrounding: {}\ntasks:\n",
+            output.robot_team, output.grounding_explanation
+        );
         for task in &tasks {
-            println!("  {task}");
+            out.push_str(&format!("  {task}\n"));
         }
         for pair in &dependency_graph {
-            println!("  depends: {} -> {}", pair[0], pair[1]);
+            out.push_str(&format!("  depends: {} -> {}\n", pair[0], pair[1]));
         }
-        println!("valid: {valid}");
+        out.push_str(&format!("valid: {valid}\n"));
         for f in &feedback {
-            println!("  feedback: {f}");
+            out.push_str(&format!("  feedback: {f}\n"));
         }
-        println!("prompt tokens (an LLM call would send): {prompt_tokens}");
+        out.push_str(&format!(
+            "prompt tokens (an LLM call would send): {prompt_tokens}\n"
+        ));
+        print_out(&out);
     }
     Ok(if valid {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(3)
     })
+}
+
+/// Writes to stdout; a closed pipe (`| head`) ends quietly instead of panicking.
+fn print_out(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
 fn main() -> ExitCode {

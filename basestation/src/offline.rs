@@ -92,7 +92,7 @@ pub struct PlanningState {
 }
 
 /// Entity words the mission families care about.
-const ENTITIES: [&str; 20] = [
+const ENTITIES: [&str; 18] = [
     "barrel",
     "chemical",
     "spill",
@@ -107,11 +107,9 @@ const ENTITIES: [&str; 20] = [
     "gate",
     "container",
     "overpass",
-    "building",
     "site",
     "package",
     "intruder",
-    "fire",
     "traffic",
 ];
 
@@ -296,10 +294,31 @@ impl OfflinePlanner {
         let mut enabling = None;
         if comms {
             let radio = member_with(team, &Capability::Radio).or(ugvs.first().copied());
-            let target = central_north(map);
+            // "between the factory and HQ": the region nearest the places' centroid;
+            // otherwise a central northern region (the paper's triage wording).
+            let places: Vec<mapping::Position> = ENTITIES
+                .iter()
+                .filter(|e| mentions(mission, e))
+                .filter_map(|e| {
+                    ground(e, map, self.scorer.as_ref(), Some(NodeKind::Object))
+                        .into_iter()
+                        .next()
+                })
+                .filter_map(|(n, _)| map.node(&n).map(|n| n.position))
+                .collect();
+            let target = if places.len() >= 2 {
+                let (x, y) = places
+                    .iter()
+                    .fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
+                let n = places.len() as f64;
+                map.nearest_region(x / n, y / n)
+                    .map(|(r, _)| r.name.clone())
+            } else {
+                central_north(map)
+            };
             if let (Some(radio), Some(target)) = (radio, target) {
                 grounding.push(format!(
-                    "comms: {} (radio) to {target}, a central northern region",
+                    "comms: {} (radio) relays from {target}",
                     radio.robot.name
                 ));
                 let call = BehaviorCall::UgvNavigate {
@@ -390,10 +409,16 @@ impl OfflinePlanner {
         // 4. Entities of the mission grounded in map nodes: inspect objects, map regions.
         let mut entity_objects = Vec::new();
         for entity in ENTITIES.iter().filter(|e| mentions(mission, e)) {
-            for (name, score) in ground(entity, map, self.scorer.as_ref(), None)
-                .into_iter()
-                .take(2)
-            {
+            let matches = ground(entity, map, self.scorer.as_ref(), None);
+            let best = matches
+                .first()
+                .map(|(n, s)| (map.node(n).map(|n| n.kind), *s));
+            let ties = matches.into_iter().filter(|(n, s)| {
+                best.is_some_and(|(kind, top)| {
+                    (*s - top).abs() < 1e-9 && map.node(n).map(|n| n.kind) == kind
+                })
+            });
+            for (name, score) in ties.take(3) {
                 let node = map.node(&name).expect("grounded nodes exist");
                 grounding.push(format!("\"{entity}\" → {name} (score {score:.2})"));
                 let call = match node.kind {
@@ -449,6 +474,60 @@ impl OfflinePlanner {
                 "deliver: {} carries the package",
                 carrier.robot.name
             ));
+        }
+
+        // 5b. "report the situation to HQ" / "at the office": a robot goes to that place;
+        //     "block the front of the factory": a robot to the region in front of it.
+        for (marker, phrase_len) in [
+            ("report the situation to ", 3),
+            ("report the situation at ", 3),
+            ("report to ", 3),
+            ("front of the ", 2),
+        ] {
+            let Some(at) = lower.find(marker) else {
+                continue;
+            };
+            let phrase: String = lower[at + marker.len()..]
+                .split(|c: char| c == '.' || c == ',')
+                .next()
+                .unwrap_or("")
+                .split(" and ")
+                .next()
+                .unwrap_or("")
+                .split_whitespace()
+                .filter(|w| !["the", "and", "for", "safety"].contains(w))
+                .take(phrase_len)
+                .collect::<Vec<_>>()
+                .join(" ");
+            let query = if marker.starts_with("front") {
+                format!("front {phrase}")
+            } else {
+                phrase.clone()
+            };
+            let region = ground(&query, map, self.scorer.as_ref(), Some(NodeKind::Region))
+                .into_iter()
+                .next()
+                .map(|(n, _)| n)
+                .or_else(|| {
+                    let object = ground(&phrase, map, self.scorer.as_ref(), Some(NodeKind::Object))
+                        .into_iter()
+                        .next()?
+                        .0;
+                    map.regions_seeing(&object)
+                        .ok()?
+                        .first()
+                        .map(|n| n.name.clone())
+                });
+            if let Some(region) = region {
+                grounding.push(format!("\"{}{phrase}\" → {region}", marker.trim_start()));
+                push(
+                    &mut tasks,
+                    BehaviorCall::UgvNavigate {
+                        region_node: region,
+                        ugv_type: RobotSelector::Any,
+                    },
+                );
+            }
         }
 
         // 6. Block: a robot to the grounded gate/road region.
@@ -522,7 +601,120 @@ impl OfflinePlanner {
             }
         }
 
-        // 8. Nothing grounded: map around the start so the next round has more to go on.
+        // 8. Nothing the mission names is in the map yet: spread out and look. The UAV maps
+        //    the farthest region; each ground robot maps a different region, farthest-first
+        //    from the start (rough terrain to the rugged robot); "north" missions take the
+        //    northernmost regions; "traffic"/"block road" sends one robot to watch the far
+        //    end of the road network.
+        let searching = entity_objects.is_empty()
+            && [
+                "find",
+                "map",
+                "triage",
+                "inspect",
+                "survey",
+                "explore",
+                "watch",
+                "package",
+                "infrastructure",
+                "scene",
+            ]
+            .iter()
+            .any(|w| lower.contains(w));
+        if searching && state.round == 0 {
+            let north = lower.contains("north");
+            let ground_tasks = tasks
+                .iter()
+                .filter(|t| !t.name().starts_with("uav"))
+                .count();
+            let uav_tasked = tasks.iter().any(|t| t.name().starts_with("uav"));
+            let wanted = number_in(&lower)
+                .unwrap_or(ugvs.len())
+                .max(1)
+                .saturating_sub(ground_tasks);
+            let targeted: Vec<String> = tasks
+                .iter()
+                .filter_map(|t| t.target_node().map(str::to_string))
+                .collect();
+            let regions: Vec<String> =
+                spread_regions(map, wanted.max(ugvs.len()) + targeted.len(), north)
+                    .into_iter()
+                    .filter(|r| !targeted.contains(r))
+                    .collect();
+            if let Some(far) = regions.first()
+                && uav.is_some()
+                && !uav_tasked
+                && ["map", "triage", "find", "scene", "survey", "explore"]
+                    .iter()
+                    .any(|w| lower.contains(w))
+            {
+                push(
+                    &mut tasks,
+                    BehaviorCall::UavMap {
+                        region_node: far.clone(),
+                    },
+                );
+            }
+            let watch =
+                lower.contains("traffic") || lower.contains("block") || lower.contains("cars");
+            let mut robots = ugvs.iter();
+            for region in regions.iter().take(wanted.min(ugvs.len())) {
+                let rough = map.node(region).is_some_and(|n| {
+                    n.description.as_deref().unwrap_or("").contains("rough")
+                        || n.name.contains("terrain")
+                });
+                let rugged = if rough {
+                    ugvs.iter().find(|m| m.robot.has(&Capability::RoughTerrain))
+                } else {
+                    None
+                };
+                let member = rugged.or_else(|| robots.next());
+                let selector = match rugged {
+                    Some(m) => selector_for(m, team),
+                    None => RobotSelector::Any,
+                };
+                push(
+                    &mut tasks,
+                    BehaviorCall::UgvMapRegion {
+                        region_node: region.clone(),
+                        ugv_type: selector,
+                    },
+                );
+            }
+            if watch && let Some(end) = regions.first() {
+                push(
+                    &mut tasks,
+                    BehaviorCall::UgvNavigate {
+                        region_node: end.clone(),
+                        ugv_type: RobotSelector::Any,
+                    },
+                );
+            }
+            grounding.push(format!(
+                "nothing the mission names is in the map: spreading out over {}",
+                regions.join(", ")
+            ));
+        }
+        if lower.contains("package")
+            && entity_objects.is_empty()
+            && let Some(carrier) = team
+                .iter()
+                .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
+            && let Some(start) = map.init_location()
+            && (lower.contains("obtain") || lower.contains("pick"))
+        {
+            push(
+                &mut tasks,
+                BehaviorCall::UgvNavigate {
+                    region_node: start.to_string(),
+                    ugv_type: selector_for(carrier, team),
+                },
+            );
+            grounding.push(format!(
+                "the package is picked up at the start by {}, which has the payload",
+                carrier.robot.name
+            ));
+        }
         if tasks.is_empty()
             && let Some(start) = map.init_location()
         {
@@ -605,4 +797,61 @@ fn inspection_query(mission: &str) -> String {
     } else {
         "describe its condition and anything unusual".into()
     }
+}
+
+/// A count word in the mission ("Inspect two regions" → 2).
+fn number_in(lower: &str) -> Option<usize> {
+    let words = ["one", "two", "three", "four", "five"];
+    lower.split(|c: char| !c.is_alphanumeric()).find_map(|w| {
+        words
+            .iter()
+            .position(|n| *n == w)
+            .map(|i| i + 1)
+            .or_else(|| w.parse().ok().filter(|n| *n > 0 && *n < 20))
+    })
+}
+
+/// `count` regions spread over the map: farthest-first traversal from the start (or, for
+/// "north", starting from the northernmost region).
+fn spread_regions(map: &SemanticMap, count: usize, north: bool) -> Vec<String> {
+    let regions: Vec<&mapping::Node> = map.regions().collect();
+    if regions.is_empty() {
+        return Vec::new();
+    }
+    let start = map
+        .init_location()
+        .and_then(|s| map.node(s))
+        .map(|n| n.position)
+        .unwrap_or(regions[0].position);
+    let mut chosen: Vec<&mapping::Node> = Vec::new();
+    while chosen.len() < count.min(regions.len()) {
+        let next = regions
+            .iter()
+            .filter(|r| !chosen.iter().any(|c| c.name == r.name))
+            .max_by(|a, b| {
+                let score = |n: &mapping::Node| {
+                    if north && chosen.is_empty() {
+                        return n.position.y;
+                    }
+                    let from_start = n.position.distance_xy(&start);
+                    let from_chosen = chosen
+                        .iter()
+                        .map(|c| c.position.distance_xy(&n.position))
+                        .fold(f64::INFINITY, f64::min);
+                    if north {
+                        n.position.y + from_chosen.min(from_start) * 0.5
+                    } else {
+                        from_chosen.min(from_start)
+                    }
+                };
+                score(a)
+                    .total_cmp(&score(b))
+                    .then_with(|| b.name.cmp(&a.name))
+            });
+        match next {
+            Some(n) => chosen.push(n),
+            None => break,
+        }
+    }
+    chosen.into_iter().map(|n| n.name.clone()).collect()
 }

@@ -18,6 +18,12 @@ pub struct Args {
     json: bool,
 }
 
+/// Writes to stdout; a closed pipe (`| head`) ends quietly instead of panicking.
+fn print_out(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
+}
+
 /// Runs `map-info`.
 pub fn run(args: Args) -> Result<ExitCode> {
     let map = read_prior_map_file(&args.file)?;
