@@ -86,6 +86,30 @@ fn short_spurs_are_pruned_and_long_branches_kept() {
 }
 
 #[test]
+fn small_holes_do_not_become_loops() {
+    // A 12-px wide road with a 4×4 px dropout in the middle.
+    let mut m = mask(200, 60, &[[0, 24, 200, 36]]);
+    for y in 28..32 {
+        for x in 98..102 {
+            m.data[y * 200 + x] = false;
+        }
+    }
+    let g = skeleton_graph(&m, 0.3, &SkeletonParams::default());
+    assert_eq!(
+        g.edges.len() + 1,
+        g.vertices.len(),
+        "a chain, no loop: {g:?}"
+    );
+    // With hole filling off, the hole becomes a loop.
+    let p = SkeletonParams {
+        max_hole_m2: 0.0,
+        ..SkeletonParams::default()
+    };
+    let g = skeleton_graph(&m, 0.3, &p);
+    assert!(g.edges.len() >= g.vertices.len(), "a loop: {g:?}");
+}
+
+#[test]
 fn empty_and_tiny_masks_give_no_graph() {
     let g = skeleton_graph(&BinaryMask::new(64, 48), 0.3, &SkeletonParams::default());
     assert!(g.vertices.is_empty() && g.edges.is_empty());

@@ -169,3 +169,77 @@ fn real_flight_full_evaluation_both_variants() {
     assert!(pa.node_distance_median_m <= 3.0, "{pa:?}");
     assert_eq!(pa.junctions_found, pa.junctions, "{pa:?}");
 }
+
+/// Deterministic corruption of a mask, as a segmenter might err: `fp` false-positive blobs
+/// off the road, `holes` holes in the road (radii 2–`r` px), seeded.
+fn corrupt(labels: &LabelMap, fp: usize, holes: usize, r: i64, seed: u64) -> LabelMap {
+    let mut s = seed.max(1);
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let (w, h) = (labels.width as i64, labels.height as i64);
+    let mut out = labels.clone();
+    let road: Vec<usize> = (0..labels.labels.len())
+        .filter(|&i| labels.labels[i] == 1)
+        .collect();
+    let mut disc = |cx: i64, cy: i64, rad: i64, value: u16| {
+        for y in (cy - rad).max(0)..(cy + rad + 1).min(h) {
+            for x in (cx - rad).max(0)..(cx + rad + 1).min(w) {
+                if (x - cx).pow(2) + (y - cy).pow(2) <= rad * rad {
+                    out.labels[(y * w + x) as usize] = value;
+                }
+            }
+        }
+    };
+    for _ in 0..fp {
+        let (x, y) = ((next() % w as u64) as i64, (next() % h as u64) as i64);
+        disc(x, y, 2 + (next() % (r as u64 - 1)) as i64, 1);
+    }
+    for _ in 0..holes {
+        let i = road[(next() % road.len() as u64) as usize] as i64;
+        disc(i % w, i / w, 2 + (next() % (r as u64 - 1)) as i64, 0);
+    }
+    out
+}
+
+/// Robustness, release: both variants on masks corrupted by false-positive blobs and holes
+/// (figures printed; reported in docs/uav_mapping.md).
+#[test]
+#[ignore = "release evaluation: bench/uav_eval.sh"]
+fn real_flight_noisy_masks() {
+    let Some(sc) = scene() else { return };
+    let cam = Intrinsics::from_hfov(640, 480, 60.0).unwrap();
+    let road = BinaryMask::from_labels(&sc.labels, 1);
+    for (fp, holes, r) in [(100, 0, 6), (0, 150, 4), (300, 300, 6)] {
+        let noisy = Scene {
+            labels: corrupt(&sc.labels, fp, holes, r, 7),
+            grey: sc.grey.clone(),
+            lines: sc.lines.clone(),
+            origin: sc.origin,
+        };
+        for variant in [Variant::Skeleton, Variant::Paper] {
+            let mut cfg = FlightConfig::new(GSD, 120.0, variant);
+            cfg.camera = cam;
+            cfg.origin = noisy.origin;
+            let mut seg = MaskSegmenter::new(noisy.labels.classes.clone()).unwrap();
+            let res = fly(&noisy.grey, &noisy.labels, &cfg, &mut seg).unwrap();
+            // Judged against the clean mask and the true centre lines.
+            let e = evaluate(&res.graph, &noisy.lines, &road, GSD, &EvalParams::default());
+            eprintln!(
+                "noise fp={fp} holes={holes} r<={r} {variant:?}: nodes {} edges {} median {:.2} m p90 {:.2} m coverage {:.3} junctions {}/{} edges off road {} ({:.0} m)",
+                e.nodes,
+                e.edges,
+                e.node_distance_median_m,
+                e.node_distance_p90_m,
+                e.coverage,
+                e.junctions_found,
+                e.junctions,
+                e.edges_off_road,
+                e.off_road_length_m
+            );
+        }
+    }
+}

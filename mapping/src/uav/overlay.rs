@@ -46,7 +46,7 @@ pub fn overlay(
                 *p = Rgb([
                     (p[0] as u16 * 2 / 3 + 85) as u8,
                     (p[1] as u16 * 2 / 3 + 40) as u8,
-                    p[2] * 2 / 3,
+                    (p[2] as u16 * 2 / 3) as u8,
                 ]);
             }
         }

@@ -130,6 +130,33 @@ impl BinaryMask {
         m
     }
 
+    /// The mask with holes filled: clear components smaller than `max_area` pixels that do
+    /// not touch the image border (a border-touching gap may be the view's edge, not a hole).
+    pub fn with_holes_filled(&self, max_area: usize) -> BinaryMask {
+        let inverse = BinaryMask {
+            width: self.width,
+            height: self.height,
+            data: self.data.iter().map(|&b| !b).collect(),
+        };
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut out = self.clone();
+        for comp in inverse.components() {
+            if comp.len() >= max_area {
+                continue;
+            }
+            let touches = comp.iter().any(|&i| {
+                let (x, y) = (i % w, i / w);
+                x == 0 || y == 0 || x + 1 == w || y + 1 == h
+            });
+            if !touches {
+                for i in comp {
+                    out.data[i] = true;
+                }
+            }
+        }
+        out
+    }
+
     fn to_gray(&self) -> GrayImage {
         GrayImage::from_fn(self.width, self.height, |x, y| {
             Luma([if self.data[(y * self.width + x) as usize] {

@@ -1,7 +1,7 @@
 //! The full road skeleton of an image (every segment and junction) and its merge across
 //! overlapping images into one graph.
 //!
-//! Per image: close small gaps, drop small blobs, thin (Zhang–Suen), trace the one-pixel
+//! Per image: close small gaps, fill small holes, drop small blobs, thin (Zhang–Suen), trace the one-pixel
 //! skeleton into junction/end nodes and pixel paths, prune short spurs, contract very short
 //! edges between junctions, then simplify each path (Douglas–Peucker) and cut it into
 //! segments of at most `spacing_m`. The simplified chords stay within `simplify_m` of the
@@ -25,6 +25,9 @@ pub struct SkeletonParams {
     pub close_px: u8,
     /// Road blobs smaller than this area are dropped, m².
     pub min_area_m2: f64,
+    /// Holes in the road smaller than this are filled before thinning (segmentation
+    /// dropouts; a hole would otherwise become a loop), m².
+    pub max_hole_m2: f64,
     /// Dead-end branches shorter than this are pruned (unless they reach the image border).
     pub spur_m: f64,
     /// Edges between junctions shorter than this are contracted.
@@ -44,6 +47,7 @@ impl Default for SkeletonParams {
         SkeletonParams {
             close_px: 1,
             min_area_m2: 15.0,
+            max_hole_m2: 40.0,
             spur_m: 8.0,
             contract_m: 3.0,
             simplify_m: 0.6,
@@ -79,8 +83,10 @@ fn path_length(p: &[[f64; 2]]) -> f64 {
 pub fn skeleton_graph(road: &BinaryMask, m_per_px: f64, params: &SkeletonParams) -> ImageGraph {
     let px = |m: f64| m / m_per_px;
     let min_area = (params.min_area_m2 / (m_per_px * m_per_px)).ceil() as usize;
+    let max_hole = (params.max_hole_m2 / (m_per_px * m_per_px)) as usize;
     let skel = road
         .closed(params.close_px)
+        .with_holes_filled(max_hole)
         .without_small_components(min_area.max(1))
         .thinned();
     let (w, h) = (skel.width as i64, skel.height as i64);
