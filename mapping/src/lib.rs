@@ -11,6 +11,7 @@ mod index;
 pub mod json_attrs;
 pub mod map;
 pub mod node;
+pub mod objects;
 pub mod prior;
 pub mod query;
 pub mod render;

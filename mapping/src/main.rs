@@ -20,6 +20,8 @@ enum Command {
     MapInfo(cli::map_info::Args),
     /// Summarise a ROS 2 bag (.mcap, .db3, rosbag2 directory): topics, counts, problems.
     BagInfo(cli::bag_info::Args),
+    /// Detect objects of open-vocabulary labels in an image (YOLOX + MiniLM), optionally in 3D from depth.
+    Detect(cli::detect::Args),
     /// Build a free-space region map from a bag's LiDAR and odometry (UGV mapping).
     MapBag(cli::map_bag::Args),
     /// Fly a virtual UAV over an orthoimage and build the road graph (UAV mapping).
@@ -31,6 +33,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::MapInfo(args) => cli::map_info::run(args),
         Command::BagInfo(args) => cli::bag_info::run(args),
+        Command::Detect(args) => cli::detect::run(args),
         Command::MapBag(args) => cli::map_bag::run(args),
         Command::UavFly(args) => cli::uav_fly::run(args),
     };
