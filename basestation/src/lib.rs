@@ -5,6 +5,7 @@
 pub mod assignment;
 pub mod dispatch;
 pub mod llm;
+pub mod mission;
 pub mod offline;
 pub mod plan;
 pub mod prompt;

@@ -89,6 +89,8 @@ pub struct PlanningState {
     pub answers: Vec<String>,
     /// Refinement round (0 = first plan).
     pub round: usize,
+    /// Call strings of subtasks that failed.
+    pub failed: Vec<String>,
 }
 
 /// Entity words the mission families care about.
@@ -287,79 +289,269 @@ impl OfflinePlanner {
         let locations = Default::default();
         let feasible = |call: &BehaviorCall| !candidates(call, team, &locations, map).0.is_empty();
 
-        // 1. Comms first: the radio robot to a central (northern) location.
-        let comms = ["comms", "communication", "radio"]
-            .iter()
-            .any(|w| lower.contains(w));
+        // Rounds after the first only refine (steps 7–8); the first round's grounding is
+        // not recomputed on a changed map, so enabling tasks are never planned twice.
         let mut enabling = None;
-        if comms {
-            let radio = member_with(team, &Capability::Radio).or(ugvs.first().copied());
-            // "between the factory and HQ": the region nearest the places' centroid;
-            // otherwise a central northern region (the paper's triage wording).
-            let places: Vec<mapping::Position> = ENTITIES
+        let mut entity_objects: Vec<String> = Vec::new();
+        if state.round == 0 {
+            // 1. Comms first: the radio robot to a central (northern) location.
+            let comms = ["comms", "communication", "radio"]
                 .iter()
-                .filter(|e| mentions(mission, e))
-                .filter_map(|e| {
-                    ground(e, map, self.scorer.as_ref(), Some(NodeKind::Object))
-                        .into_iter()
-                        .next()
-                })
-                .filter_map(|(n, _)| map.node(&n).map(|n| n.position))
-                .collect();
-            let target = if places.len() >= 2 {
-                let (x, y) = places
+                .any(|w| lower.contains(w));
+            if comms {
+                let radio = member_with(team, &Capability::Radio).or(ugvs.first().copied());
+                // "between the factory and HQ": the region nearest the places' centroid;
+                // otherwise a central northern region (the paper's triage wording).
+                let places: Vec<mapping::Position> = ENTITIES
                     .iter()
-                    .fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
-                let n = places.len() as f64;
-                map.nearest_region(x / n, y / n)
-                    .map(|(r, _)| r.name.clone())
-            } else {
-                central_north(map)
-            };
-            if let (Some(radio), Some(target)) = (radio, target) {
-                grounding.push(format!(
-                    "comms: {} (radio) relays from {target}",
-                    radio.robot.name
-                ));
-                let call = BehaviorCall::UgvNavigate {
-                    region_node: target,
-                    ugv_type: selector_for(radio, team),
+                    .filter(|e| mentions(mission, e))
+                    .filter_map(|e| {
+                        ground(e, map, self.scorer.as_ref(), Some(NodeKind::Object))
+                            .into_iter()
+                            .next()
+                    })
+                    .filter_map(|(n, _)| map.node(&n).map(|n| n.position))
+                    .collect();
+                let target = if places.len() >= 2 {
+                    let (x, y) = places
+                        .iter()
+                        .fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
+                    let n = places.len() as f64;
+                    map.nearest_region(x / n, y / n)
+                        .map(|(r, _)| r.name.clone())
+                } else {
+                    central_north(map)
                 };
-                if feasible(&call) {
-                    enabling = Some(push(&mut tasks, call));
+                if let (Some(radio), Some(target)) = (radio, target) {
+                    grounding.push(format!(
+                        "comms: {} (radio) relays from {target}",
+                        radio.robot.name
+                    ));
+                    let call = BehaviorCall::UgvNavigate {
+                        region_node: target,
+                        ugv_type: selector_for(radio, team),
+                    };
+                    if feasible(&call) {
+                        enabling = Some(push(&mut tasks, call));
+                    }
                 }
             }
-        }
 
-        // 2. Coordinates: the UAV maps far coordinates; ground robots explore near ones.
-        for (x, y) in coordinates(mission) {
-            let near = map
-                .nearest_region(x, y)
-                .filter(|(_, d)| *d <= 10.0)
-                .map(|(n, _)| n.name.clone());
-            match (near, uav) {
-                (Some(region), _) => {
-                    grounding.push(format!("({x}, {y}) is within 10 m of {region}"));
+            // 2. Coordinates: the UAV maps far coordinates; ground robots explore near ones.
+            for (x, y) in coordinates(mission) {
+                let near = map
+                    .nearest_region(x, y)
+                    .filter(|(_, d)| *d <= 10.0)
+                    .map(|(n, _)| n.name.clone());
+                match (near, uav) {
+                    (Some(region), _) => {
+                        grounding.push(format!("({x}, {y}) is within 10 m of {region}"));
+                        push(
+                            &mut tasks,
+                            BehaviorCall::UgvMapRegion {
+                                region_node: region,
+                                ugv_type: RobotSelector::Any,
+                            },
+                        );
+                    }
+                    (None, Some(_)) => {
+                        grounding.push(format!(
+                            "({x}, {y}) is far from every node: the UAV maps it"
+                        ));
+                        push(&mut tasks, BehaviorCall::UavExploreTo { x, y });
+                    }
+                    (None, None) => {
+                        push(
+                            &mut tasks,
+                            BehaviorCall::UgvExploreToCoord {
+                                x,
+                                y,
+                                ugv_type: RobotSelector::Any,
+                            },
+                        );
+                    }
+                }
+            }
+
+            // 3. Named regions ("terrain 1"): map them, rough terrain with a rugged robot.
+            for region in named_nodes(mission, map) {
+                let Some(node) = map.node(&region) else {
+                    continue;
+                };
+                let rough = node.description.as_deref().unwrap_or("").contains("rough")
+                    || region.contains("terrain");
+                let rugged = |m: &&TeamMember| m.robot.has(&Capability::RoughTerrain);
+                let robot = if rough {
+                    team.iter()
+                        .filter(rugged)
+                        .find(|m| m.robot.platform == Platform::Husky)
+                        .or_else(|| team.iter().find(rugged))
+                } else {
+                    None
+                };
+                grounding.push(format!(
+                    "\"{region}\" is named in the mission{}",
+                    if rough { " and is rough terrain" } else { "" }
+                ));
+                let call = if node.kind == NodeKind::Object {
+                    BehaviorCall::UgvInspect {
+                        object_node: region.clone(),
+                        query: inspection_query(mission),
+                        ugv_type: RobotSelector::Any,
+                    }
+                } else {
+                    BehaviorCall::UgvMapRegion {
+                        region_node: region.clone(),
+                        ugv_type: robot
+                            .map(|m| selector_for(m, team))
+                            .unwrap_or(RobotSelector::Any),
+                    }
+                };
+                if feasible(&call) {
+                    push(&mut tasks, call);
+                }
+            }
+
+            // 4. Entities of the mission grounded in map nodes: inspect objects, map regions.
+            for entity in ENTITIES.iter().filter(|e| mentions(mission, e)) {
+                let matches = ground(entity, map, self.scorer.as_ref(), None);
+                let best = matches
+                    .first()
+                    .map(|(n, s)| (map.node(n).map(|n| n.kind), *s));
+                let ties = matches.into_iter().filter(|(n, s)| {
+                    best.is_some_and(|(kind, top)| {
+                        (*s - top).abs() < 1e-9 && map.node(n).map(|n| n.kind) == kind
+                    })
+                });
+                for (name, score) in ties.take(3) {
+                    let node = map.node(&name).expect("grounded nodes exist");
+                    grounding.push(format!("\"{entity}\" → {name} (score {score:.2})"));
+                    let call = match node.kind {
+                        NodeKind::Object => {
+                            entity_objects.push(name.clone());
+                            BehaviorCall::UgvInspect {
+                                object_node: name,
+                                query: inspection_query(mission),
+                                ugv_type: RobotSelector::Any,
+                            }
+                        }
+                        NodeKind::Region => BehaviorCall::UgvMapRegion {
+                            region_node: name,
+                            ugv_type: RobotSelector::Any,
+                        },
+                    };
+                    if feasible(&call) {
+                        let i = push(&mut tasks, call);
+                        if let Some(e) = enabling
+                            && e != i
+                        {
+                            deps.push((e, i));
+                        }
+                    }
+                }
+            }
+
+            // 5. Deliver: the payload robot goes to the found object's region after it is found.
+            if ["deliver", "package", "containment"]
+                .iter()
+                .any(|w| lower.contains(w))
+                && let Some(carrier) = team
+                    .iter()
+                    .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
+                && let Some(object) = entity_objects.first()
+                && let Ok(regions) = map.regions_seeing(object)
+                && let Some(region) = regions.first()
+            {
+                let call = BehaviorCall::UgvNavigate {
+                    region_node: region.name.clone(),
+                    ugv_type: selector_for(carrier, team),
+                };
+                let inspect = tasks
+                    .iter()
+                    .position(|t| t.target_node() == Some(object.as_str()));
+                let i = push(&mut tasks, call);
+                if let Some(p) = inspect
+                    && p != i
+                {
+                    deps.push((p, i));
+                }
+                grounding.push(format!(
+                    "deliver: {} carries the package",
+                    carrier.robot.name
+                ));
+            }
+
+            // 5b. "report the situation to HQ" / "at the office": a robot goes to that place;
+            //     "block the front of the factory": a robot to the region in front of it.
+            for (marker, phrase_len) in [
+                ("report the situation to ", 3),
+                ("report the situation at ", 3),
+                ("report to ", 3),
+                ("front of the ", 2),
+            ] {
+                let Some(at) = lower.find(marker) else {
+                    continue;
+                };
+                let phrase: String = lower[at + marker.len()..]
+                    .split(|c: char| c == '.' || c == ',')
+                    .next()
+                    .unwrap_or("")
+                    .split(" and ")
+                    .next()
+                    .unwrap_or("")
+                    .split_whitespace()
+                    .filter(|w| !["the", "and", "for", "safety"].contains(w))
+                    .take(phrase_len)
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                let query = if marker.starts_with("front") {
+                    format!("front {phrase}")
+                } else {
+                    phrase.clone()
+                };
+                let region = ground(&query, map, self.scorer.as_ref(), Some(NodeKind::Region))
+                    .into_iter()
+                    .next()
+                    .map(|(n, _)| n)
+                    .or_else(|| {
+                        let object =
+                            ground(&phrase, map, self.scorer.as_ref(), Some(NodeKind::Object))
+                                .into_iter()
+                                .next()?
+                                .0;
+                        map.regions_seeing(&object)
+                            .ok()?
+                            .first()
+                            .map(|n| n.name.clone())
+                    });
+                if let Some(region) = region {
+                    grounding.push(format!("\"{}{phrase}\" → {region}", marker.trim_start()));
                     push(
                         &mut tasks,
-                        BehaviorCall::UgvMapRegion {
+                        BehaviorCall::UgvNavigate {
                             region_node: region,
                             ugv_type: RobotSelector::Any,
                         },
                     );
                 }
-                (None, Some(_)) => {
-                    grounding.push(format!(
-                        "({x}, {y}) is far from every node: the UAV maps it"
-                    ));
-                    push(&mut tasks, BehaviorCall::UavExploreTo { x, y });
-                }
-                (None, None) => {
+            }
+
+            // 6. Block: a robot to the grounded gate/road region.
+            if lower.contains("block") || lower.contains("oncoming traffic") {
+                let target = ground("gate", map, self.scorer.as_ref(), Some(NodeKind::Region))
+                    .into_iter()
+                    .chain(ground(
+                        "road",
+                        map,
+                        self.scorer.as_ref(),
+                        Some(NodeKind::Region),
+                    ))
+                    .next();
+                if let Some((region, _)) = target {
                     push(
                         &mut tasks,
-                        BehaviorCall::UgvExploreToCoord {
-                            x,
-                            y,
+                        BehaviorCall::UgvNavigate {
+                            region_node: region,
                             ugv_type: RobotSelector::Any,
                         },
                     );
@@ -367,188 +559,39 @@ impl OfflinePlanner {
             }
         }
 
-        // 3. Named regions ("terrain 1"): map them, rough terrain with a rugged robot.
-        for region in named_nodes(mission, map) {
-            let Some(node) = map.node(&region) else {
-                continue;
-            };
-            let rough = node.description.as_deref().unwrap_or("").contains("rough")
-                || region.contains("terrain");
-            let rugged = |m: &&TeamMember| m.robot.has(&Capability::RoughTerrain);
-            let robot = if rough {
-                team.iter()
-                    .filter(rugged)
-                    .find(|m| m.robot.platform == Platform::Husky)
-                    .or_else(|| team.iter().find(rugged))
-            } else {
-                None
-            };
-            grounding.push(format!(
-                "\"{region}\" is named in the mission{}",
-                if rough { " and is rough terrain" } else { "" }
-            ));
-            let call = if node.kind == NodeKind::Object {
-                BehaviorCall::UgvInspect {
-                    object_node: region.clone(),
-                    query: inspection_query(mission),
-                    ugv_type: RobotSelector::Any,
-                }
-            } else {
-                BehaviorCall::UgvMapRegion {
-                    region_node: region.clone(),
-                    ugv_type: robot
-                        .map(|m| selector_for(m, team))
-                        .unwrap_or(RobotSelector::Any),
-                }
-            };
-            if feasible(&call) {
-                push(&mut tasks, call);
-            }
-        }
-
-        // 4. Entities of the mission grounded in map nodes: inspect objects, map regions.
-        let mut entity_objects = Vec::new();
-        for entity in ENTITIES.iter().filter(|e| mentions(mission, e)) {
-            let matches = ground(entity, map, self.scorer.as_ref(), None);
-            let best = matches
-                .first()
-                .map(|(n, s)| (map.node(n).map(|n| n.kind), *s));
-            let ties = matches.into_iter().filter(|(n, s)| {
-                best.is_some_and(|(kind, top)| {
-                    (*s - top).abs() < 1e-9 && map.node(n).map(|n| n.kind) == kind
-                })
-            });
-            for (name, score) in ties.take(3) {
-                let node = map.node(&name).expect("grounded nodes exist");
-                grounding.push(format!("\"{entity}\" → {name} (score {score:.2})"));
-                let call = match node.kind {
-                    NodeKind::Object => {
-                        entity_objects.push(name.clone());
-                        BehaviorCall::UgvInspect {
-                            object_node: name,
-                            query: inspection_query(mission),
-                            ugv_type: RobotSelector::Any,
-                        }
-                    }
-                    NodeKind::Region => BehaviorCall::UgvMapRegion {
-                        region_node: name,
+        // 6b. Failed subtasks that named a robot are retried once with any capable robot.
+        for failed in &state.failed {
+            if let Ok(call) = BehaviorCall::parse(failed) {
+                let retry = match call {
+                    BehaviorCall::UgvNavigate {
+                        region_node,
+                        ugv_type,
+                    } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvNavigate {
+                        region_node,
                         ugv_type: RobotSelector::Any,
-                    },
+                    }),
+                    BehaviorCall::UgvMapRegion {
+                        region_node,
+                        ugv_type,
+                    } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvMapRegion {
+                        region_node,
+                        ugv_type: RobotSelector::Any,
+                    }),
+                    BehaviorCall::UgvInspect {
+                        object_node,
+                        query,
+                        ugv_type,
+                    } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvInspect {
+                        object_node,
+                        query,
+                        ugv_type: RobotSelector::Any,
+                    }),
+                    _ => None,
                 };
-                if feasible(&call) {
-                    let i = push(&mut tasks, call);
-                    if let Some(e) = enabling
-                        && e != i
-                    {
-                        deps.push((e, i));
-                    }
+                if let Some(retry) = retry.filter(&feasible) {
+                    grounding.push(format!("retrying `{failed}` with any robot"));
+                    push(&mut tasks, retry);
                 }
-            }
-        }
-
-        // 5. Deliver: the payload robot goes to the found object's region after it is found.
-        if ["deliver", "package", "containment"]
-            .iter()
-            .any(|w| lower.contains(w))
-            && let Some(carrier) = team
-                .iter()
-                .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
-            && let Some(object) = entity_objects.first()
-            && let Ok(regions) = map.regions_seeing(object)
-            && let Some(region) = regions.first()
-        {
-            let call = BehaviorCall::UgvNavigate {
-                region_node: region.name.clone(),
-                ugv_type: selector_for(carrier, team),
-            };
-            let inspect = tasks
-                .iter()
-                .position(|t| t.target_node() == Some(object.as_str()));
-            let i = push(&mut tasks, call);
-            if let Some(p) = inspect
-                && p != i
-            {
-                deps.push((p, i));
-            }
-            grounding.push(format!(
-                "deliver: {} carries the package",
-                carrier.robot.name
-            ));
-        }
-
-        // 5b. "report the situation to HQ" / "at the office": a robot goes to that place;
-        //     "block the front of the factory": a robot to the region in front of it.
-        for (marker, phrase_len) in [
-            ("report the situation to ", 3),
-            ("report the situation at ", 3),
-            ("report to ", 3),
-            ("front of the ", 2),
-        ] {
-            let Some(at) = lower.find(marker) else {
-                continue;
-            };
-            let phrase: String = lower[at + marker.len()..]
-                .split(|c: char| c == '.' || c == ',')
-                .next()
-                .unwrap_or("")
-                .split(" and ")
-                .next()
-                .unwrap_or("")
-                .split_whitespace()
-                .filter(|w| !["the", "and", "for", "safety"].contains(w))
-                .take(phrase_len)
-                .collect::<Vec<_>>()
-                .join(" ");
-            let query = if marker.starts_with("front") {
-                format!("front {phrase}")
-            } else {
-                phrase.clone()
-            };
-            let region = ground(&query, map, self.scorer.as_ref(), Some(NodeKind::Region))
-                .into_iter()
-                .next()
-                .map(|(n, _)| n)
-                .or_else(|| {
-                    let object = ground(&phrase, map, self.scorer.as_ref(), Some(NodeKind::Object))
-                        .into_iter()
-                        .next()?
-                        .0;
-                    map.regions_seeing(&object)
-                        .ok()?
-                        .first()
-                        .map(|n| n.name.clone())
-                });
-            if let Some(region) = region {
-                grounding.push(format!("\"{}{phrase}\" → {region}", marker.trim_start()));
-                push(
-                    &mut tasks,
-                    BehaviorCall::UgvNavigate {
-                        region_node: region,
-                        ugv_type: RobotSelector::Any,
-                    },
-                );
-            }
-        }
-
-        // 6. Block: a robot to the grounded gate/road region.
-        if lower.contains("block") || lower.contains("oncoming traffic") {
-            let target = ground("gate", map, self.scorer.as_ref(), Some(NodeKind::Region))
-                .into_iter()
-                .chain(ground(
-                    "road",
-                    map,
-                    self.scorer.as_ref(),
-                    Some(NodeKind::Region),
-                ))
-                .next();
-            if let Some((region, _)) = target {
-                push(
-                    &mut tasks,
-                    BehaviorCall::UgvNavigate {
-                        region_node: region,
-                        ugv_type: RobotSelector::Any,
-                    },
-                );
             }
         }
 
@@ -657,7 +700,6 @@ impl OfflinePlanner {
             }
             let watch =
                 lower.contains("traffic") || lower.contains("block") || lower.contains("cars");
-            let mut robots = ugvs.iter();
             for region in regions.iter().take(wanted.min(ugvs.len())) {
                 let rough = map.node(region).is_some_and(|n| {
                     n.description.as_deref().unwrap_or("").contains("rough")
@@ -668,7 +710,6 @@ impl OfflinePlanner {
                 } else {
                     None
                 };
-                let member = rugged.or_else(|| robots.next());
                 let selector = match rugged {
                     Some(m) => selector_for(m, team),
                     None => RobotSelector::Any,

@@ -1,0 +1,674 @@
+//! A mission as a state machine on plain messages: the common map (delta batches from every
+//! agent, acknowledged, on top of the prior), the plan's subtasks and their states,
+//! assignment rounds, deadlines and silence (a subtask with no heartbeat or outcome by its
+//! deadline fails with that reason — the paper's real-world failure was silence taken as
+//! success), refinement rounds, and the final answer. Every input and decision is an
+//! [`Event`] appended to a durable log, so a restarted basestation replays it and resumes
+//! without dispatching any subtask twice. No I/O besides the log: the binary moves messages.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+use behaviors::{BehaviorCall, FailureReason, Outcome};
+use mapping::{DeltaBatch, MapReplica, Receipt, SemanticMap};
+use protocol::to_agent::{self, Ack, Mode};
+use protocol::{Stream, to_basestation};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::dispatch::assign_round;
+use crate::plan::{PlannerOutput, plan_from_output};
+use crate::team::TeamMember;
+
+/// Everything the mission log records, in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// A message from an agent, as received.
+    Inbound {
+        /// Mission time, seconds.
+        at: f64,
+        /// The message.
+        message: to_basestation::Message,
+    },
+    /// A planning round's output.
+    Planned {
+        /// Mission time.
+        at: f64,
+        /// The planner's output.
+        output: PlannerOutput,
+    },
+    /// A subtask sent to a robot.
+    Dispatched {
+        /// Mission time.
+        at: f64,
+        /// Subtask id.
+        subtask: u64,
+        /// The robot.
+        robot: String,
+    },
+    /// A subtask declared failed for silence.
+    Silent {
+        /// Mission time.
+        at: f64,
+        /// Subtask id.
+        subtask: u64,
+        /// Seconds without word.
+        for_s: f64,
+    },
+}
+
+/// Why the mission log could not be used.
+#[derive(Debug, Error)]
+pub enum MissionError {
+    /// Reading or writing the log failed.
+    #[error("mission log {path}: {source}")]
+    Io {
+        /// The log file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A log line is not an event (other than a torn last line, which is dropped).
+    #[error("mission log {path}: line {line}: {message}")]
+    Corrupt {
+        /// The log file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// An append-only, fsync'd JSON-lines event log.
+pub struct EventLog {
+    path: PathBuf,
+    file: std::fs::File,
+}
+
+impl EventLog {
+    /// Opens (creating) the log and reads the events already in it. A torn last line (a
+    /// crash mid-write) is dropped and truncated away.
+    pub fn open(path: &Path) -> Result<(EventLog, Vec<Event>), MissionError> {
+        let io = |source| MissionError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut events = Vec::new();
+        let mut good_len = 0u64;
+        if path.exists() {
+            let reader = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+            let lines: Vec<String> = reader.lines().collect::<Result<_, _>>().map_err(io)?;
+            let text_len = std::fs::metadata(path).map_err(io)?.len();
+            let ends_with_newline = text_len == 0 || {
+                let bytes = std::fs::read(path).map_err(io)?;
+                bytes.last() == Some(&b'\n')
+            };
+            for (i, line) in lines.iter().enumerate() {
+                let last = i + 1 == lines.len();
+                match serde_json::from_str::<Event>(line) {
+                    Ok(event) => {
+                        events.push(event);
+                        good_len += line.len() as u64 + 1;
+                    }
+                    Err(_) if last && !ends_with_newline => break,
+                    Err(e) => {
+                        return Err(MissionError::Corrupt {
+                            path: path.to_path_buf(),
+                            line: i + 1,
+                            message: e.to_string(),
+                        });
+                    }
+                }
+            }
+        }
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .read(true)
+            .write(true)
+            .truncate(false)
+            .open(path)
+            .map_err(io)?;
+        file.set_len(good_len).map_err(io)?;
+        let mut log = EventLog {
+            path: path.to_path_buf(),
+            file,
+        };
+        use std::io::Seek;
+        log.file.seek(std::io::SeekFrom::End(0)).map_err(io)?;
+        Ok((log, events))
+    }
+
+    /// Appends one event durably.
+    pub fn append(&mut self, event: &Event) -> Result<(), MissionError> {
+        let mut line = serde_json::to_string(event).expect("events serialise");
+        line.push('\n');
+        let io = |source| MissionError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.file.write_all(line.as_bytes()).map_err(io)?;
+        self.file.sync_data().map_err(io)
+    }
+}
+
+/// What one planning round needs to know.
+pub struct PlanRequest<'a> {
+    /// The mission text.
+    pub mission: &'a str,
+    /// The team.
+    pub team: &'a [TeamMember],
+    /// The common map now.
+    pub map: &'a SemanticMap,
+    /// Rendered map updates since the last round.
+    pub updates: Vec<String>,
+    /// Outcome lines so far.
+    pub outcomes: Vec<String>,
+    /// Answers gathered so far.
+    pub answers: Vec<String>,
+    /// All tasks planned so far (call strings).
+    pub planned: Vec<String>,
+    /// Robot → region.
+    pub locations: &'a BTreeMap<String, String>,
+    /// Round number (0 = first).
+    pub round: usize,
+    /// Call strings of failed subtasks.
+    pub failed: Vec<String>,
+}
+
+/// A subtask generator (the offline planner, or an LLM with validation).
+pub trait Planner {
+    /// One round of the paper's output.
+    fn plan(&mut self, request: &PlanRequest) -> PlannerOutput;
+}
+
+impl Planner for crate::offline::OfflinePlanner {
+    fn plan(&mut self, r: &PlanRequest) -> PlannerOutput {
+        let state = crate::offline::PlanningState {
+            planned: r.planned.clone(),
+            outcomes: r.outcomes.clone(),
+            answers: r.answers.clone(),
+            round: r.round,
+            failed: r.failed.clone(),
+        };
+        crate::offline::OfflinePlanner::plan(self, r.mission, r.team, r.map, &state)
+    }
+}
+
+/// Where a subtask stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SubtaskState {
+    /// Waiting for its prerequisites or a robot.
+    Pending,
+    /// Sent to a robot at a time.
+    Dispatched {
+        /// The robot.
+        robot: String,
+        /// When.
+        at: f64,
+    },
+    /// Finished.
+    Done(Outcome),
+}
+
+/// One subtask of the mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Subtask {
+    /// Id (unique per mission).
+    pub id: u64,
+    /// The call.
+    pub call: BehaviorCall,
+    /// Ids of prerequisites.
+    pub after: Vec<u64>,
+    /// Its state.
+    pub state: SubtaskState,
+}
+
+/// Settings of a mission.
+#[derive(Debug, Clone)]
+pub struct MissionConfig {
+    /// The mission text.
+    pub mission: String,
+    /// Seconds a subtask may run before it is failed as silent (no outcome).
+    pub deadline_s: f64,
+    /// Seconds without a heartbeat from a busy robot before its subtask fails as silent.
+    pub silence_s: f64,
+    /// Planning rounds at most; the mission ends with a summary after them.
+    pub max_rounds: usize,
+}
+
+impl MissionConfig {
+    /// Defaults: 15 min per subtask, 60 s of silence, 10 rounds.
+    pub fn new(mission: impl Into<String>) -> Self {
+        MissionConfig {
+            mission: mission.into(),
+            deadline_s: 900.0,
+            silence_s: 60.0,
+            max_rounds: 10,
+        }
+    }
+}
+
+/// A running mission.
+pub struct Mission {
+    config: MissionConfig,
+    team: Vec<TeamMember>,
+    replica: MapReplica,
+    subtasks: Vec<Subtask>,
+    next_id: u64,
+    round: usize,
+    last_heard: BTreeMap<String, f64>,
+    /// Robots whose subtask failed for silence and that have not been heard from since.
+    silent_robots: std::collections::BTreeSet<String>,
+    locations: BTreeMap<String, String>,
+    outcome_seqs: BTreeMap<String, u64>,
+    updates: Vec<DeltaBatch>,
+    outcomes: Vec<String>,
+    answers: Vec<String>,
+    answer: Option<String>,
+    needs_plan: bool,
+    log: Option<EventLog>,
+}
+
+impl Mission {
+    /// A new mission on a prior map, logging to `log` if given.
+    pub fn new(
+        config: MissionConfig,
+        team: Vec<TeamMember>,
+        prior: SemanticMap,
+        log: Option<EventLog>,
+    ) -> Self {
+        Mission {
+            config,
+            team,
+            replica: MapReplica::new(prior),
+            subtasks: Vec::new(),
+            next_id: 1,
+            round: 0,
+            last_heard: BTreeMap::new(),
+            silent_robots: Default::default(),
+            locations: BTreeMap::new(),
+            outcome_seqs: BTreeMap::new(),
+            updates: Vec::new(),
+            outcomes: Vec::new(),
+            answers: Vec::new(),
+            answer: None,
+            needs_plan: true,
+            log,
+        }
+    }
+
+    /// Resumes from a log: replays its events (no messages are produced by the replay),
+    /// then keeps appending to it. Returns the mission and the subtask messages to resend
+    /// (agents ignore ids they already have, so nothing runs twice).
+    pub fn resume(
+        config: MissionConfig,
+        team: Vec<TeamMember>,
+        prior: SemanticMap,
+        path: &Path,
+    ) -> Result<(Mission, Vec<(String, to_agent::Message)>), MissionError> {
+        let (log, events) = EventLog::open(path)?;
+        let mut mission = Mission::new(config, team, prior, None);
+        for event in &events {
+            mission.apply(event);
+        }
+        mission.log = Some(log);
+        let resend = mission
+            .subtasks
+            .iter()
+            .filter_map(|s| match &s.state {
+                SubtaskState::Dispatched { robot, .. } => {
+                    Some((robot.clone(), mission.subtask_message(s)))
+                }
+                _ => None,
+            })
+            .collect();
+        Ok((mission, resend))
+    }
+
+    fn record(&mut self, event: Event) -> Vec<(String, to_agent::Message)> {
+        if let Some(log) = &mut self.log
+            && let Err(e) = log.append(&event)
+        {
+            eprintln!("warning: {e}");
+        }
+        self.apply(&event)
+    }
+
+    /// Applies an event to the state; returns the messages it implies (acks).
+    fn apply(&mut self, event: &Event) -> Vec<(String, to_agent::Message)> {
+        let mut out = Vec::new();
+        match event {
+            Event::Inbound { at, message } => {
+                let robot = message.robot().to_string();
+                self.last_heard.insert(robot.clone(), *at);
+                self.silent_robots.remove(&robot);
+                match message {
+                    to_basestation::Message::Announce(_) | to_basestation::Message::Snapshot(_) => {
+                    }
+                    to_basestation::Message::Heartbeat(h) => {
+                        if let Some(region) = &h.region {
+                            self.locations.insert(robot.clone(), region.clone());
+                        }
+                    }
+                    to_basestation::Message::Deltas(envelope) => {
+                        let batch = envelope.batch.clone();
+                        match self.replica.receive(batch.clone()) {
+                            Ok(Receipt::Applied { .. }) => self.updates.push(batch),
+                            Ok(Receipt::Gap {
+                                first_missing,
+                                last_missing,
+                            }) => out.push((
+                                robot.clone(),
+                                to_agent::Message::Resend {
+                                    stream: Stream::Deltas,
+                                    from: first_missing,
+                                    to: last_missing,
+                                },
+                            )),
+                            Ok(_) => {}
+                            Err(e) => eprintln!("warning: rejected {e}"),
+                        }
+                        if let Some(location) = self.replica.map().robot_location(&robot) {
+                            self.locations.insert(robot.clone(), location.to_string());
+                        }
+                        let up_to = self
+                            .replica
+                            .applied_seqs()
+                            .get(&robot)
+                            .copied()
+                            .unwrap_or(0);
+                        out.push((
+                            robot,
+                            to_agent::Message::Ack(Ack {
+                                stream: Stream::Deltas,
+                                up_to,
+                            }),
+                        ));
+                    }
+                    to_basestation::Message::Outcome(report) => {
+                        let next = self.outcome_seqs.get(&robot).copied().unwrap_or(0) + 1;
+                        if report.seq == next {
+                            self.outcome_seqs.insert(robot.clone(), report.seq);
+                            self.finish(report.subtask, report.outcome());
+                        }
+                        let up_to = self.outcome_seqs.get(&robot).copied().unwrap_or(0);
+                        out.push((
+                            robot,
+                            to_agent::Message::Ack(Ack {
+                                stream: Stream::Outcomes,
+                                up_to,
+                            }),
+                        ));
+                    }
+                }
+            }
+            Event::Planned { output, .. } => {
+                self.round += 1;
+                self.needs_plan = false;
+                self.updates.clear();
+                if !output.mission_answer.trim().is_empty() {
+                    self.answer = Some(output.mission_answer.trim().to_string());
+                }
+                if let Ok(plan) = plan_from_output(output) {
+                    let first = self.next_id;
+                    for (i, call) in plan.tasks.iter().enumerate() {
+                        let after = plan
+                            .dependencies
+                            .iter()
+                            .filter(|(_, d)| *d == i)
+                            .map(|(p, _)| first + *p as u64)
+                            .collect();
+                        self.subtasks.push(Subtask {
+                            id: first + i as u64,
+                            call: call.clone(),
+                            after,
+                            state: SubtaskState::Pending,
+                        });
+                    }
+                    self.next_id += plan.tasks.len() as u64;
+                }
+                if self.round >= self.config.max_rounds && self.answer.is_none() {
+                    self.answer = Some(format!(
+                        "Stopped after {} planning rounds. {}",
+                        self.round,
+                        self.summary()
+                    ));
+                }
+            }
+            Event::Dispatched { at, subtask, robot } => {
+                if let Some(s) = self.subtasks.iter_mut().find(|s| s.id == *subtask) {
+                    s.state = SubtaskState::Dispatched {
+                        robot: robot.clone(),
+                        at: *at,
+                    };
+                }
+            }
+            Event::Silent { subtask, for_s, .. } => {
+                if let Some(s) = self.subtasks.iter().find(|s| s.id == *subtask)
+                    && let SubtaskState::Dispatched { robot, .. } = &s.state
+                {
+                    self.silent_robots.insert(robot.clone());
+                    let outcome = Outcome::failure(
+                        *subtask,
+                        robot,
+                        &s.call.to_string(),
+                        FailureReason::Silent { for_s: *for_s },
+                    );
+                    self.finish(*subtask, outcome);
+                }
+            }
+        }
+        out
+    }
+
+    fn finish(&mut self, subtask: u64, outcome: Outcome) {
+        let Some(s) = self.subtasks.iter_mut().find(|s| s.id == subtask) else {
+            return;
+        };
+        if matches!(s.state, SubtaskState::Done(_)) {
+            return;
+        }
+        self.outcomes.push(outcome.render());
+        if let Some(answer) = &outcome.answer {
+            self.answers.push(format!("{}: {answer}", outcome.call));
+        }
+        if !outcome.success {
+            self.needs_plan = true;
+        }
+        s.state = SubtaskState::Done(outcome);
+    }
+
+    fn subtask_message(&self, s: &Subtask) -> to_agent::Message {
+        to_agent::Message::Subtask(to_agent::Subtask {
+            id: s.id,
+            call: s.call.to_string(),
+            deadline_s: Some(self.config.deadline_s),
+            mode: Mode::Queue,
+        })
+    }
+
+    /// Takes one message from an agent; returns the replies (acks, resend requests).
+    pub fn receive(
+        &mut self,
+        now: f64,
+        message: to_basestation::Message,
+    ) -> Vec<(String, to_agent::Message)> {
+        self.record(Event::Inbound { at: now, message })
+    }
+
+    /// Advances the mission at time `now`: silent subtasks fail, a planning round runs when
+    /// needed, ready subtasks go to free robots. Returns the messages to send.
+    pub fn step(
+        &mut self,
+        now: f64,
+        planner: &mut dyn Planner,
+    ) -> Vec<(String, to_agent::Message)> {
+        let mut out = Vec::new();
+        if self.answer.is_some() {
+            return out;
+        }
+        // Silence: a dispatched subtask past its deadline, or whose robot stopped talking.
+        let silent: Vec<(u64, f64)> = self
+            .subtasks
+            .iter()
+            .filter_map(|s| match &s.state {
+                SubtaskState::Dispatched { robot, at } => {
+                    let heard = self.last_heard.get(robot).copied().unwrap_or(*at).max(*at);
+                    if now - heard > self.config.silence_s {
+                        Some((s.id, now - heard))
+                    } else if now - at > self.config.deadline_s + self.config.silence_s {
+                        Some((s.id, now - at))
+                    } else {
+                        None
+                    }
+                }
+                _ => None,
+            })
+            .collect();
+        for (subtask, for_s) in silent {
+            self.record(Event::Silent {
+                at: now,
+                subtask,
+                for_s,
+            });
+        }
+        // Drop pending subtasks whose prerequisite failed.
+        let failed: Vec<u64> = self
+            .subtasks
+            .iter()
+            .filter(|s| matches!(&s.state, SubtaskState::Done(o) if !o.success))
+            .map(|s| s.id)
+            .collect();
+        for s in &mut self.subtasks {
+            if s.state == SubtaskState::Pending && s.after.iter().any(|p| failed.contains(p)) {
+                let outcome = Outcome::failure(
+                    s.id,
+                    "",
+                    &s.call.to_string(),
+                    FailureReason::Other {
+                        message: "a prerequisite failed".into(),
+                    },
+                );
+                s.state = SubtaskState::Done(outcome);
+            }
+        }
+        let active = self
+            .subtasks
+            .iter()
+            .any(|s| !matches!(s.state, SubtaskState::Done(_)));
+        if self.needs_plan || !active {
+            let map = self.replica.map().clone();
+            let request = PlanRequest {
+                mission: &self.config.mission,
+                team: &self.team,
+                map: &map,
+                updates: self
+                    .updates
+                    .iter()
+                    .map(mapping::render::render_batch)
+                    .collect(),
+                outcomes: self.outcomes.clone(),
+                answers: self.answers.clone(),
+                planned: self.subtasks.iter().map(|s| s.call.to_string()).collect(),
+                locations: &self.locations,
+                round: self.round,
+                failed: self
+                    .subtasks
+                    .iter()
+                    .filter(|s| matches!(&s.state, SubtaskState::Done(o) if !o.success))
+                    .map(|s| s.call.to_string())
+                    .collect(),
+            };
+            let output = planner.plan(&request);
+            self.record(Event::Planned { at: now, output });
+            if self.answer.is_some() {
+                return out;
+            }
+        }
+        // Dispatch ready subtasks to free robots.
+        let done_ok = |id: &u64, subtasks: &[Subtask]| {
+            subtasks
+                .iter()
+                .any(|s| s.id == *id && matches!(&s.state, SubtaskState::Done(o) if o.success))
+        };
+        let ready: Vec<usize> = (0..self.subtasks.len())
+            .filter(|&i| {
+                self.subtasks[i].state == SubtaskState::Pending
+                    && self.subtasks[i]
+                        .after
+                        .iter()
+                        .all(|p| done_ok(p, &self.subtasks))
+            })
+            .collect();
+        if ready.is_empty() {
+            return out;
+        }
+        let busy: Vec<&str> = self
+            .subtasks
+            .iter()
+            .filter_map(|s| match &s.state {
+                SubtaskState::Dispatched { robot, .. } => Some(robot.as_str()),
+                _ => None,
+            })
+            .collect();
+        let free: Vec<String> = self
+            .team
+            .iter()
+            .map(|m| m.robot.name.clone())
+            .filter(|n| !busy.contains(&n.as_str()) && !self.silent_robots.contains(n))
+            .collect();
+        let calls: Vec<BehaviorCall> = self.subtasks.iter().map(|s| s.call.clone()).collect();
+        let Ok(round) = assign_round(
+            &calls,
+            &ready,
+            &self.team,
+            &free,
+            &self.locations,
+            self.replica.map(),
+            None,
+        ) else {
+            return out;
+        };
+        for d in round.dispatched {
+            let id = self.subtasks[d.task].id;
+            self.record(Event::Dispatched {
+                at: now,
+                subtask: id,
+                robot: d.robot.clone(),
+            });
+            out.push((d.robot, self.subtask_message(&self.subtasks[d.task])));
+        }
+        out
+    }
+
+    /// The final answer, once the mission is over.
+    pub fn answer(&self) -> Option<&str> {
+        self.answer.as_deref()
+    }
+
+    /// The subtasks so far.
+    pub fn subtasks(&self) -> &[Subtask] {
+        &self.subtasks
+    }
+
+    /// The common map.
+    pub fn map(&self) -> &SemanticMap {
+        self.replica.map()
+    }
+
+    /// Outcome lines so far.
+    pub fn outcome_lines(&self) -> &[String] {
+        &self.outcomes
+    }
+
+    fn summary(&self) -> String {
+        if self.answers.is_empty() {
+            self.outcomes.join("; ")
+        } else {
+            self.answers.join(" ")
+        }
+    }
+}
