@@ -68,7 +68,49 @@ struct RawMessage {
     topic: u32,
     log_time: u64,
     publish_time: u64,
+    loc: Loc,
+}
+
+/// Where a message's payload lives.
+enum Loc {
+    /// A slice of the mapped file (or of a `.db3` blob).
+    Bytes(Bytes),
+    /// A span of a compressed chunk's payload arena, rebuilt on demand.
+    Chunk { chunk: u32, start: u32, len: u32 },
+}
+
+impl RawMessage {
+    fn len(&self) -> usize {
+        match &self.loc {
+            Loc::Bytes(b) => b.len(),
+            Loc::Chunk { len, .. } => *len as usize,
+        }
+    }
+}
+
+/// A compressed chunk, kept compressed; its payloads are decompressed when iterated.
+struct LazyChunk {
+    header: mcap::records::ChunkHeader,
     data: Bytes,
+}
+
+/// How many decompressed chunks [`Bag`] keeps while iterating.
+const CHUNK_CACHE: usize = 4;
+
+/// Decompresses `chunk` and concatenates its message payloads in record order (the layout
+/// recorded at open time).
+fn chunk_arena(chunk: &LazyChunk) -> Bytes {
+    let mut arena = Vec::with_capacity(chunk.header.uncompressed_size.min(1 << 30) as usize);
+    if let Ok(reader) = mcap::read::ChunkReader::new(chunk.header.clone(), &chunk.data) {
+        for r in reader {
+            match r {
+                Ok(Record::Message { data, .. }) => arena.extend_from_slice(&data),
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
+    Bytes::from(arena)
 }
 
 /// Which messages to iterate: topic names and a log-time range `[start_ns, end_ns)`.
@@ -97,8 +139,8 @@ impl MessageFilter {
     }
 }
 
-/// One message, borrowed from the bag.
-#[derive(Debug, Clone, Copy)]
+/// One message of the bag (its payload shares the bag's storage).
+#[derive(Debug, Clone)]
 pub struct MessageRef<'a> {
     /// Its topic.
     pub topic: &'a TopicInfo,
@@ -107,7 +149,7 @@ pub struct MessageRef<'a> {
     /// Publish time, ns (equal to the log time in `.db3`).
     pub publish_time: u64,
     /// The serialised (CDR) bytes.
-    pub data: &'a Bytes,
+    pub data: Bytes,
 }
 
 impl<'a> MessageRef<'a> {
@@ -121,7 +163,7 @@ impl<'a> MessageRef<'a> {
                 self.topic.schema_error.as_deref().unwrap_or("no schema")
             ),
         })?;
-        cdr::decode_shared(schema, self.data).map_err(|source| BagError::Message {
+        cdr::decode_shared(schema, &self.data).map_err(|source| BagError::Message {
             topic: self.topic.name.clone(),
             log_time: self.log_time,
             source,
@@ -162,6 +204,8 @@ pub struct Bag {
     messages: Vec<RawMessage>,
     errors: Vec<String>,
     files: Vec<PathBuf>,
+    chunks: Vec<LazyChunk>,
+    cache: std::sync::Mutex<std::collections::VecDeque<(u32, Bytes)>>,
 }
 
 impl std::fmt::Debug for Bag {
@@ -185,6 +229,7 @@ struct Collector {
     by_name: HashMap<String, u32>,
     messages: Vec<RawMessage>,
     errors: Vec<String>,
+    chunks: Vec<LazyChunk>,
 }
 
 impl Collector {
@@ -228,11 +273,15 @@ impl Collector {
     }
 
     fn push(&mut self, topic: u32, log_time: u64, publish_time: u64, data: Bytes) {
+        self.push_at(topic, log_time, publish_time, Loc::Bytes(data));
+    }
+
+    fn push_at(&mut self, topic: u32, log_time: u64, publish_time: u64, loc: Loc) {
         self.messages.push(RawMessage {
             topic,
             log_time,
             publish_time,
-            data,
+            loc,
         });
     }
 
@@ -280,6 +329,8 @@ impl Collector {
             messages: self.messages,
             errors: self.errors,
             files,
+            chunks: self.chunks,
+            cache: Default::default(),
         }
     }
 }
@@ -331,6 +382,33 @@ impl Bag {
         c.finish(label.into(), BagFormat::Mcap, vec![label.into()])
     }
 
+    /// The payload of `m`, decompressing its chunk if it is not among the last few used.
+    fn payload(&self, m: &RawMessage) -> Bytes {
+        match &m.loc {
+            Loc::Bytes(b) => b.clone(),
+            &Loc::Chunk { chunk, start, len } => {
+                let (start, len) = (start as usize, len as usize);
+                let mut cache = self.cache.lock().unwrap_or_else(|p| p.into_inner());
+                let arena = match cache.iter().find(|(c, _)| *c == chunk) {
+                    Some((_, a)) => a.clone(),
+                    None => {
+                        let a = chunk_arena(&self.chunks[chunk as usize]);
+                        if cache.len() >= CHUNK_CACHE {
+                            cache.pop_front();
+                        }
+                        cache.push_back((chunk, a.clone()));
+                        a
+                    }
+                };
+                if start + len <= arena.len() {
+                    arena.slice(start..start + len)
+                } else {
+                    Bytes::new()
+                }
+            }
+        }
+    }
+
     /// The path opened.
     pub fn path(&self) -> &Path {
         &self.path
@@ -361,7 +439,7 @@ impl Bag {
     }
     /// Total bytes of serialised message data.
     pub fn data_bytes(&self) -> usize {
-        self.messages.iter().map(|m| m.data.len()).sum()
+        self.messages.iter().map(RawMessage::len).sum()
     }
     /// First log time (ns).
     pub fn start_time(&self) -> Option<u64> {
@@ -402,7 +480,7 @@ impl Bag {
                 topic: &self.topics[m.topic as usize],
                 log_time: m.log_time,
                 publish_time: m.publish_time,
-                data: &m.data,
+                data: self.payload(m),
             })
     }
 
@@ -569,6 +647,11 @@ fn frame(buf: &[u8], pos: usize) -> Result<(u8, usize, usize), String> {
     Ok((op, pos + 9, pos + 9 + len as usize))
 }
 
+/// Offset of a chunk's records, given the offset of its body.
+fn rstart_of(body_start: usize, header: &mcap::records::ChunkHeader) -> usize {
+    body_start + 8 + 8 + 8 + 4 + 4 + header.compression.len() + 8
+}
+
 fn le_u64(b: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8]))
 }
@@ -603,7 +686,7 @@ impl McapState<'_> {
                 let (t0, t1) = (header.message_start_time, header.message_end_time);
                 if header.compression.is_empty() {
                     // Records start after the fixed fields and the compression string.
-                    let rstart = start + 8 + 8 + 8 + 4 + 4 + header.compression.len() + 8;
+                    let rstart = rstart_of(start, &header);
                     let rend = rstart + data.len();
                     if header.uncompressed_crc != 0 {
                         let crc = crc32fast::hash(&self.file[rstart..rend]);
@@ -613,6 +696,12 @@ impl McapState<'_> {
                     }
                     self.chunk_records(rstart, rend, pos, c);
                 } else {
+                    let lazy = LazyChunk {
+                        header: header.clone(),
+                        data: self.file.slice(
+                            rstart_of(start, &header)..rstart_of(start, &header) + data.len(),
+                        ),
+                    };
                     let reader = match mcap::read::ChunkReader::new(header, &data) {
                         Ok(r) => r,
                         Err(e) => {
@@ -621,8 +710,9 @@ impl McapState<'_> {
                             return false;
                         }
                     };
-                    // Decompressed payloads go into one arena per chunk, shared by its messages.
-                    let mut arena: Vec<u8> = Vec::new();
+                    // Index the payloads by their place in the chunk's payload arena; the arena
+                    // itself is dropped and rebuilt when the messages are iterated.
+                    let mut arena_len = 0usize;
                     let mut spans: Vec<(u16, u64, u64, usize, usize)> = Vec::new();
                     for inner in reader {
                         match inner {
@@ -631,10 +721,10 @@ impl McapState<'_> {
                                     header.channel_id,
                                     header.log_time,
                                     header.publish_time,
-                                    arena.len(),
+                                    arena_len,
                                     data.len(),
                                 ));
-                                arena.extend_from_slice(&data);
+                                arena_len += data.len();
                             }
                             Ok(r) => self.define(r, c),
                             Err(e) => {
@@ -643,9 +733,22 @@ impl McapState<'_> {
                             }
                         }
                     }
-                    let arena = Bytes::from(arena);
+                    let ci = c.chunks.len() as u32;
+                    c.chunks.push(lazy);
                     for (ch, lt, pt, s, n) in spans {
-                        self.push(ch, lt, pt, arena.slice(s..s + n), c);
+                        match self.channels.get(&ch) {
+                            Some(&t) => c.push_at(
+                                t,
+                                lt,
+                                pt,
+                                Loc::Chunk {
+                                    chunk: ci,
+                                    start: s as u32,
+                                    len: n as u32,
+                                },
+                            ),
+                            None => *self.orphan.entry(ch).or_default() += 1,
+                        }
                     }
                 }
                 let outside = c.messages[before..]

@@ -33,20 +33,44 @@ impl McapWriter<BufWriter<File>> {
 
     /// Like [`McapWriter::create`], choosing chunk compression.
     pub fn create_with(path: impl AsRef<Path>, compress: bool) -> Result<Self, BagError> {
+        Self::create_chunked(path, compress, None)
+    }
+
+    /// Like [`McapWriter::create_with`], also choosing the chunk size in bytes (`None`: the
+    /// library default).
+    pub fn create_chunked(
+        path: impl AsRef<Path>,
+        compress: bool,
+        chunk_size: Option<u64>,
+    ) -> Result<Self, BagError> {
         let path = path.as_ref();
         let f = File::create(path).map_err(|source| BagError::Io {
             path: path.into(),
             source,
         })?;
-        Self::new(BufWriter::new(f), path, compress)
+        Self::with_options(BufWriter::new(f), path, compress, chunk_size)
     }
 }
 
 impl<W: Write + Seek> McapWriter<W> {
     /// Wraps any seekable writer (`label` names it in errors).
     pub fn new(w: W, label: impl AsRef<Path>, compress: bool) -> Result<Self, BagError> {
+        Self::with_options(w, label, compress, None)
+    }
+
+    /// Wraps any seekable writer with a chunk size (`None`: the library default).
+    pub fn with_options(
+        w: W,
+        label: impl AsRef<Path>,
+        compress: bool,
+        chunk_size: Option<u64>,
+    ) -> Result<Self, BagError> {
         let path = label.as_ref().to_path_buf();
-        let inner = mcap::WriteOptions::new()
+        let mut opts = mcap::WriteOptions::new();
+        if let Some(n) = chunk_size {
+            opts = opts.chunk_size(Some(n));
+        }
+        let inner = opts
             .profile("ros2")
             .library(concat!("spine-ht bags ", env!("CARGO_PKG_VERSION")))
             .compression(if compress {

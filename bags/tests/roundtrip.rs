@@ -326,3 +326,35 @@ fn db3_message_definitions_table_drives_decoding() {
     assert_eq!(m.get("reply"), Some(&Value::String("pong".into())));
     assert_eq!(bag.read_all::<LaserScan>("/scan").unwrap().len(), 1);
 }
+
+#[test]
+fn compressed_chunks_are_decompressed_lazily_and_identically() {
+    // Many small zstd chunks, so iteration goes through the chunk cache and its eviction.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("many_chunks.mcap");
+    let mut w = McapWriter::create_chunked(&p, true, Some(4096)).unwrap();
+    for k in 0..600u64 {
+        w.write("/scan", k * 10, &scan(k)).unwrap();
+        w.write("/odom", k * 10 + 5, &odometry(k)).unwrap();
+    }
+    w.finish().unwrap();
+    let bag = Bag::open(&p).unwrap();
+    assert!(bag.errors().is_empty(), "{:?}", bag.errors());
+    assert_eq!(bag.message_count(), 1200);
+    let scans = bag.read_all::<LaserScan>("/scan").unwrap();
+    for (k, (t, s)) in scans.iter().enumerate() {
+        assert_eq!(*t, k as u64 * 10);
+        assert_eq!(format!("{s:?}"), format!("{:?}", scan(k as u64)));
+    }
+    let odom = bag.read_all::<Odometry>("/odom").unwrap();
+    assert!(
+        odom.iter()
+            .enumerate()
+            .all(|(k, (_, o))| *o == odometry(k as u64))
+    );
+    // Random access in reverse order still gives the right payloads.
+    let all: Vec<_> = bag.messages(&MessageFilter::all()).collect();
+    for m in all.iter().rev().step_by(37) {
+        assert!(m.decode().is_ok());
+    }
+}
