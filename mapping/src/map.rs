@@ -109,6 +109,7 @@ pub(crate) struct RobotEntry {
 /// One primitive edit, recorded so a failing batch can be rolled back.
 pub(crate) enum Undo {
     Node(String, Option<Box<NodeEntry>>),
+    NodeFields(String, Box<(Node, NodeVersions)>),
     Edge(EdgeKey, Option<EdgeEntry>),
     EdgeRemoved(EdgeKey, EdgeEntry),
     NodeTombstone(String, Option<Version>),
@@ -320,10 +321,12 @@ impl SemanticMap {
         }
     }
 
-    /// The entry of `name` for editing in place; its old state goes to `undo`.
+    /// The entry of `name` for editing its fields in place (not its neighbours); the old
+    /// fields go to `undo`.
     pub(crate) fn edit_node(&mut self, name: &str, undo: &mut Vec<Undo>) -> Option<&mut NodeEntry> {
         let entry = self.nodes.get_mut(name)?;
-        undo.push(Undo::Node(name.to_string(), Some(Box::new(entry.clone()))));
+        let backup = Box::new((entry.node.clone(), entry.versions.clone()));
+        undo.push(Undo::NodeFields(name.to_string(), backup));
         Some(entry)
     }
 
@@ -408,6 +411,11 @@ impl SemanticMap {
         for step in undo.into_iter().rev() {
             match step {
                 Undo::Node(name, old) => restore(&mut self.nodes, name, old.map(|b| *b)),
+                Undo::NodeFields(name, old) => {
+                    if let Some(entry) = self.nodes.get_mut(&name) {
+                        (entry.node, entry.versions) = *old;
+                    }
+                }
                 Undo::Edge(key, Some(old)) => {
                     self.edges.insert(key, old);
                 }
