@@ -41,8 +41,8 @@ fn quoted(list: &[String]) -> String {
         .join(", ")
 }
 
-/// The loopback-only default: peer mode, `connect` and `listen` endpoints as given,
-/// multicast scouting and gossip disabled.
+/// The loopback-only default: peer mode, `connect` and `listen` endpoints as given (the
+/// link is retried every 0.25–1 s after a drop), multicast scouting and gossip disabled.
 pub fn default_config(connect: &[String], listen: &[String]) -> Result<zenoh::Config, LinkError> {
     for e in connect.iter().chain(listen) {
         let host = e
@@ -61,7 +61,7 @@ pub fn default_config(connect: &[String], listen: &[String]) -> Result<zenoh::Co
     let text = format!(
         r#"{{
   mode: "peer",
-  connect: {{ endpoints: [{}] }},
+  connect: {{ endpoints: [{}], retry: {{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2.0 }} }},
   listen: {{ endpoints: [{}] }},
   scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},
 }}"#,
