@@ -4,8 +4,8 @@
 use bags::{CameraInfo, Header, Imu, NavSatFix, Quaternion, Time};
 use mapping::uav::UavError;
 use mapping::uav::geo::{
-    CameraPose, DEFAULT_MAX_RANGE_M, EnuOrigin, Georegistration, Intrinsics,
-    body_from_camera_nadir, enu_from_body_of, fix_at,
+    CameraPose, DEFAULT_MAX_RANGE_M, EnuOrigin, Georegistration, Intrinsics, attitude_at,
+    body_from_camera_nadir, enu_from_body_of, fix_at, georegister_at,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -279,4 +279,58 @@ fn camera_below_ground_is_refused() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("img 3") && e.contains("above the ground"), "{e}");
+}
+
+#[test]
+fn georegister_an_image_stamp_from_fixes_and_attitudes() {
+    let o = origin();
+    let fixes: Vec<(f64, NavSatFix)> = (0..5)
+        .map(|k| {
+            let t = k as f64;
+            let (lat, lon, alt) = o.geodetic_from_enu(&Vector3::new(10.0 * t, 0.0, 100.0));
+            (t, fix(lat, lon, alt, t))
+        })
+        .collect();
+    let att: Vec<(f64, UnitQuaternion<f64>)> = (0..5)
+        .map(|k| {
+            (
+                k as f64,
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1 * k as f64),
+            )
+        })
+        .collect();
+    let q = attitude_at(&att, 2.5, 0.5).unwrap();
+    assert!((q.angle() - 0.25).abs() < 1e-9, "slerp");
+    let k = Intrinsics::from_hfov(64, 48, 60.0).unwrap();
+    let g = georegister_at(
+        &o,
+        &fixes,
+        &att,
+        2.5,
+        k,
+        &body_from_camera_nadir(),
+        0.0,
+        0.5,
+        DEFAULT_MAX_RANGE_M,
+    )
+    .unwrap();
+    let c = g.ground_from_pixel("img", [32.0, 24.0]).unwrap();
+    assert!((c[0] - 25.0).abs() < 1e-3 && c[1].abs() < 1e-3, "{c:?}");
+    // An image after the last fix and attitude: missing GPS, naming the stamp.
+    let e = georegister_at(
+        &o,
+        &fixes,
+        &att,
+        9.0,
+        k,
+        &body_from_camera_nadir(),
+        0.0,
+        0.5,
+        DEFAULT_MAX_RANGE_M,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("missing GPS") && e.contains("9.000 s"), "{e}");
+    let e = attitude_at(&[], 1.0, 0.5).unwrap_err().to_string();
+    assert!(e.contains("no attitude samples"), "{e}");
 }

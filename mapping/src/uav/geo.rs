@@ -7,7 +7,7 @@
 //! y down, z along the view). Pixels: `(u, v)` continuous, `(0, 0)` the top-left corner of
 //! the top-left pixel, so pixel `(c, r)` has its centre at `(c + 0.5, r + 0.5)`.
 
-use bags::{CameraInfo, Imu, NavSatFix};
+use bags::{CameraInfo, Imu, NavSatFix, Quaternion};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use super::{Result, UavError, bad};
@@ -258,14 +258,23 @@ pub fn check_range(what: &str, p: &Vector3<f64>, max_range_m: f64) -> Result<()>
 }
 
 /// The Imu orientation as a unit quaternion (`enu_from_body`); errors when it is not close to
-/// unit length (e.g. all zeros: orientation not provided).
+/// unit length (e.g. all zeros) or marked absent (orientation covariance[0] = −1).
 pub fn enu_from_body_of(imu: &Imu) -> Result<UnitQuaternion<f64>> {
-    let q = &imu.orientation;
+    let what = format!("Imu at {:.3} s", imu.header.stamp.seconds());
+    if imu.orientation_covariance[0] == -1.0 {
+        return Err(bad(what, "orientation marked absent (covariance[0] = -1)"));
+    }
+    enu_from_body_quaternion(&what, &imu.orientation)
+}
+
+/// Any ROS orientation (Imu, Odometry or PoseStamped pose in an ENU frame) as a unit
+/// quaternion; errors when it is not close to unit length.
+pub fn enu_from_body_quaternion(what: &str, q: &Quaternion) -> Result<UnitQuaternion<f64>> {
     let raw = nalgebra::Quaternion::new(q.w, q.x, q.y, q.z);
     let n = raw.norm();
-    if !(n.is_finite() && (n - 1.0).abs() < 0.05) || imu.orientation_covariance[0] == -1.0 {
+    if !(n.is_finite() && (n - 1.0).abs() < 0.05) {
         return Err(bad(
-            format!("Imu at {:.3} s", imu.header.stamp.seconds()),
+            what,
             format!(
                 "orientation ({}, {}, {}, {}) is not a unit quaternion",
                 q.x, q.y, q.z, q.w
@@ -273,6 +282,66 @@ pub fn enu_from_body_of(imu: &Imu) -> Result<UnitQuaternion<f64>> {
         ));
     }
     Ok(UnitQuaternion::from_quaternion(raw))
+}
+
+/// The attitude at `stamp_s`: slerp between the two samples around it (`(stamp_s, q)` in
+/// time order), or the nearest within `max_gap_s`.
+pub fn attitude_at(
+    attitudes: &[(f64, UnitQuaternion<f64>)],
+    stamp_s: f64,
+    max_gap_s: f64,
+) -> Result<UnitQuaternion<f64>> {
+    let what = format!("attitude for image at {stamp_s:.3} s");
+    let after = attitudes.partition_point(|(t, _)| *t < stamp_s);
+    if after > 0 && after < attitudes.len() {
+        let ((t0, q0), (t1, q1)) = (attitudes[after - 1], attitudes[after]);
+        if t1 - t0 <= 2.0 * max_gap_s {
+            let a = if t1 > t0 {
+                (stamp_s - t0) / (t1 - t0)
+            } else {
+                0.0
+            };
+            return Ok(q0.slerp(&q1, a));
+        }
+    }
+    let nearest = attitudes
+        .iter()
+        .min_by(|a, b| (a.0 - stamp_s).abs().total_cmp(&(b.0 - stamp_s).abs()))
+        .ok_or_else(|| bad(&what, "no attitude samples"))?;
+    if (nearest.0 - stamp_s).abs() > max_gap_s {
+        return Err(bad(
+            &what,
+            format!(
+                "the nearest sample is {:.3} s away (limit {max_gap_s} s)",
+                (nearest.0 - stamp_s).abs()
+            ),
+        ));
+    }
+    Ok(nearest.1)
+}
+
+/// Everything a bag gives for one image, composed: the fix and attitude at the image stamp,
+/// the camera mount, the intrinsics and the ground height → its [`Georegistration`].
+#[allow(clippy::too_many_arguments)]
+pub fn georegister_at(
+    origin: &EnuOrigin,
+    fixes: &[(f64, NavSatFix)],
+    attitudes: &[(f64, UnitQuaternion<f64>)],
+    stamp_s: f64,
+    intrinsics: Intrinsics,
+    body_from_camera: &Rotation3<f64>,
+    ground_z: f64,
+    max_gap_s: f64,
+    max_range_m: f64,
+) -> Result<Georegistration> {
+    let fix = fix_at(fixes, stamp_s, max_gap_s)?;
+    let attitude = attitude_at(attitudes, stamp_s, max_gap_s)?;
+    let pose = CameraPose::from_fix(origin, &fix, &attitude, body_from_camera, max_range_m)?;
+    Ok(Georegistration {
+        intrinsics,
+        pose,
+        ground_z,
+    })
 }
 
 /// Picks the fix for an image stamp: linear interpolation between the two fixes around it,
