@@ -2,8 +2,10 @@
 //! and object nodes, the two edge kinds, robot locations ([`map`]); the paper's update verbs
 //! as atomic, mergeable delta batches ([`delta`], [`replica`], [`diff`]); prior-map JSON
 //! ([`prior`]); graph and spatial queries ([`query`]); the planner's text form ([`render`]);
-//! and the binary wire encoding ([`wire`]). Pure algorithms on plain data: no network.
+//! the binary wire encoding ([`wire`]); and exact linear assignment ([`assignment`]). Pure
+//! algorithms on plain data: no network.
 
+pub mod assignment;
 pub mod delta;
 pub mod diff;
 pub mod error;
