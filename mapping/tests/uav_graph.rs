@@ -402,7 +402,7 @@ fn bad_flight_input_is_refused_with_a_clear_error() {
         &mut seg,
     )
     .unwrap_err();
-    assert!(matches!(e, UavError::WrongSize { .. }), "{e}");
+    assert!(e.to_string().contains("wrong size"), "{e}");
     // Nonsense settings.
     for cfg in [
         FlightConfig::new(0.0, 60.0, Variant::Paper),

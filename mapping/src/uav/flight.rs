@@ -176,22 +176,21 @@ pub fn fly(
     segmenter: &mut MaskSegmenter,
 ) -> Result<FlightResult> {
     let (w, h) = (labels.width, labels.height);
-    if w == 0
-        || h == 0
-        || grey.len() != w as usize * h as usize
-        || labels.labels.len() != grey.len()
-    {
-        return Err(UavError::WrongSize {
-            what: "orthoimage mask".into(),
-            expected_w: w,
-            expected_h: h,
-            found_w: labels.width,
-            found_h: if w == 0 {
-                0
-            } else {
-                (grey.len() / w.max(1) as usize) as u32
-            },
-        });
+    if w == 0 || h == 0 || labels.labels.len() != w as usize * h as usize {
+        return Err(bad(
+            "orthoimage mask",
+            format!("{} labels for {w}×{h} pixels", labels.labels.len()),
+        ));
+    }
+    if grey.len() != labels.labels.len() {
+        return Err(bad(
+            "orthoimage",
+            format!(
+                "{} pixels but its mask is {w}×{h} ({} pixels): wrong size",
+                grey.len(),
+                labels.labels.len()
+            ),
+        ));
     }
     if !(cfg.gsd_m > 0.0 && cfg.gsd_m.is_finite()) {
         return Err(bad(
