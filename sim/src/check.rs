@@ -2,6 +2,7 @@
 //! nodes lie (ground the platform can drive, ground no platform can, buildings, water,
 //! objects) and how well they cover the driven route.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use bags::{Bag, Odometry};
@@ -29,6 +30,8 @@ pub struct Violation {
 pub struct MapCheck {
     /// Region nodes checked.
     pub regions: usize,
+    /// Region nodes per terrain class under them (`outside` beyond the bounds).
+    pub by_terrain: BTreeMap<String, usize>,
     /// Regions on building, water, an object footprint or outside the world: never
     /// traversable.
     pub off_ground: Vec<Violation>,
@@ -84,7 +87,12 @@ pub fn check_map(
         .regions()
         .map(|n| (n.name.as_str(), [n.position.x, n.position.y]))
         .collect();
+    let mut by_terrain: BTreeMap<String, usize> = BTreeMap::new();
     for &(name, p) in &regions {
+        let class = world
+            .terrain_at(p[0], p[1])
+            .map_or("outside", |c| c.as_str());
+        *by_terrain.entry(class.to_string()).or_default() += 1;
         let v = |what: String| Violation {
             name: name.to_string(),
             position: p,
@@ -137,6 +145,7 @@ pub fn check_map(
     }
     MapCheck {
         regions: regions.len(),
+        by_terrain,
         off_ground,
         off_platform,
         route_samples: samples.len(),

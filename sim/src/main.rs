@@ -80,12 +80,19 @@ fn platform(name: &str) -> Result<Platform> {
     }
 }
 
+/// Prints a line to stdout; a closed pipe (`sim worlds | head -1`) is not an error.
+fn print_out(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{text}");
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Worlds => {
             for (name, desc) in sim::builtin_worlds() {
-                println!("{name}\t{desc}");
+                print_out(&format!("{name}\t{desc}"));
             }
         }
         Cmd::Record {
@@ -122,7 +129,7 @@ fn main() -> Result<()> {
                 summary.realtime_factor,
                 summary.distance
             );
-            println!("{}", serde_json::to_string(&summary)?);
+            print_out(&serde_json::to_string(&summary)?);
         }
         Cmd::Truth { world, out } => {
             let spec = WorldSpec::load(&world)?;
@@ -151,7 +158,7 @@ fn main() -> Result<()> {
             let traj = sim::truth_trajectory(&bag)?;
             let profile = Profile::of(platform(&robot)?);
             let report = sim::check_map(&spec, &m, &profile, &traj, radius);
-            println!("{}", serde_json::to_string_pretty(&report)?);
+            print_out(&serde_json::to_string_pretty(&report)?);
         }
     }
     Ok(())

@@ -67,7 +67,7 @@ impl Scene {
         }
         Scene {
             prisms,
-            march_step: (world.cell_size * 0.5).max(0.1),
+            march_step: world.cell_size.clamp(0.1, 0.5),
         }
     }
 

@@ -99,8 +99,8 @@ impl BagSink {
     }
 }
 
-/// The automatic route of robot `id`: ground robots visit the world's tour (or its objects)
-/// and come back, repeatedly; the UAV flies a lawnmower pattern over the world at altitude.
+/// The automatic route of robot `id`: ground robots visit the world's tour for their platform
+/// (else the common tour, else the objects) and come back, repeatedly; the UAV flies a lawnmower pattern over the world at altitude.
 pub fn auto_route(world: &World, id: RobotId) -> Vec<P2> {
     let spec = world.spec();
     let r = world.robot(id);
@@ -128,7 +128,9 @@ pub fn auto_route(world: &World, id: RobotId) -> Vec<P2> {
         pts.push(start);
         return pts;
     }
-    let tour: Vec<P2> = if spec.tour.is_empty() {
+    let tour: Vec<P2> = if let Some(t) = spec.tours.get(r.profile().platform.as_str()) {
+        t.clone()
+    } else if spec.tour.is_empty() {
         spec.objects.iter().map(|o| o.position).collect()
     } else {
         spec.tour.clone()

@@ -203,14 +203,16 @@ pub fn lidar(
             e.sin_cos()
         })
         .collect();
+    let (sy, cy) = pose.yaw.sin_cos();
     for a in 0..spec.azimuth_samples {
         let az = -PI + 2.0 * PI * a as f64 / spec.azimuth_samples as f64;
         let (sa, ca) = az.sin_cos();
-        let wd = pose.dir_to_world([ca, sa, 0.0]);
-        scene.column(&cands, [origin[0], origin[1]], wd[0], wd[1], &mut column);
+        // World azimuth of the column.
+        let (wx, wy) = (cy * ca - sy * sa, sy * ca + cy * sa);
+        scene.column(&cands, [origin[0], origin[1]], wx, wy, &mut column);
         for (ring, &(se, ce)) in elevations.iter().enumerate() {
             let bd = [ce * ca, ce * sa, se];
-            let d = pose.dir_to_world(bd);
+            let d = [ce * wx, ce * wy, se];
             let Some(hit) = scene.cast(world, origin, d, spec.max_range, &column) else {
                 continue;
             };

@@ -214,6 +214,9 @@ pub struct WorldSpec {
     pub start: [f64; 3],
     /// Points of interest the automatic route visits, in order.
     pub tour: Vec<P2>,
+    /// Per-platform tours (`husky` → points) that replace [`WorldSpec::tour`] for that
+    /// platform.
+    pub tours: BTreeMap<String, Vec<P2>>,
     /// Spacing of the ground-truth region grid, metres.
     pub truth_spacing: f64,
     raster: Raster,
@@ -255,6 +258,8 @@ struct WorldFile {
     start: StartFile,
     #[serde(default)]
     tour: Vec<P2>,
+    #[serde(default)]
+    tours: BTreeMap<String, Vec<P2>>,
     #[serde(default = "default_spacing")]
     truth_spacing: f64,
 }
@@ -660,6 +665,7 @@ impl WorldSpec {
             hazards,
             start: [f.start.position[0], f.start.position[1], f.start.yaw],
             tour: f.tour,
+            tours: f.tours,
             truth_spacing: f.truth_spacing,
             raster,
         };
@@ -751,7 +757,7 @@ impl WorldSpec {
     }
 
     /// Ground height at `(x, y)`, metres: a curb for sidewalks, value noise on grass and rough
-    /// terrain, a dip for water; deterministic from the world's terrain seed.
+    /// terrain, water just below road level; deterministic from the world's terrain seed.
     pub fn ground_height(&self, x: f64, y: f64) -> f64 {
         match self.terrain_at(x, y).unwrap_or(self.default_terrain) {
             TerrainClass::Road | TerrainClass::Building => 0.0,
@@ -761,13 +767,14 @@ impl WorldSpec {
                 0.08 * value_noise(x / 4.0, y / 4.0, self.terrain_seed ^ 0x9e37)
                     + 0.05 * value_noise(x / 1.2, y / 1.2, self.terrain_seed ^ 0x51ed)
             }
-            TerrainClass::Water => -0.4,
+            // The surface; LiDAR returns from water are dropped by the sensor model.
+            TerrainClass::Water => -0.05,
         }
     }
 
     /// Lowest and highest ground height anywhere, metres (bounds for ray marching).
     pub fn height_range(&self) -> (f64, f64) {
-        (-0.4, 0.14)
+        (-0.14, 0.14)
     }
 
     /// The set of object labels, sorted (what false positives draw from).

@@ -1,12 +1,13 @@
 """Decodes every message of sim bags with the Python mcap + mcap-ros2-support readers and
-prints one JSON line per bag: topics with counts and types, and decoding checks."""
+prints one JSON line per bag (a readable line with --summary): topics with counts and types, and decoding checks."""
 import json
 import sys
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-for path in sys.argv[1:]:
+summary = "--summary" in sys.argv
+for path in [a for a in sys.argv[1:] if a != "--summary"]:
     counts, types, checks = {}, {}, {}
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -26,4 +27,8 @@ for path in sys.argv[1:]:
                 checks["lat"] = msg.latitude
             if t.endswith("depth/image_rect") and "depth_encoding" not in checks:
                 checks["depth_encoding"] = msg.encoding
-    print(json.dumps({"bag": path, "counts": counts, "types": types, "checks": checks}))
+    if summary:
+        n = sum(counts.values())
+        print(f"{path}: {n} messages on {len(counts)} topics decoded; checks {checks}")
+    else:
+        print(json.dumps({"bag": path, "counts": counts, "types": types, "checks": checks}))

@@ -204,6 +204,11 @@ fn bad_worlds_are_rejected_naming_the_entry() {
             &["tour[1]", "outside"],
         ),
         (
+            "tour for an unknown platform",
+            |v| v["tours"] = json!({"tank": [[5, 5]]}),
+            &["tours.tank", "not a platform"],
+        ),
+        (
             "inverted bounds",
             |v| v["bounds"] = json!([[40, 40], [0, 0]]),
             &["bounds"],
