@@ -72,12 +72,24 @@ fn bench_mask(c: &mut Criterion) {
     g.finish();
 }
 
+/// `cargo bench` passes `--bench`; under `cargo test` the bench is a smoke run with a small
+/// camera (debug builds render slowly).
+fn smoke() -> bool {
+    !std::env::args().any(|a| a == "--bench")
+}
+
 fn bench_flight(c: &mut Criterion) {
     let (grey, labels) = ortho();
-    let mut g = c.benchmark_group("uav_flight_120m_640x480");
+    let camera = if smoke() {
+        mapping::uav::Intrinsics::from_hfov(160, 120, 60.0).unwrap()
+    } else {
+        mapping::uav::Intrinsics::from_hfov(640, 480, 60.0).unwrap()
+    };
+    let mut g = c.benchmark_group("uav_flight_120m");
     g.sample_size(10);
     for (name, variant) in [("skeleton", Variant::Skeleton), ("paper", Variant::Paper)] {
-        let cfg = FlightConfig::new(0.3, 120.0, variant);
+        let mut cfg = FlightConfig::new(0.3, 120.0, variant);
+        cfg.camera = camera;
         let mut seg = MaskSegmenter::new(labels.classes.clone()).unwrap();
         let r = fly(&grey, &labels, &cfg, &mut seg).unwrap();
         let n = r.footprints.len() as f64;

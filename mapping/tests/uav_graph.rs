@@ -467,3 +467,24 @@ fn mask_backend_checks_sizes_and_runs_out_loudly() {
     assert!(seg.push("mask d", short).is_err());
     assert!(MaskSegmenter::new(vec![]).is_err());
 }
+
+#[test]
+fn rendered_view_matches_the_reference_georegistration() {
+    let (grey, labels, _) = synthetic_ortho();
+    let geo = Georegistration {
+        intrinsics: Intrinsics::from_hfov(64, 48, 60.0).unwrap(),
+        pose: CameraPose::nadir(Vector3::new(60.0, -50.0, 40.0), 2.0),
+        ground_z: 0.0,
+    };
+    let (img, lm, outside) =
+        mapping::uav::flight::render(&grey, &labels, 0.5, &geo, "view").unwrap();
+    assert_eq!(outside, 0);
+    for (u, v) in [(0u32, 0u32), (63, 0), (31, 24), (63, 47), (5, 40)] {
+        let g = geo
+            .ground_from_pixel("view", [u as f64 + 0.5, v as f64 + 0.5])
+            .unwrap();
+        let i = ((-g[1] / 0.5).floor() as usize) * 400 + (g[0] / 0.5).floor() as usize;
+        assert_eq!(lm.at(u, v), Some(labels.labels[i]), "({u}, {v})");
+        assert_eq!(img.get_pixel(u, v)[0], grey[i]);
+    }
+}

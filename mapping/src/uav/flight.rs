@@ -391,17 +391,41 @@ pub fn render(
     let mut img = RgbImage::new(cam.width, cam.height);
     let mut out = vec![0u16; cam.width as usize * cam.height as usize];
     let mut outside = 0;
+    // The ray of pixel (u, v) is r0 + u·du + v·dv in ENU (the same ray as
+    // `ground_from_pixel`, computed incrementally).
+    let r = geo.pose.enu_from_camera;
+    let r0 = r * nalgebra::Vector3::new(-cam.cx / cam.fx, -cam.cy / cam.fy, 1.0);
+    let du = r * nalgebra::Vector3::new(1.0 / cam.fx, 0.0, 0.0);
+    let dv = r * nalgebra::Vector3::new(0.0, 1.0 / cam.fy, 0.0);
+    let (r0, du, dv) = ([r0.x, r0.y, r0.z], [du.x, du.y, du.z], [dv.x, dv.y, dv.z]);
+    let pos = geo.pose.position_enu;
+    let height = pos.z - geo.ground_z;
+    let pixels: &mut [u8] = &mut img;
     for v in 0..cam.height {
+        let fv = v as f64 + 0.5;
         for u in 0..cam.width {
-            let g = geo.ground_from_pixel(what, [u as f64 + 0.5, v as f64 + 0.5])?;
+            let fu = u as f64 + 0.5;
+            let ray = [
+                r0[0] + fu * du[0] + fv * dv[0],
+                r0[1] + fu * du[1] + fv * dv[1],
+                r0[2] + fu * du[2] + fv * dv[2],
+            ];
+            let norm = (ray[0] * ray[0] + ray[1] * ray[1] + ray[2] * ray[2]).sqrt();
+            if height.is_nan() || height <= 0.0 || ray[2].is_nan() || ray[2] >= -0.087 * norm {
+                // Let the reference path produce the error naming the pixel.
+                geo.ground_from_pixel(what, [fu, fv])?;
+            }
+            let t = -height / ray[2];
+            let g = [pos.x + ray[0] * t, pos.y + ray[1] * t];
             let (c, r) = ((g[0] / gsd).floor() as i64, (-g[1] / gsd).floor() as i64);
             if c < 0 || r < 0 || c >= w || r >= h {
                 outside += 1;
                 continue;
             }
             let i = (r * w + c) as usize;
-            img.put_pixel(u, v, image::Rgb([grey[i]; 3]));
-            out[(v * cam.width + u) as usize] = labels.labels[i];
+            let k = (v * cam.width + u) as usize;
+            pixels[3 * k..3 * k + 3].fill(grey[i]);
+            out[k] = labels.labels[i];
         }
     }
     Ok((
