@@ -649,6 +649,22 @@ impl WorldSpec {
                 ));
             }
         }
+        for (k, pts) in &f.tours {
+            if behaviors::team::Platform::parse(k).is_none_or(|p| p.as_str() != k) {
+                return Err(bad(
+                    format!("tours.{k}"),
+                    "not a platform name (jackal, husky, spot, warthog, uav)".into(),
+                ));
+            }
+            for (i, p) in pts.iter().enumerate() {
+                if !finite(*p) || !in_bounds(*p) {
+                    return Err(bad(
+                        format!("tours.{k}[{i}]"),
+                        format!("{p:?} lies outside the world bounds"),
+                    ));
+                }
+            }
+        }
 
         let raster = build_raster(lo, f.cell_size, w, h, default_terrain, &areas, &objects)
             .map_err(|(e, p)| bad(e, p))?;
