@@ -182,7 +182,7 @@ fn line_of_sight_picks_the_nearest_visible_region() {
     apply_minimal(&mut map, &b);
     assert_eq!(m2.region_of(7), Some("ground_1"));
     assert!(m2.unconnected().is_empty());
-    assert!(blind.clear([0.0; 2], [1.0; 2]) == false);
+    assert!(!blind.clear([0.0; 2], [1.0; 2]));
 }
 
 #[test]

@@ -319,7 +319,7 @@ fn vocabulary_changes_live() {
     let tracks = t.tracks();
     assert_eq!(
         tracks.len(),
-        1 + 0,
+        1,
         "car deleted after 25 misses in view: {tracks:?}"
     );
     assert!(tracks[0].frozen && tracks[0].label == "person");
