@@ -110,9 +110,10 @@ fn synthetic_sequence_with_known_truth() {
 
 #[test]
 fn harder_sequence_noise_and_clutter() {
-    // Twice the noise, 2 false positives per frame, 65 % detection.
+    // Twice the noise, 2 false positives per frame, 65 % detection; 5 seeds.
     header();
-    for seed in [11, 12] {
+    let (mut sw, mut sw_gnn, mut ft, mut ft_gnn) = (0, 0, 0, 0);
+    for seed in 11..=15 {
         let scenario = Scenario {
             seed,
             noise_sigma: 0.15,
@@ -122,12 +123,21 @@ fn harder_sequence_noise_and_clutter() {
             ..Scenario::default()
         };
         let m = run(&scenario, TrackerConfig::default());
+        let g = run(&scenario, gnn());
         print_row(&format!("mht hard seed {seed}"), &m);
-        print_row(&format!("gnn hard seed {seed}"), &run(&scenario, gnn()));
+        print_row(&format!("gnn hard seed {seed}"), &g);
         assert_eq!(m.missed_at_end, 0, "{m:?}");
         assert!(m.id_switches <= 2, "{m:?}");
         assert!(m.false_tracks_at_end <= 1, "{m:?}");
+        sw += m.id_switches;
+        sw_gnn += g.id_switches;
+        ft += m.false_tracks;
+        ft_gnn += g.false_tracks;
     }
+    println!(
+        "hard, 5 seeds: id switches mht {sw} / gnn {sw_gnn}; false tracks mht {ft} / gnn {ft_gnn}"
+    );
+    assert!(sw <= 2 && ft <= 2, "mht: {sw} switches, {ft} false tracks");
 }
 
 #[test]
