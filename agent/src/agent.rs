@@ -7,7 +7,9 @@ use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use behaviors::{BehaviorCall, FailureReason, Outcome, Robot};
+use mapping::ugv::{RobotProfile, ScanData, UgvMapper};
 use mapping::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, SemanticMap};
+use nalgebra::{Isometry3, Vector3};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{
     self, AgentState, Announce, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2, SnapshotReply,
@@ -18,7 +20,7 @@ use thiserror::Error;
 use crate::exec::{AT_REGION_M, Context, Execution, Finished, region_at};
 use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
 use crate::profile::AgentProfile;
-use crate::robot::RobotInterface;
+use crate::robot::{RobotInterface, Scan};
 
 /// Agent failures.
 #[derive(Debug, Error)]
@@ -70,6 +72,10 @@ pub struct AgentStats {
     pub bad_messages: u64,
     /// Own batches the local map rejected (dropped, logged).
     pub rejected_batches: u64,
+    /// Laser scans given to the free-space mapper.
+    pub scans: u64,
+    /// Batches of the free-space mapper forwarded.
+    pub mapper_batches: u64,
 }
 
 struct Running {
@@ -105,6 +111,7 @@ pub struct Agent {
     timing: Timing,
     stats: AgentStats,
     log: Vec<String>,
+    mapper: Option<UgvMapper>,
 }
 
 fn unix_ns() -> u64 {
@@ -152,6 +159,7 @@ impl Agent {
             timing,
             stats: AgentStats::default(),
             log: Vec::new(),
+            mapper: None,
         };
         // Own unacknowledged batches are part of what the robot knows.
         let own: Vec<Vec<u8>> = agent
@@ -165,6 +173,83 @@ impl Agent {
             }
         }
         Ok(agent)
+    }
+
+    /// Runs the UGV free-space mapper (issue C, `mapping::ugv`) on the robot's laser scans:
+    /// its regions (`<robot>_b<boot>_region_<id>`) and edges go out as delta batches.
+    pub fn enable_free_space_mapper(&mut self, sensor_height: f64) -> Result<(), String> {
+        let profile = RobotProfile {
+            robot: format!("{}_b{}", self.robot.name, self.boot),
+            node_spacing: self.profile.region_spacing.max(1.0),
+            max_speed: self.profile.speeds.max * 2.0 + 1.0,
+            sensor_height,
+            publish_period: 2.0,
+            // Outdoor sites: 20 cm cells, 10 m of scan (a quarter of the default's work).
+            cell_size: 0.2,
+            max_range: 10.0,
+            place_range: 5.0,
+            update_period: 1.0,
+            ..RobotProfile::default()
+        };
+        self.mapper = Some(UgvMapper::new(profile).map_err(|e| e.to_string())?);
+        Ok(())
+    }
+
+    /// Feeds laser scans to the free-space mapper (if enabled) and sends its batches.
+    pub fn map_scans(&mut self, scans: &[Scan], now: f64) -> Result<(), AgentError> {
+        let Some(mapper) = &mut self.mapper else {
+            return Ok(());
+        };
+        for s in scans {
+            let iso = Isometry3::new(
+                Vector3::new(s.pose.x, s.pose.y, s.height),
+                Vector3::new(0.0, 0.0, s.pose.yaw),
+            );
+            let data = ScanData::Planar {
+                angle_min: s.angle_min,
+                angle_increment: s.angle_increment,
+                range_min: s.range_min,
+                range_max: s.range_max,
+                ranges: &s.ranges,
+            };
+            let warnings = mapper.add_scan(s.stamp, &iso, data);
+            self.stats.scans += 1;
+            if !warnings.is_empty() {
+                self.log.push(format!("free-space mapper: {warnings:?}"));
+            }
+        }
+        let batch = match mapper.poll(now) {
+            Ok(b) => b,
+            Err(e) => {
+                self.log.push(format!("free-space mapper: {e}"));
+                None
+            }
+        };
+        if let Some(batch) = batch {
+            let name = self.robot.name.clone();
+            let ops: Vec<DeltaOp> = batch
+                .ops
+                .into_iter()
+                .filter(|op| !matches!(op, DeltaOp::UpdateRobotLocation { .. }))
+                .map(|op| match op {
+                    DeltaOp::AddNodes(mut nodes) => {
+                        for n in &mut nodes {
+                            n.robot = Some(name.clone());
+                        }
+                        DeltaOp::AddNodes(nodes)
+                    }
+                    other => other,
+                })
+                .collect();
+            let subtask = self.current.as_ref().map(|r| r.subtask.id);
+            if let Some(seq) = self.emit(ops, now, subtask)? {
+                self.stats.mapper_batches += 1;
+                if let Some(r) = &mut self.current {
+                    r.batches.push(seq);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The boot counter.
@@ -459,7 +544,7 @@ impl Agent {
                 if far && left {
                     self.tracker.placed += 1;
                     let name = format!(
-                        "{}_b{}_region_{}",
+                        "{}_b{}_path_{}",
                         self.robot.name, self.boot, self.tracker.placed
                     );
                     let mut node = Node::region(
@@ -583,7 +668,7 @@ impl Agent {
     }
 
     fn heartbeat(&mut self, now: f64, pose: Pose2) {
-        if self.heartbeats % 10 == 0 {
+        if self.heartbeats.is_multiple_of(10) {
             let announce = to_basestation::Message::Announce(Announce {
                 robot: self.robot.name.clone(),
                 platform: self.robot.platform,

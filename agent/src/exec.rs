@@ -154,6 +154,22 @@ pub fn region_at(map: &SemanticMap, p: [f64; 2]) -> Option<String> {
         .map(|(n, _)| n.name.clone())
 }
 
+/// The region to plan from: among the regions within 4 m, nearest first, the first that is
+/// `target` or has a path to it; otherwise the region the robot is at.
+pub fn start_region(map: &SemanticMap, p: [f64; 2], target: Option<&str>) -> Option<String> {
+    if let Some(target) = target.filter(|t| map.contains(t)) {
+        let mut near = map.regions_within(p[0], p[1], 4.0);
+        near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((n, _)) = near
+            .iter()
+            .find(|(n, _)| n.name == target || map.path_exists(&n.name, target).unwrap_or(false))
+        {
+            return Some(n.name.clone());
+        }
+    }
+    region_at(map, p)
+}
+
 /// Checks the call's capability requirements; `Some(missing)` names the first one unmet.
 pub fn missing_capability(call: &BehaviorCall, robot: &Robot) -> Option<String> {
     let entry = spec(call.name())?;
@@ -203,8 +219,24 @@ impl Execution {
         };
         let goal_node = map.node(target).ok_or_else(unreachable)?;
         let mut legs = Vec::new();
-        let start = match region_at(map, pos) {
-            Some(r) => r,
+        let start = match start_region(map, pos, Some(target)) {
+            Some(r)
+                if map
+                    .node(&r)
+                    .is_some_and(|n| dist(pos, [n.position.x, n.position.y]) <= AT_REGION_M) =>
+            {
+                r
+            }
+            Some(r) => {
+                let n = map.node(&r).expect("listed");
+                legs.push(Leg {
+                    from: None,
+                    to: r.clone(),
+                    goal: [n.position.x, n.position.y],
+                    length: dist(pos, [n.position.x, n.position.y]),
+                });
+                r
+            }
             None => {
                 // Approach the nearest region first.
                 let (near, d) = map.nearest_region(pos[0], pos[1]).ok_or_else(unreachable)?;
@@ -253,7 +285,14 @@ impl Execution {
     }
 
     fn start(&mut self, map: &SemanticMap, ctx: &Context, pos: [f64; 2]) -> Result<(), Finished> {
-        let location = region_at(map, pos);
+        let target = match &self.call {
+            BehaviorCall::UgvInspect { object_node, .. } => map
+                .regions_seeing(object_node)
+                .ok()
+                .and_then(|v| v.first().map(|n| n.name.clone())),
+            other => other.target_node().map(str::to_string),
+        };
+        let location = start_region(map, pos, target.as_deref());
         if let Err(infeasible) = behaviors::check(&self.call, &ctx.robot, location.as_deref(), map)
         {
             let reason = if infeasible.capability {

@@ -46,6 +46,9 @@ struct Args {
     /// Stop after this many robot seconds.
     #[arg(long)]
     duration: Option<f64>,
+    /// Do not run the LiDAR free-space mapper.
+    #[arg(long)]
+    no_mapper: bool,
     /// Heartbeat period, robot seconds.
     #[arg(long, default_value_t = 1.0)]
     heartbeat: f64,
@@ -84,7 +87,15 @@ fn main() -> Result<()> {
         heartbeat: args.heartbeat,
         ..Timing::default()
     };
+    let lidar = profile
+        .capabilities()
+        .contains(&behaviors::Capability::Lidar);
     let mut agent = Agent::new(profile, prior, &state, timing)?;
+    if lidar && !args.no_mapper {
+        agent
+            .enable_free_space_mapper(robot.lidar_height())
+            .map_err(|e| anyhow::anyhow!("free-space mapper: {e}"))?;
+    }
     let r = agent.recovery().clone();
     eprintln!(
         "[{name}] boot {} (state {}): restored {} delta batches and {} outcomes from the outbox{}",
@@ -107,7 +118,8 @@ fn main() -> Result<()> {
                 eprintln!("[{name}] {e}");
             }
         }
-        robot.advance(args.dt);
+        let scans = robot.advance(args.dt);
+        agent.map_scans(&scans, robot.time())?;
         agent.tick(&mut robot)?;
         for (key, bytes) in agent.take_outgoing() {
             if let Err(e) = link.publish(&key, bytes) {

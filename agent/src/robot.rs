@@ -167,6 +167,11 @@ impl SimRobot {
         })
     }
 
+    /// Height of the LiDAR above the ground (0 without one), metres.
+    pub fn lidar_height(&self) -> f64 {
+        self.lidar_height
+    }
+
     /// The simulated world.
     pub fn world(&self) -> &sim::World {
         &self.world

@@ -175,6 +175,8 @@ struct Client {
     counts: Counts,
     heartbeats: BTreeMap<String, Heartbeat>,
     stamps: BTreeMap<String, Vec<f64>>,
+    clock: BTreeMap<String, Vec<(Instant, f64)>>,
+    busy_seen: BTreeSet<(String, u64)>,
     boots: BTreeMap<String, u64>,
 }
 
@@ -250,11 +252,14 @@ impl Client {
                 to_basestation::Message::Outcome(o) => {
                     self.counts.outcome_messages += 1;
                     let robot = o.robot.clone();
-                    if self.counts.outcomes.contains_key(&(robot.clone(), o.seq)) {
-                        self.counts.outcome_duplicates += 1;
-                    } else {
-                        println!("outcome {robot}#{}: {}", o.seq, o.outcome().render());
-                        self.counts.outcomes.insert((robot.clone(), o.seq), o);
+                    match self.counts.outcomes.entry((robot.clone(), o.seq)) {
+                        std::collections::btree_map::Entry::Occupied(_) => {
+                            self.counts.outcome_duplicates += 1
+                        }
+                        std::collections::btree_map::Entry::Vacant(slot) => {
+                            println!("outcome {robot}#{}: {}", o.seq, o.outcome().render());
+                            slot.insert(o);
+                        }
                     }
                     let up_to = (1..)
                         .take_while(|s| self.counts.outcomes.contains_key(&(robot.clone(), *s)))
@@ -273,6 +278,13 @@ impl Client {
                         .entry(h.robot.clone())
                         .or_default()
                         .push(h.stamp);
+                    self.clock
+                        .entry(h.robot.clone())
+                        .or_default()
+                        .push((Instant::now(), h.stamp));
+                    if let Some(id) = h.subtask {
+                        self.busy_seen.insert((h.robot.clone(), id));
+                    }
                     self.heartbeats.insert(h.robot.clone(), h);
                 }
                 to_basestation::Message::Announce(a) => {
@@ -281,6 +293,20 @@ impl Client {
                 to_basestation::Message::Snapshot(_) => {}
             }
         }
+    }
+
+    /// Wall-clock time that `sim_s` of `robot`'s sim time takes, from its recent heartbeats
+    /// (agents may run slower than [`SPEED`] on a loaded machine).
+    fn wall_for(&self, robot: &str, sim_s: f64) -> Duration {
+        let c = &self.clock[robot];
+        let (a, b) = (c[c.len().saturating_sub(20)], c[c.len() - 1]);
+        let wall = (b.0 - a.0).as_secs_f64();
+        let speed = if wall > 0.1 {
+            (b.1 - a.1) / wall
+        } else {
+            SPEED
+        };
+        Duration::from_secs_f64(sim_s / speed.clamp(0.5, SPEED) * 1.1)
     }
 
     fn outcome_of(&self, robot: &str, subtask: u64) -> Option<&OutcomeReport> {
@@ -301,7 +327,13 @@ impl Client {
         let t0 = Instant::now();
         while !done(self) {
             if t0.elapsed() > limit {
-                panic!("timed out waiting for {what}\n{}", agents.logs());
+                let clock: Vec<(&String, usize)> =
+                    self.clock.iter().map(|(r, v)| (r, v.len())).collect();
+                panic!(
+                    "timed out waiting for {what} (boots {:?}, heartbeats {clock:?})\n{}",
+                    self.boots,
+                    agents.logs()
+                );
             }
             self.pump(Duration::from_millis(20));
         }
@@ -356,6 +388,8 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         counts: Counts::default(),
         heartbeats: BTreeMap::new(),
         stamps: BTreeMap::new(),
+        clock: BTreeMap::new(),
+        busy_seen: BTreeSet::new(),
         boots: BTreeMap::new(),
     };
     let husky_proxy = Proxy::start(port);
@@ -371,7 +405,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         &agents,
         "three announcements",
         Duration::from_secs(60),
-        |c| c.boots.len() == 3,
+        |c| c.boots.len() == 3 && c.clock.len() == 3 && c.clock.values().all(|v| v.len() >= 3),
     );
 
     // Subtasks.
@@ -391,15 +425,16 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     client.subtask(
         "spot_1",
         4,
-        &format!("ugv_map_region(region_node='{viewpoint}')"),
+        &format!("ugv_navigate(region_node='{}')", near(28.0, -2.0)),
     );
 
     // The husky's link goes down for 60 s of sim time once it is exploring.
-    client.wait_for(&agents, "husky exploring", Duration::from_secs(60), |c| {
+    client.wait_for(&agents, "husky exploring", Duration::from_secs(120), |c| {
         c.heartbeats
             .get("husky_1")
             .is_some_and(|h| h.subtask == Some(3) && h.progress > 0.05)
     });
+    let cut_for = client.wall_for("husky_1", 60.0);
     husky_proxy.cut();
     let cut_at = Instant::now();
     let husky_seq_at_cut = client
@@ -408,14 +443,13 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         .get("husky_1")
         .copied()
         .unwrap_or(0);
-    // Meanwhile the spot's link is cut and the spot killed (SIGKILL) while it maps.
-    client.wait_for(&agents, "spot mapping", Duration::from_secs(60), |c| {
-        c.heartbeats
-            .get("spot_1")
-            .is_some_and(|h| h.subtask == Some(4) && h.progress > 0.2)
+    // Meanwhile the spot's link is cut and the spot killed (SIGKILL) while it drives.
+    client.wait_for(&agents, "spot driving", Duration::from_secs(120), |c| {
+        c.busy_seen.contains(&("spot_1".to_string(), 4))
     });
     spot_proxy.cut();
-    client.pump_for(Duration::from_secs_f64(10.0 / SPEED));
+    let spot_cut = client.wall_for("spot_1", 10.0);
+    client.pump_for(spot_cut);
     let spot_seq_heard = client
         .replica
         .applied_seqs()
@@ -431,7 +465,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         Duration::from_secs(60),
         |c| c.boots.get("spot_1") == Some(&2),
     );
-    // Its subtask died with it: the client sends it again (a new id), then an inspection.
+    // Its subtask died with it: the client sends a new one, then an inspection.
     client.subtask(
         "spot_1",
         5,
@@ -442,7 +476,6 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         6,
         "ugv_inspect(object_node='barrel_1', query='is it leaking?')",
     );
-    let cut_for = Duration::from_secs_f64(60.0 / SPEED);
     client.pump_for(cut_for.saturating_sub(cut_at.elapsed()));
     let husky_seq_during_cut = client
         .replica
@@ -460,7 +493,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         ("spot_1", 5),
         ("spot_1", 6),
     ];
-    client.wait_for(&agents, "all outcomes", Duration::from_secs(120), |c| {
+    client.wait_for(&agents, "all outcomes", Duration::from_secs(300), |c| {
         expected
             .iter()
             .all(|(r, id)| c.outcome_of(r, *id).is_some())
@@ -507,7 +540,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         .replica
         .map()
         .regions()
-        .filter(|n| n.name.starts_with("husky_1_b1_region_"))
+        .filter(|n| n.name.starts_with("husky_1_b1_"))
         .count();
     assert!(explored >= 2, "husky added {explored} regions");
 

@@ -46,7 +46,13 @@ fn rig(name: &str) -> Rig {
     let start = p.sim_start.unwrap();
     let robot = SimRobot::new(sim::World::new(spec, 3), &p, start).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let agent = Agent::new(p, prior, dir.path(), Timing::default()).unwrap();
+    let lidar = p.capabilities().contains(&behaviors::Capability::Lidar);
+    let mut agent = Agent::new(p, prior, dir.path(), Timing::default()).unwrap();
+    if lidar {
+        agent
+            .enable_free_space_mapper(robot.lidar_height())
+            .unwrap();
+    }
     Rig {
         seen: Default::default(),
         agent,
@@ -75,7 +81,8 @@ impl Rig {
         let end = self.robot.time() + max_s;
         let mut outcomes = Vec::new();
         while self.robot.time() < end {
-            self.robot.advance(0.05);
+            let scans = self.robot.advance(0.05);
+            self.agent.map_scans(&scans, self.robot.time()).unwrap();
             self.agent.tick(&mut self.robot).unwrap();
             for (_, bytes) in self.agent.take_outgoing() {
                 if let Ok(to_basestation::Message::Outcome(o)) = to_basestation::decode(&bytes)
@@ -191,7 +198,7 @@ fn explore_adds_regions_in_unknown_space_and_reaches_the_coordinate() {
         .agent
         .map()
         .regions()
-        .filter(|n| n.name.starts_with("husky_1_b1_region_"))
+        .filter(|n| n.name.starts_with("husky_1_b1_"))
         .map(|n| n.name.clone())
         .collect();
     assert!(added.len() >= 2, "regions added: {added:?}");

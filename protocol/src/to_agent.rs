@@ -123,12 +123,10 @@ impl Message {
                     return Err(invalid(format!("label {i} is empty")));
                 }
             }
-            Message::Resend { from, to, .. } => {
-                if *from == 0 || from > to {
-                    return Err(invalid(format!(
-                        "resend range {from}..={to} is empty or starts at 0"
-                    )));
-                }
+            Message::Resend { from, to, .. } if *from == 0 || from > to => {
+                return Err(invalid(format!(
+                    "resend range {from}..={to} is empty or starts at 0"
+                )));
             }
             _ => {}
         }
