@@ -128,6 +128,31 @@ fn bench_tracker(c: &mut Criterion) {
         .unwrap()
         .unwrap();
     map.apply(&b).unwrap();
+    // The mapper alone, on recorded track lists.
+    let mut recorded = Vec::new();
+    let mut t2 = t.clone();
+    let mut s2 = stamp;
+    for f in pool.iter().take(64) {
+        s2 += 0.1;
+        t2.update(s2, f).unwrap();
+        recorded.push((s2, t2.tracks()));
+    }
+    let mut m2 = mapper.clone();
+    let mut map2 = map.clone();
+    let mut j = 0;
+    let mut base = 0.0;
+    c.bench_function("mapper_step_100_tracks", |b| {
+        b.iter(|| {
+            let (s, tracks) = &recorded[j % recorded.len()];
+            j += 1;
+            if j % recorded.len() == 0 {
+                base += 10.0;
+            }
+            if let Some(batch) = m2.update(&map2, tracks, base + s, &AlwaysClear).unwrap() {
+                map2.apply(&batch).unwrap();
+            }
+        })
+    });
     let mut i = 0;
     c.bench_function("tracker_plus_mapper_step_100_tracks", |b| {
         b.iter(|| {
