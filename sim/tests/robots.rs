@@ -299,3 +299,47 @@ fn detections_and_vlm_answers_come_from_the_objects() {
     assert!(!w.vlm(h, "chemical_barrel_1", "leaking?").unwrap().visible);
     assert!(w.vlm(id, "unicorn_1", "?").is_err());
 }
+
+#[test]
+fn hazards_appear_in_the_lidar_from_their_time_on() {
+    // Facing east on the road 4 m before the debris (x 28–30), which appears at t = 10 s.
+    let mut w = yard(8);
+    let mut p = Profile::of(Platform::Husky);
+    p.lidar.as_mut().unwrap().dropout = 0.0;
+    w.add_robot("husky_1", p, [24.0, 0.0, 0.0]).unwrap();
+    let ahead = |out: &[sim::Output]| {
+        out.iter()
+            .find_map(|o| match &o.msg {
+                Msg::Scan(s) => Some(s.ranges[s.ranges.len() / 2]),
+                _ => None,
+            })
+            .unwrap()
+    };
+    let before = ahead(&w.step(0.1));
+    assert!(before > 10.0, "nothing ahead before t = 10 s: {before}");
+    w.step(10.0);
+    let after = ahead(&w.step(0.1));
+    assert!((after - 4.0).abs() < 0.1, "debris 4 m ahead: {after}");
+}
+
+#[test]
+fn odometry_drifts_and_truth_does_not() {
+    let mut w = yard(9);
+    let id = w
+        .add_robot("spot_1", light(Platform::Spot), [-15.0, 0.0, 0.0])
+        .unwrap();
+    w.robot_mut(id).set_velocity(1.0, 0.0);
+    w.step(20.0);
+    let (t, o) = (w.robot(id).pose(), w.robot(id).odom_pose());
+    let err = (t.x - o[0]).hypot(t.y - o[1]);
+    assert!(err > 1e-3 && err < 1.0, "drift after 20 m: {err}");
+    // Perfect odometry when the drift is scaled to zero.
+    let mut w = yard(9);
+    let mut p = light(Platform::Spot);
+    p.drift = p.drift.scaled(0.0);
+    let id = w.add_robot("spot_1", p, [-15.0, 0.0, 0.0]).unwrap();
+    w.robot_mut(id).set_velocity(1.0, 0.0);
+    w.step(20.0);
+    let (t, o) = (w.robot(id).pose(), w.robot(id).odom_pose());
+    assert!((t.x - o[0]).hypot(t.y - o[1]) < 1e-9);
+}
