@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use bags::{Bag, Odometry};
+use bags::{Bag, PoseStamped};
 use mapping::SemanticMap;
 use serde::Serialize;
 
@@ -51,21 +51,21 @@ pub struct MapCheck {
     pub route_length: f64,
 }
 
-/// The true trajectory (`/ground_truth/odom`, or `/<robot>/ground_truth/odom`) of a bag.
+/// The true trajectory (`/ground_truth/pose`, or `/<robot>/ground_truth/pose`) of a bag.
 pub fn truth_trajectory(bag_path: &Path) -> Result<Vec<P2>, SimError> {
     let bag = Bag::open(bag_path)?;
     let topic = bag
         .topics()
         .iter()
-        .find(|t| t.name.ends_with("ground_truth/odom"))
+        .find(|t| t.name.ends_with("ground_truth/pose"))
         .map(|t| t.name.clone())
         .ok_or_else(|| {
             SimError::Truth(format!(
-                "{}: no ground_truth/odom topic",
+                "{}: no ground_truth/pose topic",
                 bag_path.display()
             ))
         })?;
-    let msgs: Vec<(u64, Odometry)> = bag.read_all(&topic)?;
+    let msgs: Vec<(u64, PoseStamped)> = bag.read_all(&topic)?;
     Ok(msgs
         .iter()
         .map(|(_, o)| [o.pose.position.x, o.pose.position.y])

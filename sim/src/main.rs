@@ -61,7 +61,7 @@ enum Cmd {
         /// The map JSON.
         #[arg(long)]
         map: PathBuf,
-        /// The bag the map was built from (its /ground_truth/odom is the route).
+        /// The bag the map was built from (its /ground_truth/pose is the route).
         #[arg(long)]
         bag: PathBuf,
         /// The platform whose traversability applies.

@@ -65,6 +65,7 @@ impl BagSink {
                 Msg::Cloud(m) => self.writer.write(&topic, t, m)?,
                 Msg::Scan(m) => self.writer.write(&topic, t, m)?,
                 Msg::Odom(m) => self.writer.write(&topic, t, m)?,
+                Msg::Pose(m) => self.writer.write(&topic, t, m)?,
                 Msg::Tf(m) => self.writer.write(&topic, t, m)?,
                 Msg::Image(m) => self.writer.write(&topic, t, m)?,
                 Msg::CameraInfo(m) => self.writer.write(&topic, t, m)?,

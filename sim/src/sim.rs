@@ -60,8 +60,11 @@ pub enum Msg {
     Cloud(bags::PointCloud2),
     /// 2D laser scan (`scan`).
     Scan(bags::LaserScan),
-    /// Drifting odometry (`odom`) or the true pose (`ground_truth/odom`).
+    /// Drifting odometry (`odom`).
     Odom(bags::Odometry),
+    /// The true pose (`ground_truth/pose`, frame `map`), for evaluation; a PoseStamped so
+    /// that tools looking for the bag's odometry find only `odom`.
+    Pose(bags::PoseStamped),
     /// Dynamic transforms (`tf`): `map → odom → base_link`.
     Tf(TfMessage),
     /// A camera image (colour, depth, overhead labels).
@@ -698,7 +701,14 @@ impl World {
                 ],
             };
             push(out, "odom", Msg::Odom(odom));
-            push(out, "ground_truth/odom", Msg::Odom(truth));
+            push(
+                out,
+                "ground_truth/pose",
+                Msg::Pose(bags::PoseStamped {
+                    header: truth.header,
+                    pose: truth.pose,
+                }),
+            );
             push(out, "tf", Msg::Tf(tf));
         }
         if let Some(l) = r.profile.lidar.clone()

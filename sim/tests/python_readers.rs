@@ -71,7 +71,7 @@ fn every_platform_bag_opens_in_python() {
     assert_eq!(reports.len(), 4);
     let has = |r: &serde_json::Value, t: &str| r["counts"][t].as_u64().unwrap_or(0) > 0;
     for r in &reports {
-        for t in ["/odom", "/tf", "/tf_static", "/ground_truth/odom"] {
+        for t in ["/odom", "/tf", "/tf_static", "/ground_truth/pose"] {
             assert!(has(r, t), "{}: no {t}", r["bag"]);
         }
     }
