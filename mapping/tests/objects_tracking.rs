@@ -213,7 +213,7 @@ fn confirmation_after_m_of_n_and_unconfirmed_dropped() {
 
 #[test]
 fn duplicates_merge() {
-    // Precise observations at x = 0, then (a biased sensor) at x = 0.3: outside the gate, a
+    // Precise observations at x = 0, then (a biased sensor) at x = 0.08: outside the gate, a
     // second track is confirmed, and merged into the first before it gets an id.
     let config = TrackerConfig {
         measurement_sigma: [0.02; 3],
@@ -223,7 +223,7 @@ fn duplicates_merge() {
     let mut t = Tracker::new(config.clone(), &labels(&["car"])).unwrap();
     let mut confirmed = Vec::new();
     for i in 0..6 {
-        let x = if i < 3 { 0.0 } else { 0.3 };
+        let x = if i < 3 { 0.0 } else { 0.08 };
         let r = t
             .update(i as f64, &[obs("car", 0.9, [x, 0.0, 0.0])])
             .unwrap();
@@ -233,12 +233,13 @@ fn duplicates_merge() {
     let tracks = t.tracks();
     assert_eq!(tracks.len(), 1, "{tracks:?}");
     assert_eq!(confirmed, vec![0], "the duplicate never got an id");
-    assert!(tracks[0].point_in_map[0] > 0.05 && tracks[0].point_in_map[0] < 0.25);
+    assert!(tracks[0].point_in_map[0] > 0.01 && tracks[0].point_in_map[0] < 0.07);
     assert_eq!(tracks[0].hits, 6);
 
     // Two published tracks 0.6 m apart; one drifts towards the other and they merge.
     let config = TrackerConfig {
         measurement_sigma: [0.02; 3],
+        merge_distance: 0.4,
         ..TrackerConfig::default()
     };
     let mut t = Tracker::new(config, &labels(&["car"])).unwrap();

@@ -74,7 +74,11 @@ pub struct TrackerConfig {
     /// ln(P_D·g/λ), per miss in view ln(1 − P_D); default 5). Clutter that happens to fall in
     /// a gate scores low because it is spread over the gate.
     pub confirm_score: f64,
-    /// Confirmed tracks of the same label closer than this merge, metres (default 0.4).
+    /// A confirmed track gets its public id once the hypotheses in which it is confirmed hold
+    /// this much of the probability (default 0.95).
+    pub publish_probability: f64,
+    /// Confirmed tracks of the same label closer than this merge, metres (default 0.1: small
+    /// objects, such as bottles on a table, stand 0.15 m apart).
     pub merge_distance: f64,
     /// ... or closer than this many measurement σ (their mean horizontal σ; default 1.5).
     pub merge_sigmas: f64,
@@ -108,7 +112,8 @@ impl Default for TrackerConfig {
             confirm_hits: 3,
             confirm_window: 5,
             confirm_score: 5.0,
-            merge_distance: 0.4,
+            publish_probability: 0.95,
+            merge_distance: 0.1,
             merge_sigmas: 1.5,
             max_misses: 25,
             min_score: 0.35,
@@ -155,6 +160,10 @@ impl TrackerConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, format!("{v} must be ≥ 0"));
             }
+        }
+        let pp = self.publish_probability;
+        if !(pp > 0.0 && pp <= 1.0) {
+            return bad("publish_probability", format!("{pp} must be in (0, 1]"));
         }
         let pd = self.detection_probability;
         if !(pd > 0.0 && pd < 1.0) {
@@ -665,22 +674,24 @@ impl Tracker {
                 report.deleted.push(id);
             }
         }
-        // A track gets its public id once it is confirmed in every live hypothesis (at most
-        // `n_scan` frames after its confirmation in the best one), so a change of the best
-        // hypothesis cannot swap identities.
-        let mut in_all: HashMap<u64, usize> = HashMap::new();
-        for h in &self.hyps {
+        // A track gets its public id once the hypotheses in which it is confirmed hold at
+        // least `publish_probability` of the probability mass (costs are negative log
+        // likelihoods), so a change of the best hypothesis does not swap identities.
+        let weights: Vec<f64> = self.hyps.iter().map(|h| (-h.cost).exp()).collect();
+        let total: f64 = weights.iter().sum();
+        let mut mass: HashMap<u64, f64> = HashMap::new();
+        for (h, w) in self.hyps.iter().zip(&weights) {
             for t in &h.tracks {
                 if t.status == TrackStatus::Confirmed {
-                    *in_all.entry(t.key).or_default() += 1;
+                    *mass.entry(t.key).or_default() += w;
                 }
             }
         }
-        let n_hyps = self.hyps.len();
+        let need = self.config.publish_probability * total;
         for t in &self.hyps[0].tracks {
             if t.status == TrackStatus::Confirmed
                 && !self.public.contains_key(&t.key)
-                && in_all.get(&t.key) == Some(&n_hyps)
+                && mass.get(&t.key).copied().unwrap_or(0.0) >= need - 1e-12
             {
                 self.public.insert(t.key, self.next_public);
                 report.confirmed.push(self.next_public);
