@@ -4,7 +4,8 @@
 //! `--export DIR` writes the nuScenes sweep of the bag as `DIR/nuscenes.bin` (float32 x y z
 //! intensity, the KITTI layout) for Patchwork++; `--compare DIR` reads `DIR/<stem>.pwpp`
 //! (Patchwork++'s labels) and `DIR/pwpp.json` (its times) and prints agreement and speed.
-//! Without arguments (as under `cargo test`) it times one repetition per cloud.
+//! `--dump DIR` writes our labels as `DIR/<stem>.ours`. Without `--bench` (as under
+//! `cargo test`) it times one repetition per cloud.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -95,8 +96,13 @@ fn main() {
         .and_then(|d| std::fs::read_to_string(d.join("pwpp.json")).ok())
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(serde_json::Value::Null);
-    let reps = if full { 50 } else { 1 };
-    let mut seg = GroundSegmenter::new(GroundParams::default());
+    let reps = if full { 20 } else { 1 };
+    // UGV_GROUND='{"point_threshold": 0.15}' overrides settings (for tuning).
+    let params: GroundParams = std::env::var("UGV_GROUND")
+        .ok()
+        .map(|j| serde_json::from_str(&j).expect("UGV_GROUND: GroundParams JSON"))
+        .unwrap_or_default();
+    let mut seg = GroundSegmenter::new(params);
     let mut out = GroundLabels::default();
     println!(
         "{:<10} {:>8} {:>9} {:>9} {:>10} {:>12} {:>8}",
@@ -119,6 +125,10 @@ fn main() {
         }
         times.sort_by(f64::total_cmp);
         let ms = times[times.len() / 2];
+        if let Some(d) = arg("--dump") {
+            let bytes: Vec<u8> = out.ground.iter().map(|g| *g as u8).collect();
+            std::fs::write(d.join(format!("{name}.ours")), bytes).expect("write labels");
+        }
         let theirs_ms = pwpp[name.as_str()]["ms_median"].as_f64();
         let labels = compare
             .as_ref()

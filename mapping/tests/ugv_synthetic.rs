@@ -10,8 +10,11 @@ use mapping::ugv::{
 use mapping::{DeltaOp, SemanticMap};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
+/// A wall: two end points.
+type Wall = ((f64, f64), (f64, f64));
+
 /// Walls of a 20 m × 12 m rectangular corridor loop (outer and inner rectangles, 2 m wide).
-fn walls() -> Vec<((f64, f64), (f64, f64))> {
+fn walls() -> Vec<Wall> {
     let rect = |x0: f64, y0: f64, x1: f64, y1: f64| {
         vec![
             ((x0, y0), (x1, y0)),
@@ -25,7 +28,7 @@ fn walls() -> Vec<((f64, f64), (f64, f64))> {
     w
 }
 
-fn ray(o: (f64, f64), a: f64, walls: &[((f64, f64), (f64, f64))], max: f64) -> f64 {
+fn ray(o: (f64, f64), a: f64, walls: &[Wall], max: f64) -> f64 {
     let d = (a.cos(), a.sin());
     let mut best = f64::INFINITY;
     for &((x1, y1), (x2, y2)) in walls {
@@ -53,7 +56,7 @@ fn pose(x: f64, y: f64, yaw: f64) -> Isometry3<f64> {
 
 /// The loop's centre line, one pose every 0.1 m, driven `laps` times.
 fn loop_path(laps: usize) -> Vec<(f64, f64, f64)> {
-    let corners = [
+    let corners: [(f64, f64); 5] = [
         (0.0, 0.0),
         (20.0, 0.0),
         (20.0, 12.0),
@@ -64,7 +67,7 @@ fn loop_path(laps: usize) -> Vec<(f64, f64, f64)> {
     for _ in 0..laps {
         for w in corners.windows(2) {
             let (a, b) = (w[0], w[1]);
-            let len = ((b.0 - a.0) as f64).hypot(b.1 - a.1);
+            let len = (b.0 - a.0).hypot(b.1 - a.1);
             let yaw = (b.1 - a.1).atan2(b.0 - a.0);
             let n = (len / 0.1) as usize;
             // Turn on the spot first, 9° a step.
@@ -388,16 +391,20 @@ fn ground_follows_ramps_and_curbs_and_skips_cars() {
 fn grid_casts_rays_and_bounds_memory() {
     let mut g = OccupancyGrid::new(0.1, 16, 8);
     g.cast((0.05, 0.05), (2.05, 0.05), true);
+    // One stray return is not an obstacle; two are.
+    assert_eq!(g.state_at(2.05, 0.05), CellState::Unknown);
+    g.cast((0.05, 0.05), (2.05, 0.05), true);
     assert_eq!(g.state_at(2.05, 0.05), CellState::Occupied);
-    for _ in 0..3 {
+    for _ in 0..2 {
         g.cast((0.05, 0.05), (2.05, 0.05), true);
     }
     assert_eq!(g.state_at(1.0, 0.05), CellState::Free);
     assert_eq!(g.state_at(1.0, 1.0), CellState::Unknown);
     for k in 0..40 {
         let x = k as f64 * 2.0;
-        g.cast((x, 0.05), (x + 1.5, 0.05), true);
-        g.cast((x, 0.05), (x + 1.5, 0.05), true);
+        for _ in 0..3 {
+            g.cast((x, 0.05), (x + 1.5, 0.05), true);
+        }
         g.evict_far_from(x, 0.0);
         assert!(g.tile_count() <= 8 + 2, "{} tiles", g.tile_count());
     }
@@ -412,7 +419,7 @@ fn distance_transform_matches_brute_force() {
     let mut s = 7u32;
     for c in state.iter_mut() {
         s = s.wrapping_mul(1103515245).wrapping_add(12345);
-        if (s >> 16) % 17 == 0 {
+        if (s >> 16).is_multiple_of(17) {
             *c = CellState::Occupied;
         }
     }

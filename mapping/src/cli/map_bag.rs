@@ -459,7 +459,7 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
                 &grid_marker(&mapper, &frame, stamp_ns),
             )?;
         }
-        if scans % 64 == 0 {
+        if scans.is_multiple_of(64) {
             pb.set_message(format!("{} regions", mapper.graph().nodes().len()));
         }
     }

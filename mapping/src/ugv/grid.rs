@@ -261,22 +261,7 @@ impl OccupancyGrid {
     /// Copies the states of the `w × h` cells from `origin` into a [`LocalView`] and computes
     /// each cell's clearance (distance to the nearest occupied cell's edge).
     pub fn view(&self, origin: (i32, i32), w: usize, h: usize) -> LocalView {
-        let mut state = vec![CellState::Unknown; w * h];
-        let mut last_key = (i32::MIN, i32::MIN);
-        let mut tile: Option<usize> = None;
-        for j in 0..h {
-            for i in 0..w {
-                let c = (origin.0 + i as i32, origin.1 + j as i32);
-                let (key, local) = self.split(c);
-                if key != last_key {
-                    tile = self.index.get(&key).copied();
-                    last_key = key;
-                }
-                if let Some(t) = tile {
-                    state[j * w + i] = state_of(self.tiles[t].cells[local]);
-                }
-            }
-        }
+        let state = self.states(origin, w, h);
         let clearance = distance_transform(&state, w, h, self.cell);
         let not_free: Vec<CellState> = state
             .iter()
@@ -298,6 +283,45 @@ impl OccupancyGrid {
             clearance,
             clearance_known,
         }
+    }
+
+    /// Scan-matching likelihood of the `w × h` cells from `origin`: `exp(-d² / 2σ²)` of
+    /// each cell's distance `d` to the nearest occupied cell, σ one cell.
+    pub fn likelihood(&self, origin: (i32, i32), w: usize, h: usize) -> Vec<f32> {
+        let state = self.states(origin, w, h);
+        let d = distance_transform(&state, w, h, self.cell);
+        let k = 1.0 / (2.0 * (self.cell * self.cell) as f32);
+        d.iter()
+            .map(|&d| {
+                // Back to the centre distance (the transform takes half a cell off).
+                let dc = d + 0.5 * self.cell as f32;
+                if d.is_finite() {
+                    (-dc * dc * k).exp()
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+
+    fn states(&self, origin: (i32, i32), w: usize, h: usize) -> Vec<CellState> {
+        let mut state = vec![CellState::Unknown; w * h];
+        let mut last_key = (i32::MIN, i32::MIN);
+        let mut tile: Option<usize> = None;
+        for j in 0..h {
+            for i in 0..w {
+                let c = (origin.0 + i as i32, origin.1 + j as i32);
+                let (key, local) = self.split(c);
+                if key != last_key {
+                    tile = self.index.get(&key).copied();
+                    last_key = key;
+                }
+                if let Some(t) = tile {
+                    state[j * w + i] = state_of(self.tiles[t].cells[local]);
+                }
+            }
+        }
+        state
     }
 }
 

@@ -8,7 +8,8 @@
 //! becoming ground itself, so points under and on cars are measured against the road. It
 //! is also two passes over the points and one over the cells, with no plane fitting,
 //! which makes it fast. Points are then ground when they lie within `point_threshold` of
-//! the bilinearly interpolated ground height.
+//! the bilinearly interpolated ground height (or of their own cell's, across a step, so a
+//! curb face is not smoothed into a ramp).
 
 use super::profile::GroundParams;
 
@@ -64,11 +65,12 @@ impl GroundSegmenter {
     fn cell_of(&self, x: f32, y: f32) -> Option<usize> {
         let half = (self.n / 2) as f32;
         let inv = 1.0 / self.params.cell_size as f32;
-        let cx = (x * inv + half + 0.5).floor();
-        let cy = (y * inv + half + 0.5).floor();
-        if cx < 0.0 || cy < 0.0 || cx >= self.n as f32 || cy >= self.n as f32 {
+        let cx = x * inv + half + 0.5;
+        let cy = y * inv + half + 0.5;
+        if !(cx >= 0.0 && cy >= 0.0 && cx < self.n as f32 && cy < self.n as f32) {
             return None;
         }
+        // Truncation is floor for these non-negative values (and needs no libm call).
         Some(cy as usize * self.n + cx as usize)
     }
 
@@ -209,6 +211,7 @@ impl GroundSegmenter {
         let half = (n / 2) as f32;
         let inv = 1.0 / self.params.cell_size as f32;
         let th = self.params.point_threshold as f32;
+        let step = 0.5 * self.params.max_step as f32;
         let min_r2 = (self.params.min_range * self.params.min_range) as f32;
         for (k, q) in points.iter().enumerate() {
             if !(q[0].is_finite() && q[1].is_finite() && q[2].is_finite()) {
@@ -217,15 +220,28 @@ impl GroundSegmenter {
             // Bilinear interpolation between the four surrounding cell centres.
             let fx = q[0] * inv + half;
             let fy = q[1] * inv + half;
-            let (x0, y0) = (fx.floor(), fy.floor());
-            if x0 < 0.0 || y0 < 0.0 || x0 + 1.0 >= n as f32 || y0 + 1.0 >= n as f32 {
+            if !(fx >= 0.0 && fy >= 0.0 && fx + 1.0 < n as f32 && fy + 1.0 < n as f32) {
                 continue;
             }
+            let (x0, y0) = ((fx as usize) as f32, (fy as usize) as f32);
             let (tx, ty) = (fx - x0, fy - y0);
             let i = y0 as usize * n + x0 as usize;
             let g = &self.ground;
-            let gz = (g[i] * (1.0 - tx) + g[i + 1] * tx) * (1.0 - ty)
-                + (g[i + n] * (1.0 - tx) + g[i + n + 1] * tx) * ty;
+            let (a, b, c, d) = (g[i], g[i + 1], g[i + n], g[i + n + 1]);
+            let lo = a.min(b).min(c).min(d);
+            let hi = a.max(b).max(c).max(d);
+            let gz = if hi - lo > step {
+                // A step (curb) between the cells: no smoothing across it, the point is
+                // measured against the ground of its own cell.
+                match (tx >= 0.5, ty >= 0.5) {
+                    (false, false) => a,
+                    (true, false) => b,
+                    (false, true) => c,
+                    (true, true) => d,
+                }
+            } else {
+                (a * (1.0 - tx) + b * tx) * (1.0 - ty) + (c * (1.0 - tx) + d * tx) * ty
+            };
             let h = q[2] - gz;
             out.height[k] = h;
             out.ground[k] = h < th && q[0] * q[0] + q[1] * q[1] >= min_r2;

@@ -120,6 +120,8 @@ pub struct MapperStats {
     pub ground_points: usize,
     /// All points of 3D clouds.
     pub cloud_points: usize,
+    /// Laser scans whose pose scan matching corrected.
+    pub matched: usize,
 }
 
 /// A robot pose sample on the driven path.
@@ -154,6 +156,18 @@ pub struct UgvMapper {
     path: Vec<PathSample>,
     stats: MapperStats,
     bins: Vec<(f32, f32)>,
+    field: Option<Field>,
+}
+
+/// A cached scan-matching likelihood window.
+#[derive(Debug, Clone)]
+struct Field {
+    origin: (i32, i32),
+    n: usize,
+    values: Vec<f32>,
+    center: (f64, f64),
+    scans: usize,
+    max: f64,
 }
 
 const BINS: usize = 1440;
@@ -185,6 +199,7 @@ impl UgvMapper {
             path: Vec::new(),
             stats: MapperStats::default(),
             bins: vec![(f32::INFINITY, 0.0); BINS],
+            field: None,
             profile,
         })
     }
@@ -234,8 +249,9 @@ impl UgvMapper {
         let mut warnings = Vec::new();
         let t = odom_from_sensor.translation.vector;
         let q = odom_from_sensor.rotation;
-        if !stamp.is_finite()
-            || !(t.iter().all(|v| v.is_finite()) && q.coords.iter().all(|v| v.is_finite()))
+        if !(stamp.is_finite()
+            && t.iter().all(|v| v.is_finite())
+            && q.coords.iter().all(|v| v.is_finite()))
         {
             warnings.push(MapWarning::BadPose);
             return self.skip(warnings);
@@ -268,7 +284,29 @@ impl UgvMapper {
         }
         self.last_raw = Some(*odom_from_sensor);
         self.last_stamp = Some(stamp);
-        let pose = self.correction * odom_from_sensor;
+        let mut pose = self.correction * odom_from_sensor;
+        if let ScanData::Planar {
+            angle_min,
+            angle_increment,
+            range_min,
+            range_max,
+            ranges,
+        } = scan
+            && self.profile.scan_matching
+            && self.stats.scans >= 10
+            && let Some(delta) = self.match_planar(
+                &pose,
+                angle_min,
+                angle_increment,
+                range_min,
+                range_max,
+                ranges,
+            )
+        {
+            pose = delta * pose;
+            self.correction = delta * self.correction;
+            self.stats.matched += 1;
+        }
         let origin = (pose.translation.vector.x, pose.translation.vector.y);
         let used = match scan {
             ScanData::Planar {
@@ -335,6 +373,110 @@ impl UgvMapper {
         }
     }
 
+    /// The correction (about the sensor) that best aligns the scan's hits with the grid's
+    /// obstacles, searched over ±0.15 m and ±2° then refined; `None` when the grid holds too
+    /// little to match against or no candidate is clearly better than no correction.
+    fn match_planar(
+        &mut self,
+        pose: &Isometry3<f64>,
+        angle_min: f32,
+        inc: f32,
+        range_min: f32,
+        range_max: f32,
+        ranges: &[f32],
+    ) -> Option<Isometry3<f64>> {
+        if !(angle_min.is_finite() && inc.is_finite()) {
+            return None;
+        }
+        let max = self.profile.max_range.min(range_max as f64);
+        let pts: Vec<(f64, f64)> = ranges
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| {
+                r.is_finite() && **r >= range_min && (**r as f64) < max && **r < range_max
+            })
+            .map(|(k, &r)| {
+                let a = (angle_min + inc * k as f32) as f64;
+                let v = pose.rotation * Vector3::new(r as f64 * a.cos(), r as f64 * a.sin(), 0.0);
+                (v.x, v.y)
+            })
+            .collect();
+        if pts.len() < 20 {
+            return None;
+        }
+        let c = self.grid.cell_size();
+        let o = (pose.translation.vector.x, pose.translation.vector.y);
+        // The likelihood field is rebuilt when the robot left its centre by a metre, or
+        // after 10 scans (it changes slowly).
+        let stale = self.field.as_ref().is_none_or(|f| {
+            f.scans >= 10 || (f.center.0 - o.0).hypot(f.center.1 - o.1) > 1.0 || f.max != max
+        });
+        if stale {
+            let half = max + 1.5;
+            let n = (2.0 * half / c).ceil() as usize;
+            let origin = self.grid.cell_of(o.0 - half, o.1 - half);
+            self.field = Some(Field {
+                origin,
+                n,
+                values: self.grid.likelihood(origin, n, n),
+                center: o,
+                scans: 0,
+                max,
+            });
+        }
+        let f = self.field.as_mut().expect("just built");
+        f.scans += 1;
+        let (origin, n, field) = (f.origin, f.n, &f.values);
+        let (x0, y0) = (origin.0 as f64 * c, origin.1 as f64 * c);
+        let score = |dx: f64, dy: f64, dth: f64| -> f64 {
+            let (s, co) = dth.sin_cos();
+            let mut sum = 0.0f32;
+            for &(px, py) in &pts {
+                let x = co * px - s * py + o.0 + dx;
+                let y = s * px + co * py + o.1 + dy;
+                let (i, j) = (((x - x0) / c) as isize, ((y - y0) / c) as isize);
+                if i >= 0 && j >= 0 && (i as usize) < n && (j as usize) < n {
+                    sum += field[j as usize * n + i as usize];
+                }
+            }
+            sum as f64
+        };
+        let base = score(0.0, 0.0, 0.0);
+        if base < 0.2 * pts.len() as f64 {
+            return None; // too little known around to match against
+        }
+        let mut best = (base, 0.0, 0.0, 0.0);
+        let search =
+            |best: &mut (f64, f64, f64, f64), step_xy: f64, k_xy: i32, step_th: f64, k_th: i32| {
+                let (_, bx, by, bt) = *best;
+                for it in -k_th..=k_th {
+                    for ix in -k_xy..=k_xy {
+                        for iy in -k_xy..=k_xy {
+                            let (dx, dy, dt) = (
+                                bx + ix as f64 * step_xy,
+                                by + iy as f64 * step_xy,
+                                bt + it as f64 * step_th,
+                            );
+                            let sc = score(dx, dy, dt);
+                            if sc > best.0 + 1e-9 {
+                                *best = (sc, dx, dy, dt);
+                            }
+                        }
+                    }
+                }
+            };
+        search(&mut best, 0.05, 3, 1f64.to_radians(), 2);
+        search(&mut best, 0.02, 1, 0.4f64.to_radians(), 1);
+        // Only a clear improvement moves the pose (corridors leave one direction free).
+        if best.0 < base + 0.03 * pts.len() as f64 {
+            return None;
+        }
+        let (_, dx, dy, dt) = best;
+        let about = Isometry3::translation(o.0, o.1, 0.0);
+        let rot = Isometry3::rotation(Vector3::new(0.0, 0.0, dt));
+        Some(Isometry3::translation(dx, dy, 0.0) * about * rot * about.inverse())
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn integrate_planar(
         &mut self,
@@ -368,9 +510,8 @@ impl UgvMapper {
             if r < range_min.max(0.0) {
                 continue;
             }
-            let (hit, rr) = if r >= range_max || r.is_infinite() {
-                (false, max)
-            } else if r > max {
+            // No return (at or past range_max), or past our range: free space only.
+            let (hit, rr) = if r >= range_max || r.is_infinite() || r > max {
                 (false, max)
             } else {
                 (true, r)

@@ -41,6 +41,8 @@ pub struct RobotProfile {
     pub ground: GroundParams,
     /// An odometry step faster than this (m/s) is a jump, not motion.
     pub max_speed: f64,
+    /// Correct odometry drift by matching each laser scan against the grid (2D scans only).
+    pub scan_matching: bool,
 }
 
 /// Settings of the elevation-grid ground segmentation.
@@ -66,9 +68,9 @@ impl Default for GroundParams {
         GroundParams {
             cell_size: 1.0,
             range: 80.0,
-            max_slope: 0.2,
-            max_step: 0.25,
-            point_threshold: 0.2,
+            max_slope: 0.1,
+            max_step: 0.1,
+            point_threshold: 0.15,
             min_range: 2.7,
         }
     }
@@ -93,6 +95,7 @@ impl Default for RobotProfile {
             obstacle_min_height: 0.3,
             ground: GroundParams::default(),
             max_speed: 5.0,
+            scan_matching: true,
         }
     }
 }

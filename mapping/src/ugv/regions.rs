@@ -372,34 +372,6 @@ impl RegionGraph {
                     self.edge_radius(a, b, p) - 0.5 * view.cell
                 };
                 if !view.segment_clear(pa, pb, keep, false) {
-                    if std::env::var_os("UGV_DEBUG").is_some() {
-                        let len = dist(pa, pb);
-                        let n = (len / (view.cell / 3.0)).ceil() as usize;
-                        let mut why = String::new();
-                        for k in 0..=n {
-                            let t = k as f64 / n.max(1) as f64;
-                            let (x, y) = (pa.0 + t * (pb.0 - pa.0), pa.1 + t * (pb.1 - pa.1));
-                            let c = view.clearance_at(x, y);
-                            if c < self.edge_radius(a, b, p) - 0.5 * view.cell
-                                || view.state_at(x, y) == CellState::Occupied
-                            {
-                                why = format!(
-                                    "at ({x:.2},{y:.2}) clearance {c:.2} state {:?}",
-                                    view.state_at(x, y)
-                                );
-                                break;
-                            }
-                        }
-                        eprintln!(
-                            "DEBUG unlink {a}-{b} ({:.2},{:.2})-({:.2},{:.2}) driven {} r {} {why}",
-                            pa.0,
-                            pa.1,
-                            pb.0,
-                            pb.1,
-                            self.driven.contains(&(a.min(b), a.max(b))),
-                            self.edge_radius(a, b, p)
-                        );
-                    }
                     self.unlink(a, b);
                     st.edges_removed += 1;
                 }
