@@ -4,19 +4,21 @@
 #     (PyPI pypatchworkpp, installed here), both pinned to one core: time and agreement;
 #  2. whole-bag mapping of aces.mcap and fr079.mcap against the bags' real time, peak RSS,
 #     and the delta stream in encoded bytes per second of bag time against the raw scans.
-# Outputs go to ${UGV_BENCH_OUT:-target/ugv_bench}.
+# Outputs go to ${UGV_BENCH_OUT:-target/ugv_bench}. Also: the whole-bag checks as tests,
+#   cargo test --release -p mapping --test ugv_real -- --ignored --nocapture
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${UGV_BENCH_OUT:-target/ugv_bench}
 data=../shared/data
 mkdir -p "$out"
+tgt=${CARGO_TARGET_DIR:-target}
 python3 -c "import pypatchworkpp" 2>/dev/null || python3 -m pip install -q pypatchworkpp==1.4.1
 one_core="taskset -c 0"
 command -v taskset >/dev/null || one_core=""
 
 cargo build --release -p mapping --bin mapping
 cargo bench -p mapping --bench ugv_ground --no-run
-bench_bin=$(ls -t target/release/deps/ugv_ground-* | grep -v '\.d$' | head -1)
+bench_bin=$(ls -t "$tgt"/release/deps/ugv_ground-* | grep -v '\.d$' | head -1)
 
 echo "== ground segmentation (one core) =="
 "$bench_bin" --export "$out/clouds"
@@ -29,11 +31,11 @@ $one_core "$bench_bin" --bench --compare "$out/pwpp" | tee "$out/ground.txt"
 echo "== whole-bag mapping =="
 for bag in aces fr079; do
   [ -f "$data/bags/$bag.mcap" ] || { echo "SKIP: $data/bags/$bag.mcap is missing"; continue; }
-  target/release/mapping map-bag "$data/bags/$bag.mcap" --out "$out/$bag" --profile profiles/jackal.json
+  "$tgt"/release/mapping map-bag "$data/bags/$bag.mcap" --out "$out/$bag" --profile profiles/jackal.json
 done
 for bag in kitti_00_000000-000005 nuscenes_one_sweep_six_cameras; do
   [ -f "$data/bags/$bag.mcap" ] || continue
-  target/release/mapping map-bag "$data/bags/$bag.mcap" --out "$out/$bag" --profile profiles/husky_outdoor.json
+  "$tgt"/release/mapping map-bag "$data/bags/$bag.mcap" --out "$out/$bag" --profile profiles/husky_outdoor.json
 done
 python3 - "$out" <<'PY'
 import json, os, sys
