@@ -75,20 +75,20 @@ pub fn solve(costs: &[Vec<f64>]) -> Result<Assignment, AssignmentError> {
             total: 0.0,
         });
     }
-    // A forbidden pair costs more than any assignment of allowed pairs could.
+    // A forbidden pair costs more than any assignment of allowed pairs could. The solver
+    // works on a flat row-major copy with n ≤ m (transposed when rows > cols).
     let big = (finite_max + 1.0) * (rows.max(cols) as f64 + 1.0) * 2.0;
-    let cost = |r: usize, c: usize| {
-        let x = costs[r][c];
-        if x.is_finite() { x } else { big }
-    };
     let transposed = rows > cols;
-    let (n, m) = if transposed {
-        (cols, rows)
-    } else {
-        (rows, cols)
-    };
-    let at = |i: usize, j: usize| if transposed { cost(j, i) } else { cost(i, j) };
-    let col_of_row = hungarian(n, m, at);
+    let (n, m) = if transposed { (cols, rows) } else { (rows, cols) };
+    let mut flat = vec![0.0; n * m];
+    for (r, row) in costs.iter().enumerate() {
+        for (c, &x) in row.iter().enumerate() {
+            let x = if x.is_finite() { x } else { big };
+            let (i, j) = if transposed { (c, r) } else { (r, c) };
+            flat[i * m + j] = x;
+        }
+    }
+    let col_of_row = hungarian(n, m, &flat);
     let mut row_to_col = vec![None; rows];
     for (i, j) in col_of_row.into_iter().enumerate() {
         let (r, c) = if transposed { (j, i) } else { (i, j) };
@@ -104,65 +104,74 @@ pub fn solve(costs: &[Vec<f64>]) -> Result<Assignment, AssignmentError> {
     Ok(Assignment { row_to_col, total })
 }
 
-/// Hungarian method for n ≤ m: the column of each of the n rows.
-fn hungarian(n: usize, m: usize, cost: impl Fn(usize, usize) -> f64) -> Vec<usize> {
-    let inf = f64::INFINITY;
-    let mut u = vec![0.0; n + 1];
-    let mut v = vec![0.0; m + 1];
-    let mut p = vec![0usize; m + 1]; // p[j]: row (1-based) in column j; 0 = free
-    let mut way = vec![0usize; m + 1];
-    let mut minv = vec![inf; m + 1];
-    let mut used = vec![false; m + 1];
-    for i in 1..=n {
-        p[0] = i;
-        let mut j0 = 0;
-        minv.iter_mut().for_each(|x| *x = inf);
-        used.iter_mut().for_each(|x| *x = false);
-        loop {
-            used[j0] = true;
-            let i0 = p[j0];
-            let mut delta = inf;
-            let mut j1 = 0;
-            for j in 1..=m {
-                if !used[j] {
-                    let cur = cost(i0 - 1, j - 1) - u[i0] - v[j];
-                    if cur < minv[j] {
-                        minv[j] = cur;
-                        way[j] = j0;
-                    }
-                    if minv[j] < delta {
-                        delta = minv[j];
-                        j1 = j;
-                    }
+/// Shortest augmenting paths with dual potentials (Crouse, "On implementing 2D rectangular
+/// assignment algorithms", 2016) for n ≤ m on a flat row-major `n × m` matrix of finite
+/// costs: the column of each row. Each augmentation scans only the columns not yet on the
+/// path, and the potentials are updated once per augmentation.
+fn hungarian(n: usize, m: usize, cost: &[f64]) -> Vec<usize> {
+    const FREE: usize = usize::MAX;
+    let mut u = vec![0.0; n];
+    let mut v = vec![0.0; m];
+    let mut col4row = vec![FREE; n];
+    let mut row4col = vec![FREE; m];
+    let mut path = vec![FREE; m];
+    let mut shortest = vec![f64::INFINITY; m];
+    let mut remaining: Vec<usize> = Vec::with_capacity(m);
+    let mut row_seen = vec![false; n];
+    let mut col_seen = vec![false; m];
+    for current in 0..n {
+        shortest.fill(f64::INFINITY);
+        row_seen.fill(false);
+        col_seen.fill(false);
+        remaining.clear();
+        remaining.extend((0..m).rev());
+        let mut min_val = 0.0;
+        let mut i = current;
+        let sink = loop {
+            row_seen[i] = true;
+            let row = &cost[i * m..(i + 1) * m];
+            let ui = u[i];
+            let mut lowest = f64::INFINITY;
+            let mut index = 0;
+            for (k, &j) in remaining.iter().enumerate() {
+                let reduced = min_val + row[j] - ui - v[j];
+                if reduced < shortest[j] {
+                    path[j] = i;
+                    shortest[j] = reduced;
+                }
+                if shortest[j] < lowest || (shortest[j] == lowest && row4col[j] == FREE) {
+                    lowest = shortest[j];
+                    index = k;
                 }
             }
-            for j in 0..=m {
-                if used[j] {
-                    u[p[j]] += delta;
-                    v[j] -= delta;
-                } else {
-                    minv[j] -= delta;
-                }
+            min_val = lowest;
+            let j = remaining.swap_remove(index);
+            col_seen[j] = true;
+            if row4col[j] == FREE {
+                break j;
             }
-            j0 = j1;
-            if p[j0] == 0 {
-                break;
+            i = row4col[j];
+        };
+        u[current] += min_val;
+        for r in 0..n {
+            if row_seen[r] && r != current {
+                u[r] += min_val - shortest[col4row[r]];
             }
         }
+        for c in 0..m {
+            if col_seen[c] {
+                v[c] -= min_val - shortest[c];
+            }
+        }
+        let mut j = sink;
         loop {
-            let j1 = way[j0];
-            p[j0] = p[j1];
-            j0 = j1;
-            if j0 == 0 {
+            let r = path[j];
+            row4col[j] = r;
+            std::mem::swap(&mut col4row[r], &mut j);
+            if r == current {
                 break;
             }
         }
     }
-    let mut col_of_row = vec![0usize; n];
-    for j in 1..=m {
-        if p[j] != 0 {
-            col_of_row[p[j] - 1] = j - 1;
-        }
-    }
-    col_of_row
+    col4row
 }

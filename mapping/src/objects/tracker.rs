@@ -846,6 +846,10 @@ impl Tracker {
                     (c, a)
                 })
                 .collect();
+            if sols.is_empty() {
+                // Cannot happen (every row has its own "new" column); all new, to be safe.
+                continue;
+            }
             if sols.len() == 1 {
                 base += sols[0].0;
                 for &(j, t) in &sols[0].1 {
