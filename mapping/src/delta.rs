@@ -653,43 +653,58 @@ impl SemanticMap {
                 });
             }
         }
-        let entry = self.edit_node(&u.name, undo).expect("checked above");
+        let entry = self.nodes.get_mut(&u.name).expect("checked above");
         let (n, ver) = (&mut entry.node, &mut entry.versions);
+        let mut patch = crate::map::NodePatch::default();
         let mut changed = false;
-        let mut set = |slot_version: &mut Version, apply: &mut dyn FnMut()| {
-            if v >= slot_version {
-                *slot_version = v.clone();
-                apply();
-                changed = true;
-            }
-        };
-        if let Some(p) = u.position {
-            set(&mut ver.position, &mut || n.position = p);
+        if let Some(p) = u.position
+            && v >= &ver.position
+        {
+            let old_version = std::mem::replace(&mut ver.position, v.clone());
+            patch.position = Some((std::mem::replace(&mut n.position, p), old_version));
+            changed = true;
         }
-        if let Some(label) = &u.label {
-            set(&mut ver.label, &mut || n.label = label.clone());
+        if let Some(label) = &u.label
+            && v >= &ver.label
+        {
+            let old_version = std::mem::replace(&mut ver.label, v.clone());
+            patch.label = Some((std::mem::replace(&mut n.label, label.clone()), old_version));
+            changed = true;
         }
-        if let Some(d) = &u.description {
-            set(&mut ver.description, &mut || {
-                n.description = Some(d.clone())
-            });
+        if let Some(d) = &u.description
+            && v >= &ver.description
+        {
+            let old_version = std::mem::replace(&mut ver.description, v.clone());
+            let old = std::mem::replace(&mut n.description, Some(d.clone()));
+            patch.description = Some((old, old_version));
+            changed = true;
         }
-        if let Some(c) = u.confidence {
-            set(&mut ver.confidence, &mut || n.confidence = Some(c));
+        if let Some(c) = u.confidence
+            && v >= &ver.confidence
+        {
+            let old_version = std::mem::replace(&mut ver.confidence, v.clone());
+            patch.confidence = Some((std::mem::replace(&mut n.confidence, Some(c)), old_version));
+            changed = true;
         }
         for (key, value) in &u.attributes {
-            if ver.attributes.get(key).is_none_or(|old| v >= old) {
-                ver.attributes.insert(key.clone(), v.clone());
-                match value {
+            let old_version = ver.attributes.get(key);
+            if old_version.is_none_or(|old| v >= old) {
+                let old_version = ver.attributes.insert(key.clone(), v.clone());
+                let old_value = match value {
                     Some(value) => n.attributes.insert(key.clone(), value.clone()),
                     None => n.attributes.remove(key),
                 };
+                patch.attributes.push((key.clone(), old_value, old_version));
                 changed = true;
             }
         }
         if u.last_seen.is_some() {
+            patch.last_seen = Some(n.last_seen);
             n.last_seen = max_option(n.last_seen, u.last_seen);
             changed = true;
+        }
+        if changed {
+            undo.push(Undo::NodePatch(u.name.clone(), Box::new(patch)));
         }
         Ok(changed)
     }

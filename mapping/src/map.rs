@@ -5,6 +5,9 @@
 //! this module holds the storage and the primitive, undoable edits.
 
 use std::collections::{BTreeMap, HashMap};
+
+/// Hash map with foldhash's fast hasher: the apply path hashes node names several times per op.
+pub(crate) type FastMap<K, V> = HashMap<K, V, foldhash::fast::RandomState>;
 use std::sync::{Arc, OnceLock};
 
 use serde::{Deserialize, Serialize};
@@ -110,6 +113,7 @@ pub(crate) struct RobotEntry {
 pub(crate) enum Undo {
     Node(String, Option<Box<NodeEntry>>),
     NodeFields(String, Box<(Node, NodeVersions)>),
+    NodePatch(String, Box<NodePatch>),
     Edge(EdgeKey, Option<EdgeEntry>),
     EdgeRemoved(EdgeKey, EdgeEntry),
     NodeTombstone(String, Option<Version>),
@@ -119,6 +123,50 @@ pub(crate) enum Undo {
     Clock(String, Option<f64>),
 }
 
+/// The node fields one update overwrote, with their old versions: a rollback record that
+/// costs what the update touched, not a copy of the whole node.
+#[derive(Debug, Default)]
+pub(crate) struct NodePatch {
+    pub position: Option<(crate::node::Position, Version)>,
+    pub label: Option<(String, Version)>,
+    pub description: Option<(Option<String>, Version)>,
+    pub confidence: Option<(Option<f64>, Version)>,
+    pub last_seen: Option<Option<f64>>,
+    /// Attribute key, its old value and its old version (in the order written).
+    pub attributes: Vec<(String, Option<serde_json::Value>, Option<Version>)>,
+}
+
+impl NodePatch {
+    /// Puts back what the update overwrote.
+    fn restore(self, node: &mut Node, versions: &mut NodeVersions) {
+        for (key, value, version) in self.attributes.into_iter().rev() {
+            match value {
+                Some(value) => node.attributes.insert(key.clone(), value),
+                None => node.attributes.remove(&key),
+            };
+            match version {
+                Some(version) => versions.attributes.insert(key, version),
+                None => versions.attributes.remove(&key),
+            };
+        }
+        if let Some(t) = self.last_seen {
+            node.last_seen = t;
+        }
+        if let Some((x, v)) = self.position {
+            (node.position, versions.position) = (x, v);
+        }
+        if let Some((x, v)) = self.label {
+            (node.label, versions.label) = (x, v);
+        }
+        if let Some((x, v)) = self.description {
+            (node.description, versions.description) = (x, v);
+        }
+        if let Some((x, v)) = self.confidence {
+            (node.confidence, versions.confidence) = (x, v);
+        }
+    }
+}
+
 /// The semantic map. Equality (`==`) compares content — nodes, edges, robot locations and
 /// the initial location — and ignores versions and tombstones. Serde gives the full state
 /// (versions and tombstones included, for snapshots); files use [`crate::prior`].
@@ -126,10 +174,10 @@ pub(crate) enum Undo {
 #[serde(into = "MapState", try_from = "MapState")]
 pub struct SemanticMap {
     // Hash maps for fast look-ups on the apply path; every public iteration is sorted by name.
-    pub(crate) nodes: HashMap<String, NodeEntry>,
-    pub(crate) edges: HashMap<EdgeKey, EdgeEntry>,
-    pub(crate) node_tombstones: HashMap<String, Version>,
-    pub(crate) edge_tombstones: HashMap<EdgeKey, Version>,
+    pub(crate) nodes: FastMap<String, NodeEntry>,
+    pub(crate) edges: FastMap<EdgeKey, EdgeEntry>,
+    pub(crate) node_tombstones: FastMap<String, Version>,
+    pub(crate) edge_tombstones: FastMap<EdgeKey, Version>,
     pub(crate) robots: BTreeMap<String, RobotEntry>,
     pub(crate) init_location: Option<String>,
     /// Latest stamp applied per robot (stamps are clamped to be non-decreasing).
@@ -416,6 +464,11 @@ impl SemanticMap {
                         (entry.node, entry.versions) = *old;
                     }
                 }
+                Undo::NodePatch(name, patch) => {
+                    if let Some(entry) = self.nodes.get_mut(&name) {
+                        patch.restore(&mut entry.node, &mut entry.versions);
+                    }
+                }
                 Undo::Edge(key, Some(old)) => {
                     self.edges.insert(key, old);
                 }
@@ -570,7 +623,7 @@ impl<K: Ord, V> MapLike<K, V> for BTreeMap<K, V> {
     }
 }
 
-impl<K: Eq + std::hash::Hash, V> MapLike<K, V> for HashMap<K, V> {
+impl<K: Eq + std::hash::Hash, V, S: std::hash::BuildHasher> MapLike<K, V> for HashMap<K, V, S> {
     fn put(&mut self, key: K, value: V) {
         self.insert(key, value);
     }

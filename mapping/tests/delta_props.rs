@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use mapping::wire::{self, MapMessage};
 use mapping::{
-    Connection, DeltaBatch, DeltaOp, MapReplica, Node, NodeKind, NodeUpdate, SemanticMap,
+    Connection, DeltaBatch, DeltaOp, MapReplica, Node, NodeKind, NodeUpdate, Position, SemanticMap,
 };
 use proptest::prelude::*;
 
@@ -184,6 +184,14 @@ impl RobotView {
                     update.attributes.insert(format!("k{}", b % 3), value);
                     if c % 5 == 0 {
                         update.description = Some(format!("note {c}"));
+                    }
+                    if c % 7 == 0 {
+                        update.position = Some(Position::xy(f64::from(b), f64::from(c)));
+                        update.last_seen = Some(f64::from(c));
+                    }
+                    if c % 11 == 0 {
+                        update.label = Some(format!("label {b}"));
+                        update.confidence = Some(f64::from(b) / 255.0);
                     }
                     DeltaOp::UpdateNodeAttributes(vec![update])
                 }
