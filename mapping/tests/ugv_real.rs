@@ -137,6 +137,11 @@ fn aces_whole_bag() {
     };
     let r = map_laser_bag(&bag, usize::MAX);
     check_laser_run("aces", &r, 0.05);
+    assert!(
+        r.eval.path_breaks <= r.eval.path_breaks_across_occupied + 1,
+        "{:?}",
+        r.eval
+    );
     // Growth with area, not time: few nodes are placed while re-driving known corridors.
     assert!(
         r.eval.nodes_added_on_revisits * 20 <= r.eval.regions,
@@ -152,7 +157,19 @@ fn fr079_whole_bag() {
         return;
     };
     let r = map_laser_bag(&bag, usize::MAX);
-    check_laser_run("fr079", &r, 0.25);
+    // Every break left is where drift drew a wall across the driven path (no edge may cross
+    // it); a few nodes are placed while re-driving (the odometry drifts, no loop closure).
+    check_laser_run("fr079", &r, 0.05);
+    assert!(
+        r.eval.path_breaks <= r.eval.path_breaks_across_occupied + 1,
+        "{:?}",
+        r.eval
+    );
+    assert!(
+        r.eval.nodes_added_on_revisits * 5 <= r.eval.regions,
+        "{:?}",
+        r.eval
+    );
 }
 
 /// Maps a 3D bag and checks every region against every cloud: no obstacle point (0.3 m to

@@ -556,12 +556,13 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         per_s(raw_scan_bytes)
     );
     println!(
-        "  checks: max pose→region {:.2} m (limit {:.2}, {} beyond), {} path breaks of {} steps, {} edges through occupied cells, {} nodes added on {:.0} m of revisits",
+        "  checks: max pose→region {:.2} m (limit {:.2}, {} beyond), {} path breaks of {} steps ({} where the path crosses an occupied cell), {} edges through occupied cells, {} nodes added on {:.0} m of revisits",
         ev.max_pose_to_region,
         ev.limit,
         ev.poses_beyond_limit,
         ev.path_breaks,
         ev.path_pairs,
+        ev.path_breaks_across_occupied,
         ev.edges_through_occupied,
         ev.nodes_added_on_revisits,
         ev.revisit_length_m

@@ -30,6 +30,10 @@ pub struct MapEvaluation {
     pub limit: f64,
     /// Consecutive path samples (1 m apart) whose nearest regions are not connected.
     pub path_breaks: usize,
+    /// Of `path_breaks`, those where the driven path between the two samples itself crosses
+    /// an occupied cell of the final grid (a wall drawn across where the robot drove, by
+    /// drift): no edge can join the two regions there without crossing that cell.
+    pub path_breaks_across_occupied: usize,
     /// Consecutive pairs checked.
     pub path_pairs: usize,
     /// Edges whose segment crosses an occupied cell of the final grid.
@@ -116,6 +120,12 @@ pub fn evaluate(
                     };
                     if !same {
                         ev.path_breaks += 1;
+                        if path[j..=i]
+                            .windows(2)
+                            .any(|w| crosses_occupied(grid, w[0].pos, w[1].pos))
+                        {
+                            ev.path_breaks_across_occupied += 1;
+                        }
                     }
                     last = Some(i);
                 }

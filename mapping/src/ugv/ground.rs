@@ -61,19 +61,6 @@ impl GroundSegmenter {
         &self.params
     }
 
-    #[inline]
-    fn cell_of(&self, x: f32, y: f32) -> Option<usize> {
-        let half = (self.n / 2) as f32;
-        let inv = 1.0 / self.params.cell_size as f32;
-        let cx = x * inv + half + 0.5;
-        let cy = y * inv + half + 0.5;
-        if !(cx >= 0.0 && cy >= 0.0 && cx < self.n as f32 && cy < self.n as f32) {
-            return None;
-        }
-        // Truncation is floor for these non-negative values (and needs no libm call).
-        Some(cy as usize * self.n + cx as usize)
-    }
-
     /// Labels `points` (sensor at the origin, z up, gravity-aligned). `sensor_height` is the
     /// sensor's height above the ground under it when known; otherwise the ground under the
     /// sensor is estimated from the lowest returns near it. Non-finite points are
@@ -92,21 +79,29 @@ impl GroundSegmenter {
         self.min_z.fill(EMPTY);
         let p = &self.params;
         let min_r2 = (p.min_range * p.min_range) as f32;
+        let half = (self.n / 2) as f32 + 0.5;
+        let inv = 1.0 / p.cell_size as f32;
+        let nf = self.n as f32;
+        let n = self.n;
+        let min_z = &mut self.min_z[..];
+        let mut non_finite = 0usize;
         for q in points {
-            if !(q[0].is_finite() && q[1].is_finite() && q[2].is_finite()) {
-                out.non_finite += 1;
+            let (x, y, z) = (q[0], q[1], q[2]);
+            if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                non_finite += 1;
                 continue;
             }
-            if q[0] * q[0] + q[1] * q[1] < min_r2 {
-                continue;
-            }
-            if let Some(c) = self.cell_of(q[0], q[1]) {
-                let m = &mut self.min_z[c];
-                if q[2] < *m {
-                    *m = q[2];
+            let cx = x * inv + half;
+            let cy = y * inv + half;
+            // The range test also rejects points outside the grid (and is false for NaN).
+            if x * x + y * y >= min_r2 && cx >= 0.0 && cy >= 0.0 && cx < nf && cy < nf {
+                // Truncation is floor for these non-negative values (and needs no libm call).
+                if let Some(m) = min_z.get_mut(cy as usize * n + cx as usize) {
+                    *m = m.min(z);
                 }
             }
         }
+        out.non_finite = non_finite;
         let seed = match sensor_height.filter(|h| h.is_finite()) {
             Some(h) => -h as f32,
             None => self.estimate_seed(),
@@ -148,6 +143,11 @@ impl GroundSegmenter {
         let p = &self.params;
         let slope_step = (p.max_slope * p.cell_size) as f32;
         let step = p.max_step as f32;
+        // Neighbour weights 1/age² by age (ages are at most 60).
+        let mut weight = [0f32; 64];
+        for (a, w) in weight.iter_mut().enumerate().skip(1) {
+            *w = 1.0 / (a * a) as f32;
+        }
         let ci = (c * n + c) as usize;
         self.ground[ci] = seed;
         self.age[ci] = 1;
@@ -179,7 +179,7 @@ impl GroundSegmenter {
                     }
                     let j = (ny * n + nx) as usize;
                     let a = self.age[j];
-                    let w = 1.0 / (a as f32 * a as f32);
+                    let w = weight[(a as usize).min(63)];
                     sum += w * self.ground[j];
                     wsum += w;
                     min_age = min_age.min(a);
@@ -213,23 +213,33 @@ impl GroundSegmenter {
         let th = self.params.point_threshold as f32;
         let step = 0.5 * self.params.max_step as f32;
         let min_r2 = (self.params.min_range * self.params.min_range) as f32;
-        for (k, q) in points.iter().enumerate() {
+        let lim = (n - 1) as f32;
+        let g = &self.ground[..];
+        for ((q, height), ground) in points
+            .iter()
+            .zip(out.height.iter_mut())
+            .zip(out.ground.iter_mut())
+        {
             if !(q[0].is_finite() && q[1].is_finite() && q[2].is_finite()) {
                 continue;
             }
             // Bilinear interpolation between the four surrounding cell centres.
             let fx = q[0] * inv + half;
             let fy = q[1] * inv + half;
-            if !(fx >= 0.0 && fy >= 0.0 && fx + 1.0 < n as f32 && fy + 1.0 < n as f32) {
+            if !(fx >= 0.0 && fy >= 0.0 && fx < lim && fy < lim) {
                 continue;
             }
-            let (x0, y0) = ((fx as usize) as f32, (fy as usize) as f32);
-            let (tx, ty) = (fx - x0, fy - y0);
-            let i = y0 as usize * n + x0 as usize;
-            let g = &self.ground;
-            let (a, b, c, d) = (g[i], g[i + 1], g[i + n], g[i + n + 1]);
-            let lo = a.min(b).min(c).min(d);
-            let hi = a.max(b).max(c).max(d);
+            let (ix, iy) = (fx as usize, fy as usize);
+            let (tx, ty) = (fx - ix as f32, fy - iy as f32);
+            let i = iy * n + ix;
+            let (Some(&[a, b]), Some(&[c, d])) = (
+                g.get(i..i + 2).map(|s| [s[0], s[1]]).as_ref(),
+                g.get(i + n..i + n + 2).map(|s| [s[0], s[1]]).as_ref(),
+            ) else {
+                continue;
+            };
+            let lo = a.min(b).min(c.min(d));
+            let hi = a.max(b).max(c.max(d));
             let gz = if hi - lo > step {
                 // A step (curb) between the cells: no smoothing across it, the point is
                 // measured against the ground of its own cell.
@@ -243,8 +253,8 @@ impl GroundSegmenter {
                 (a * (1.0 - tx) + b * tx) * (1.0 - ty) + (c * (1.0 - tx) + d * tx) * ty
             };
             let h = q[2] - gz;
-            out.height[k] = h;
-            out.ground[k] = h < th && q[0] * q[0] + q[1] * q[1] >= min_r2;
+            *height = h;
+            *ground = h < th && q[0] * q[0] + q[1] * q[1] >= min_r2;
         }
     }
 }

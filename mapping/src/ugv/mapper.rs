@@ -154,6 +154,8 @@ pub struct UgvMapper {
     last_update: f64,
     last_publish: f64,
     path: Vec<PathSample>,
+    /// Path samples before this index were checked by `repair_path`.
+    repaired: usize,
     stats: MapperStats,
     bins: Vec<(f32, f32)>,
     field: Option<Field>,
@@ -197,6 +199,7 @@ impl UgvMapper {
             last_update: f64::NEG_INFINITY,
             last_publish: f64::NEG_INFINITY,
             path: Vec::new(),
+            repaired: 0,
             stats: MapperStats::default(),
             bins: vec![(f32::INFINITY, 0.0); BINS],
             field: None,
@@ -635,18 +638,39 @@ impl UgvMapper {
         let n = (2.0 * half / c).ceil() as usize;
         let origin = self.grid.cell_of(robot.0 - half, robot.1 - half);
         let view = self.grid.view(origin, n, n);
-        let (st, node) = self.graph.update(&view, robot, stamp, self.robot_node, &p);
+        let (mut st, node) = self.graph.update(&view, robot, stamp, self.robot_node, &p);
         self.robot_node = node.or(self
             .robot_node
             .filter(|id| self.graph.nodes().contains_key(id)));
+        // The path driven since the last update stays covered and connected.
+        let from = self.repaired.saturating_sub(1);
+        let samples = self.path_tuples(from);
+        self.graph.repair_path(
+            &view,
+            &samples,
+            super::regions::LOCAL_SEARCH,
+            0.5 * p.radius,
+            &p,
+            &mut st,
+        );
+        self.repaired = self.path.len();
         self.stats.updates += 1;
         self.stats.placed += st.added;
         self.stats.moved += st.moved;
         self.stats.removed += st.removed;
     }
 
-    /// Checks every node and edge against the whole grid in memory (up to 64 M cells): what
-    /// later evidence contradicts moves or goes.
+    fn path_tuples(&self, from: usize) -> Vec<(f64, f64, f64)> {
+        self.path[from.min(self.path.len())..]
+            .iter()
+            .map(|s| (s.pos.0, s.pos.1, s.stamp))
+            .collect()
+    }
+
+    /// The final pass over the whole grid in memory (up to 64 M cells): what later evidence
+    /// contradicts moves or goes (nodes in, and edges across, occupied cells), then the
+    /// whole driven path is covered and joined again (`RegionGraph::repair_path`), and
+    /// components are joined where a clear segment allows.
     pub fn check_everywhere(&mut self) {
         let Some((lo, hi)) = self.grid.bounds() else {
             return;
@@ -658,8 +682,19 @@ impl UgvMapper {
         let view = self.grid.view(lo, w, h);
         let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
         let mut st = super::regions::UpdateStats::default();
-        self.graph
-            .check(&view, &ids, &self.placement(), true, &mut st);
+        let p = self.placement();
+        self.graph.check(&view, &ids, &p, true, &mut st);
+        let samples = self.path_tuples(0);
+        self.graph.repair_path(
+            &view,
+            &samples,
+            usize::MAX,
+            0.6 * self.grid.cell_size(),
+            &p,
+            &mut st,
+        );
+        self.graph.join_components(&view, &p, &mut st);
+        self.stats.placed += st.added;
         self.stats.moved += st.moved;
         self.stats.removed += st.removed;
         if let Some(id) = self.robot_node

@@ -10,9 +10,18 @@
 //! clearest cell nearby, or is removed; an edge that is no longer clear is removed.
 //! Node ids (and so names) never change.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 
 use super::grid::{CellState, LocalView};
+
+/// Nodes older than this (s) mark their surroundings as explored.
+const EXPLORED_AGE: f64 = 30.0;
+/// Around explored nodes the graph tolerates gaps up to this many spacings before it adds a
+/// node (drift moves the robot and the ridge a little against old nodes; re-driving a
+/// corridor must not fill it with nodes at exactly the spacing).
+const EXPLORED_GAP: f64 = 1.5;
+/// Nodes a breadth-first search visits, online, to find whether two nodes are joined.
+pub const LOCAL_SEARCH: usize = 64;
 
 /// A region node of the graph.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,7 +75,7 @@ pub struct RegionGraph {
     nodes: BTreeMap<u32, Region>,
     adj: HashMap<u32, BTreeSet<u32>>,
     /// Edges the robot drove along (`(smaller, larger)`): they need only half the radius.
-    driven: std::collections::HashSet<(u32, u32)>,
+    driven: HashSet<(u32, u32)>,
     buckets: HashMap<(i32, i32), Vec<u32>>,
     bucket: f64,
     next_id: u32,
@@ -111,6 +120,38 @@ impl RegionGraph {
     /// `true` when a and b are joined.
     pub fn has_edge(&self, a: u32, b: u32) -> bool {
         self.adj.get(&a).is_some_and(|s| s.contains(&b))
+    }
+
+    /// `true` when a path of edges joins `a` and `b`, found visiting at most `limit` nodes
+    /// (so `false` may mean "not found nearby").
+    pub fn connected(&self, a: u32, b: u32, limit: usize) -> bool {
+        if a == b {
+            return true;
+        }
+        let mut seen = HashSet::from([a]);
+        let mut queue = VecDeque::from([a]);
+        while let Some(n) = queue.pop_front() {
+            for &m in self.adj.get(&n).into_iter().flatten() {
+                if m == b {
+                    return true;
+                }
+                if seen.len() >= limit {
+                    return false;
+                }
+                if seen.insert(m) {
+                    queue.push_back(m);
+                }
+            }
+        }
+        false
+    }
+
+    /// `true` when a node placed at least `EXPLORED_AGE` before `stamp` lies within
+    /// `EXPLORED_GAP` × spacing of `q`: the area was mapped before.
+    fn explored(&self, q: (f64, f64), stamp: f64, p: &PlacementParams) -> bool {
+        self.within(q, EXPLORED_GAP * p.spacing)
+            .iter()
+            .any(|(id, _)| self.nodes[id].first_seen <= stamp - EXPLORED_AGE)
     }
 
     fn key(&self, p: (f64, f64)) -> (i32, i32) {
@@ -411,6 +452,252 @@ impl RegionGraph {
         }
     }
 
+    /// Joins `a` and `b` (the robot drove from near one to near the other): directly when
+    /// the chord keeps half the radius clear of occupied cells; else, unless a path of edges
+    /// already joins them (searched over `limit` nodes), through the node that sees both so
+    /// with the shortest detour, else through a new path node at one of `via` (places the
+    /// robot was). Where half the radius is not clear, the same is tried with `min_clear`
+    /// (the final pass: drift leaves walls closer to the driven path than the robot's
+    /// radius). Returns the node added at a `via` place.
+    #[allow(clippy::too_many_arguments)]
+    fn join_driven(
+        &mut self,
+        view: &LocalView,
+        a: u32,
+        b: u32,
+        via: &[(f64, f64)],
+        stamp: f64,
+        limit: usize,
+        min_clear: f64,
+        p: &PlacementParams,
+        st: &mut UpdateStats,
+    ) -> Option<u32> {
+        if a == b || !self.nodes.contains_key(&a) || !self.nodes.contains_key(&b) {
+            return None;
+        }
+        if self.has_edge(a, b) {
+            // The robot drove along an existing edge: it is now a driven edge.
+            self.driven.insert((a.min(b), a.max(b)));
+            return None;
+        }
+        let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+        let half = 0.5 * p.radius;
+        if view.segment_clear(pa, pb, half, false) {
+            self.link_driven(a, b);
+            st.edges_added += 1;
+            return None;
+        }
+        if self.connected(a, b, limit) {
+            return None;
+        }
+        for r in [half, min_clear.min(half)] {
+            let clear = |x: (f64, f64), y: (f64, f64)| view.segment_clear(x, y, r, false);
+            if r < half && clear(pa, pb) {
+                self.link_driven(a, b);
+                st.edges_added += 1;
+                return None;
+            }
+            let mid = ((pa.0 + pb.0) / 2.0, (pa.1 + pb.1) / 2.0);
+            let best = self
+                .within(mid, p.edge_range())
+                .into_iter()
+                .filter(|&(m, _)| m != a && m != b)
+                .map(|(m, _)| (m, self.nodes[&m].pos))
+                .filter(|&(m, pm)| {
+                    (self.has_edge(a, m) || clear(pa, pm)) && (self.has_edge(m, b) || clear(pm, pb))
+                })
+                .min_by(|x, y| {
+                    let cost = |q: (f64, f64)| dist(pa, q) + dist(q, pb);
+                    cost(x.1).total_cmp(&cost(y.1)).then(x.0.cmp(&y.0))
+                });
+            if let Some((m, _)) = best {
+                for (u, v) in [(a, m), (m, b)] {
+                    if !self.has_edge(u, v) {
+                        self.link_driven(u, v);
+                        st.edges_added += 1;
+                    }
+                }
+                return None;
+            }
+            for &v in via {
+                if view.state_at(v.0, v.1) == CellState::Occupied
+                    || self.nearest(v, p.spacing / 4.0).is_some()
+                    || !clear(pa, v)
+                    || !clear(v, pb)
+                {
+                    continue;
+                }
+                let m = self.insert(v, stamp, true);
+                st.added += 1;
+                self.link_driven(a, m);
+                self.link_driven(m, b);
+                st.edges_added += 2;
+                return Some(m);
+            }
+            if min_clear >= half {
+                break;
+            }
+        }
+        None
+    }
+
+    /// The region a place on the driven path belongs to: the nearest node it sees within
+    /// 2 × spacing, else the nearest within 2 × spacing.
+    fn node_of(&self, view: &LocalView, q: (f64, f64), p: &PlacementParams) -> Option<u32> {
+        let near = self.within(q, p.edge_range());
+        near.iter()
+            .find(|&&(id, _)| view.segment_clear(q, self.nodes[&id].pos, 0.0, false))
+            .or(near.first())
+            .map(|&(id, _)| id)
+    }
+
+    /// A path node for the place `q` that sees no node nearby: at `q`, or else at the nearest
+    /// cell (on a two-cell lattice, within spacing) that `q` sees, joined by a driven edge to
+    /// the nearest node it reaches with half the radius (else `min_clear`) clear. Placed only
+    /// where it joins the graph: an unreachable node would only split it.
+    fn cover(
+        &mut self,
+        view: &LocalView,
+        q: (f64, f64),
+        stamp: f64,
+        min_clear: f64,
+        p: &PlacementParams,
+        st: &mut UpdateStats,
+    ) -> Option<u32> {
+        let Some(ci) = view.index_of(q.0, q.1) else {
+            return None;
+        };
+        let (cx, cy) = ((ci % view.w) as i64, (ci / view.w) as i64);
+        let k = (p.spacing / view.cell).ceil() as i64;
+        let mut cands: Vec<(i64, usize)> = Vec::new();
+        for dy in (-k..=k).step_by(2) {
+            for dx in (-k..=k).step_by(2) {
+                let (x, y) = (cx + dx, cy + dy);
+                let d2 = dx * dx + dy * dy;
+                if x < 0 || y < 0 || x as usize >= view.w || y as usize >= view.h || d2 > k * k {
+                    continue;
+                }
+                let i = y as usize * view.w + x as usize;
+                if view.state[i] != CellState::Occupied {
+                    cands.push((d2, i));
+                }
+            }
+        }
+        cands.sort_unstable();
+        let radii = [0.5 * p.radius, min_clear.min(0.5 * p.radius)];
+        for (d2, i) in cands {
+            let c = if d2 == 0 { q } else { view.center(i) };
+            if d2 > 0 && !view.segment_clear(q, c, 0.0, false) {
+                continue;
+            }
+            let near = self.within(c, p.edge_range());
+            for r in radii {
+                if let Some(&(o, _)) = near
+                    .iter()
+                    .find(|&&(o, _)| view.segment_clear(c, self.nodes[&o].pos, r, false))
+                {
+                    let id = self.insert(c, stamp, true);
+                    st.added += 1;
+                    self.link_driven(id, o);
+                    st.edges_added += 1;
+                    return Some(id);
+                }
+            }
+        }
+        None
+    }
+
+    /// Keeps the driven path `path` (`(x, y, stamp)`, consecutive samples) covered and
+    /// connected in `view`: a sample that sees no node within `EXPLORED_GAP` × spacing gets
+    /// a path node (joined to the nearest node it reaches with half the radius clear), and
+    /// the regions of consecutive samples are joined where no path of edges (searched over
+    /// `limit` nodes) joins them yet (see `join_driven`; `min_clear` is the least clearance
+    /// such a driven edge may keep). Samples outside the view are skipped.
+    pub fn repair_path(
+        &mut self,
+        view: &LocalView,
+        path: &[(f64, f64, f64)],
+        limit: usize,
+        min_clear: f64,
+        p: &PlacementParams,
+        st: &mut UpdateStats,
+    ) {
+        let margin = p.radius + 2.0 * view.cell;
+        let mut last: Option<((f64, f64), u32)> = None;
+        for &(x, y, stamp) in path {
+            let q = (x, y);
+            if !view.inside(x, y, margin) {
+                last = None;
+                continue;
+            }
+            if self
+                .nearest_visible(view, q, EXPLORED_GAP * p.spacing)
+                .is_none()
+            {
+                self.cover(view, q, stamp, min_clear, p, st);
+            }
+            let Some(n) = self.node_of(view, q, p) else {
+                last = None;
+                continue;
+            };
+            if let Some((lq, ln)) = last
+                && ln != n
+            {
+                self.join_driven(view, ln, n, &[lq, q], stamp, limit, min_clear, p, st);
+            }
+            last = Some((q, n));
+        }
+    }
+
+    /// Joins the graph's components where two nodes of different components within edge
+    /// range have a straight segment that keeps the edge clearance (the radius, half of it
+    /// between path nodes; + half a cell) from occupied cells, shortest first. For the
+    /// final pass over the whole map.
+    pub fn join_components(&mut self, view: &LocalView, p: &PlacementParams, st: &mut UpdateStats) {
+        let mut comp: HashMap<u32, u32> = HashMap::new();
+        for &start in self.nodes.keys() {
+            if comp.contains_key(&start) {
+                continue;
+            }
+            comp.insert(start, start);
+            let mut queue = VecDeque::from([start]);
+            while let Some(n) = queue.pop_front() {
+                for &m in self.adj.get(&n).into_iter().flatten() {
+                    if let std::collections::hash_map::Entry::Vacant(e) = comp.entry(m) {
+                        e.insert(start);
+                        queue.push_back(m);
+                    }
+                }
+            }
+        }
+        let mut pairs = Vec::new();
+        for (&a, n) in &self.nodes {
+            for (b, d) in self.within(n.pos, p.edge_range()) {
+                if b > a && comp[&a] != comp[&b] {
+                    pairs.push((d, a, b));
+                }
+            }
+        }
+        pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+        for (_, a, b) in pairs {
+            let (ca, cb) = (comp[&a], comp[&b]);
+            if ca == cb {
+                continue;
+            }
+            let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+            if !view.segment_clear(pa, pb, self.edge_radius(a, b, p) + 0.5 * view.cell, false) {
+                continue;
+            }
+            self.link(a, b);
+            st.edges_added += 1;
+            for c in comp.values_mut() {
+                if *c == cb {
+                    *c = ca;
+                }
+            }
+        }
+    }
+
     /// One update around the robot at `robot` (odometry frame) with the grid window `view`.
     /// Returns the change counts and the id of the robot's node.
     pub fn update(
@@ -430,8 +717,12 @@ impl RegionGraph {
             .map(|(id, _)| id)
             .collect();
         self.check(view, &ids, p, false, &mut st);
-        // 3. The robot's own node: the nearest within spacing, else a new one where it is.
-        let mut robot_node = self.nearest_visible(view, robot, p.spacing);
+        // 3. The robot's own node: the nearest it sees within spacing (or, in explored
+        // areas, an old node within `EXPLORED_GAP` × spacing), else a new one where it is.
+        let mut robot_node = self.nearest_visible(view, robot, p.spacing).or_else(|| {
+            self.nearest_visible(view, robot, EXPLORED_GAP * p.spacing)
+                .filter(|id| self.nodes[id].first_seen <= stamp - EXPLORED_AGE)
+        });
         if robot_node.is_none() && view.inside(robot.0, robot.1, margin) {
             robot_node = Some(self.insert(robot, stamp, true));
             st.added += 1;
@@ -472,8 +763,10 @@ impl RegionGraph {
         cands.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         for (_, i) in cands {
             let q = view.center(i);
-            // Only where it can join the graph: a clear segment to a node in edge range.
+            // Only in a gap of the graph (wider in explored areas), and where it can join the
+            // graph: a clear segment to a node in edge range.
             if self.nearest(q, p.spacing).is_none()
+                && !self.explored(q, stamp, p)
                 && self.within(q, p.edge_range()).iter().any(|&(o, _)| {
                     view.segment_clear(q, self.nodes[&o].pos, p.radius + 0.5 * view.cell, true)
                 })
@@ -514,32 +807,20 @@ impl RegionGraph {
         // 6. The driven path stays connected: previous node to this one (the robot just
         // drove between them), through a node where the robot is when the chord is blocked.
         if let (Some(prev), Some(cur)) = (prev_robot_node, robot_node)
-            && prev != cur
             && self.nodes.contains_key(&prev)
-            && self.has_edge(prev, cur)
+            && let Some(mid) = self.join_driven(
+                view,
+                prev,
+                cur,
+                &[robot],
+                stamp,
+                LOCAL_SEARCH,
+                0.5 * p.radius,
+                p,
+                &mut st,
+            )
         {
-            // The robot drove along an existing edge: it is now a driven edge.
-            self.driven.insert((prev.min(cur), prev.max(cur)));
-        } else if let (Some(prev), Some(cur)) = (prev_robot_node, robot_node)
-            && prev != cur
-            && self.nodes.contains_key(&prev)
-        {
-            let (pp, pc) = (self.nodes[&prev].pos, self.nodes[&cur].pos);
-            let r = 0.5 * p.radius;
-            if view.segment_clear(pp, pc, r, false) {
-                self.link_driven(prev, cur);
-                st.edges_added += 1;
-            } else if dist(pc, robot) > p.spacing / 4.0
-                && view.segment_clear(pp, robot, r, false)
-                && view.segment_clear(robot, pc, r, false)
-            {
-                let mid = self.insert(robot, stamp, true);
-                st.added += 1;
-                self.link_driven(prev, mid);
-                self.link_driven(mid, cur);
-                st.edges_added += 2;
-                robot_node = Some(mid);
-            }
+            robot_node = Some(mid);
         }
         (st, robot_node)
     }
