@@ -1,9 +1,14 @@
 //! Benchmarks of the map contract: delta ops applied per second, shortest path and
 //! nearest-region queries on a 10,000-region map, and encoded sizes (postcard wire format
 //! against JSON and bincode). Run: `cargo bench -p mapping` (or `bench/map.sh`).
+//!
+//! The `apply` group runs twice: wall-clock time (`apply/…`) and this thread's CPU time
+//! (`apply_cpu/…`, `CLOCK_THREAD_CPUTIME_ID`), which other processes on a shared machine do
+//! not inflate.
 
 use std::hint::black_box;
 
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{BatchSize, Criterion, Throughput, criterion_group};
 use mapping::wire::{self, MapMessage};
 use mapping::{Connection, DeltaBatch, DeltaOp, Node, NodeUpdate, SemanticMap};
@@ -62,13 +67,58 @@ fn typical_batch() -> DeltaBatch {
         })
 }
 
+/// CPU time of the calling thread, in nanoseconds (shown with criterion's time units).
+struct ThreadCpuTime(WallTime);
+
+fn thread_cpu_ns() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec to write into; the clock id is a constant Linux supports.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}
+
+impl Measurement for ThreadCpuTime {
+    type Intermediate = u64;
+    type Value = std::time::Duration;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: u64) -> std::time::Duration {
+        std::time::Duration::from_nanos(thread_cpu_ns().saturating_sub(start))
+    }
+    fn add(&self, a: &std::time::Duration, b: &std::time::Duration) -> std::time::Duration {
+        *a + *b
+    }
+    fn zero(&self) -> std::time::Duration {
+        std::time::Duration::ZERO
+    }
+    fn to_f64(&self, value: &std::time::Duration) -> f64 {
+        value.as_nanos() as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        self.0.formatter()
+    }
+}
+
 fn bench_apply(c: &mut Criterion) {
+    bench_apply_with(c, "apply");
+}
+
+fn bench_apply_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    bench_apply_with(c, "apply_cpu");
+}
+
+fn bench_apply_with<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     let n = 10_000;
     let nodes: Vec<Node> = (0..n)
         .map(|i| Node::region(format!("r{i}"), i as f64, (i % 97) as f64))
         .collect();
     let add = DeltaBatch::new("bench", 1, 1.0).with(DeltaOp::AddNodes(nodes.clone()));
-    let mut group = c.benchmark_group("apply");
+    let mut group = c.benchmark_group(group_name);
     group.throughput(Throughput::Elements(n as u64));
     group.bench_function("add_nodes_10k", |b| {
         b.iter_batched(
@@ -269,10 +319,16 @@ fn print_sizes() {
 }
 
 criterion_group!(benches, bench_apply, bench_queries, bench_codec);
+criterion_group! {
+    name = cpu_benches;
+    config = Criterion::default().with_measurement(ThreadCpuTime(WallTime));
+    targets = bench_apply_cpu
+}
 
 fn main() {
     print_sizes();
     benches();
+    cpu_benches();
     criterion::Criterion::default()
         .configure_from_args()
         .final_summary();
