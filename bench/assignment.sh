@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -c "import scipy" 2>/dev/null || python3 -m pip install -q scipy
-cargo bench -p basestation --bench assignment -- --warm-up-time 1 --measurement-time 3
+cargo bench -p mapping --bench assignment -- --warm-up-time 1 --measurement-time 3
 python3 - <<'PY'
 import timeit, numpy as np
 from scipy.optimize import linear_sum_assignment

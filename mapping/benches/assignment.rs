@@ -3,7 +3,7 @@
 
 use std::hint::black_box;
 
-use basestation::assignment::solve;
+use mapping::assignment::solve;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 /// The same deterministic matrix the Python side builds: (i·7919 + j·104729) mod 1000.
