@@ -3,11 +3,14 @@
 //! planner.
 
 pub mod assignment;
+pub mod demo;
 pub mod dispatch;
+pub mod live;
 pub mod llm;
 pub mod mission;
 pub mod offline;
 pub mod plan;
 pub mod prompt;
+pub mod report;
 pub mod team;
 pub mod validate;

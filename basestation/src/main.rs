@@ -1,13 +1,16 @@
-//! The `basestation` command: `plan` (first round without robots).
+//! The `basestation` command: `plan` (first round without robots), `run` (a mission with
+//! live agents over zenoh) and `demo` (four simulated agents and the triage mission).
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 
+use basestation::demo::{DemoOptions, run_demo};
+use basestation::live::{Live, LiveOptions, PlannerChoice, default_listen_config};
 use basestation::llm::{OpenAiChat, OpenAiConfig, generate};
 use basestation::offline::{OfflinePlanner, PlanningState};
 use basestation::plan::plan_from_output;
@@ -51,6 +54,133 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run a mission with live agents over zenoh: terminal status, then a report (answer,
+    /// subtasks, assignments, tokens) with a map PNG, the final map and an MCAP of the run.
+    Run {
+        /// The mission specification (text, or a file to read it from).
+        #[arg(long)]
+        mission: String,
+        /// The team specification (text, or a file to read it from).
+        #[arg(long)]
+        team: String,
+        /// The prior map (paper JSON).
+        #[arg(long)]
+        prior: PathBuf,
+        /// Zenoh JSON5 config; default: a loopback peer listening on --listen, no scouting.
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+        /// Endpoints the default config listens on.
+        #[arg(long, default_values_t = [basestation::live::DEFAULT_LISTEN.to_string()])]
+        listen: Vec<String>,
+        /// Which planner.
+        #[arg(long, value_enum, default_value = "offline")]
+        llm: Llm,
+        /// Output folder (report.json, map.png, map.json, run.mcap).
+        #[arg(long, default_value = "basestation_out")]
+        out: PathBuf,
+        /// State folder (event log): a restarted basestation with the same folder resumes
+        /// the mission. Default: OUT/state.
+        #[arg(long)]
+        state: Option<PathBuf>,
+        /// Mission seconds per wall second (the agents' simulation speed-up).
+        #[arg(long, default_value_t = 1.0)]
+        time_scale: f64,
+        /// Mission seconds a subtask may run before it fails.
+        #[arg(long, default_value_t = 900.0)]
+        deadline: f64,
+        /// Mission seconds without a heartbeat before a busy robot's subtask fails.
+        #[arg(long, default_value_t = 60.0)]
+        silence: f64,
+        /// Planning rounds at most.
+        #[arg(long, default_value_t = 10)]
+        max_rounds: usize,
+        /// Wall seconds to wait for the whole team before the first round.
+        #[arg(long, default_value_t = 30.0)]
+        wait_for_team: f64,
+        /// Give up after this many wall seconds.
+        #[arg(long)]
+        max_wall: Option<f64>,
+        /// Do not record the MCAP.
+        #[arg(long)]
+        no_mcap: bool,
+        /// Print the report as one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The demo: four simulated agents (spot, husky, jackal, uav) in the triage park and the
+    /// paper's triage mission, over zenoh on 127.0.0.1.
+    Demo {
+        /// The mission (text or file; default: the paper's triage mission).
+        mission: Option<String>,
+        /// The short variant (simulation ×20, no LiDAR mapper, at most 4 rounds).
+        #[arg(long)]
+        short: bool,
+        /// Output folder.
+        #[arg(long, default_value = "demo_out")]
+        out: PathBuf,
+        /// Loopback port the basestation listens on.
+        #[arg(long, default_value_t = 7447)]
+        port: u16,
+        /// Simulated seconds per wall second (default 5; --short 20).
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Which planner (default: openai when an endpoint is configured, see `run --llm`, else offline).
+        #[arg(long, value_enum)]
+        llm: Option<Llm>,
+        /// Give up after this many wall seconds.
+        #[arg(long)]
+        max_wall: Option<f64>,
+        /// Print the report as one JSON object at the end.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn planner_choice(llm: Llm) -> Result<PlannerChoice> {
+    Ok(match llm {
+        Llm::Offline => PlannerChoice::Offline,
+        Llm::Openai => PlannerChoice::OpenAi(OpenAiConfig::from_env()?),
+    })
+}
+
+fn print_report(report: &basestation::report::MissionReport, as_json: bool) -> ExitCode {
+    if as_json {
+        print_out(&format!(
+            "{}\n",
+            serde_json::to_string(report).unwrap_or_default()
+        ));
+    } else {
+        print_out(&report.render());
+    }
+    if report.completed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(4)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    mission: &str,
+    team: &str,
+    prior: &Path,
+    zenoh_config: Option<&Path>,
+    listen: &[String],
+    llm: Llm,
+    out: PathBuf,
+    state: Option<PathBuf>,
+) -> Result<LiveOptions> {
+    let mission = text_or_file(mission)?;
+    let team = text_or_file(team)?;
+    let prior_map = mapping::read_prior_map_file(prior)?;
+    let state = state.unwrap_or_else(|| out.join("state"));
+    let mut options = LiveOptions::new(mission, team, prior_map, out, state)?;
+    options.zenoh = match zenoh_config {
+        Some(path) => agent::link::load_config(path)?,
+        None => default_listen_config(listen)?,
+    };
+    options.planner = planner_choice(llm)?;
+    Ok(options)
 }
 
 /// A text argument, or the contents of the file it names.
@@ -176,6 +306,73 @@ fn main() -> ExitCode {
             llm,
             json,
         } => plan(&mission, &team, &prior, llm, json),
+        Command::Run {
+            mission,
+            team,
+            prior,
+            zenoh_config,
+            listen,
+            llm,
+            out,
+            state,
+            time_scale,
+            deadline,
+            silence,
+            max_rounds,
+            wait_for_team,
+            max_wall,
+            no_mcap,
+            json,
+        } => run(
+            &mission,
+            &team,
+            &prior,
+            zenoh_config.as_deref(),
+            &listen,
+            llm,
+            out,
+            state,
+        )
+        .and_then(|mut options| {
+            options.time_scale = time_scale;
+            options.config.deadline_s = deadline;
+            options.config.silence_s = silence;
+            options.config.max_rounds = max_rounds;
+            options.wait_for_team_s = wait_for_team;
+            options.max_wall_s = max_wall;
+            options.record_mcap = !no_mcap;
+            let report = Live::open(options)?.run()?;
+            Ok(print_report(&report, json))
+        }),
+        Command::Demo {
+            mission,
+            short,
+            out,
+            port,
+            speed,
+            llm,
+            max_wall,
+            json,
+        } => {
+            let llm = llm.unwrap_or(if OpenAiConfig::from_env().is_ok() {
+                Llm::Openai
+            } else {
+                Llm::Offline
+            });
+            planner_choice(llm).and_then(|planner| {
+                let report = run_demo(&DemoOptions {
+                    mission,
+                    short,
+                    out,
+                    port,
+                    speed,
+                    planner,
+                    agent_bin: None,
+                    max_wall_s: max_wall,
+                })?;
+                Ok(print_report(&report, json))
+            })
+        }
     };
     match result {
         Ok(code) => code,

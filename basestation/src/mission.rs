@@ -346,7 +346,17 @@ impl Mission {
                 self.last_heard.insert(robot.clone(), *at);
                 self.silent_robots.remove(&robot);
                 match message {
-                    to_basestation::Message::Announce(_) | to_basestation::Message::Snapshot(_) => {
+                    to_basestation::Message::Announce(_) => {}
+                    to_basestation::Message::Snapshot(reply) => {
+                        if let Some(up_to) = self.adopt_snapshot(&robot, &reply.snapshot) {
+                            out.push((
+                                robot,
+                                to_agent::Message::Ack(Ack {
+                                    stream: Stream::Deltas,
+                                    up_to,
+                                }),
+                            ));
+                        }
                     }
                     to_basestation::Message::Heartbeat(h) => {
                         if let Some(region) = &h.region {
@@ -462,6 +472,38 @@ impl Mission {
             }
         }
         out
+    }
+
+    /// Takes what a robot's snapshot adds over the common map (its nodes, edges, attributes
+    /// and location; nothing is removed, so other robots' newer edits stay) when the snapshot
+    /// covers more of its delta stream than the replica has applied — the way out of a gap
+    /// that resend requests did not heal. Returns the robot's new applied sequence number.
+    fn adopt_snapshot(&mut self, robot: &str, snapshot: &mapping::MapSnapshot) -> Option<u64> {
+        let theirs = snapshot.seqs.get(robot).copied()?;
+        let ours = self.replica.applied_seqs().get(robot).copied().unwrap_or(0);
+        if theirs <= ours {
+            return None;
+        }
+        let mut merged = self.replica.snapshot();
+        let mut batch = mapping::diff::diff(&merged.map, &snapshot.map, robot, theirs, 0.0);
+        batch.ops.retain(|op| {
+            !matches!(
+                op,
+                mapping::DeltaOp::RemoveNodes(_) | mapping::DeltaOp::RemoveConnections(_)
+            )
+        });
+        if let Err(e) = merged.map.apply(&batch) {
+            eprintln!("warning: snapshot of {robot} not adopted: {e}");
+            return None;
+        }
+        merged.seqs.insert(robot.to_string(), theirs);
+        self.replica.resync(merged);
+        self.updates.push(batch);
+        if let Some(location) = self.replica.map().robot_location(robot) {
+            self.locations
+                .insert(robot.to_string(), location.to_string());
+        }
+        Some(theirs)
     }
 
     fn finish(&mut self, subtask: u64, outcome: Outcome) {
@@ -642,6 +684,40 @@ impl Mission {
             out.push((d.robot, self.subtask_message(&self.subtasks[d.task])));
         }
         out
+    }
+
+    /// Robots whose delta stream has a gap, with the first sequence number missing.
+    pub fn delta_gaps(&self) -> BTreeMap<String, u64> {
+        self.replica
+            .waiting_for()
+            .into_iter()
+            .map(|(r, s)| (r.to_string(), s))
+            .collect()
+    }
+
+    /// The common map with the applied sequence numbers (what agents plan on).
+    pub fn map_snapshot(&self) -> mapping::MapSnapshot {
+        self.replica.snapshot()
+    }
+
+    /// Last applied delta sequence number per robot.
+    pub fn applied_seqs(&self) -> &BTreeMap<String, u64> {
+        self.replica.applied_seqs()
+    }
+
+    /// Robot → region, as last reported.
+    pub fn locations(&self) -> &BTreeMap<String, String> {
+        &self.locations
+    }
+
+    /// Planning rounds so far.
+    pub fn round(&self) -> usize {
+        self.round
+    }
+
+    /// The team.
+    pub fn team(&self) -> &[TeamMember] {
+        &self.team
     }
 
     /// The final answer, once the mission is over.
