@@ -1,0 +1,290 @@
+//! The demo end to end (issue I's Must-show: "the demo command, in a short variant, runs in
+//! CI from a fresh clone and completes the triage mission"): the real `basestation demo
+//! --short` starts four `agent` processes in the simulated triage park, talks zenoh on
+//! loopback and ends with the mission answer, a map PNG and an MCAP of the run.
+//!
+//! And the basestation kill/restart (issue H's Must-show): `basestation run` with four
+//! agents, the basestation killed with SIGKILL mid-mission and started again on the same
+//! state folder — the mission resumes and ends, and no subtask is dispatched twice.
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+const MISSION: &str = "I got reports of a chemical barrel near people around (45, 100) and terrain 1. Establish comms in a central northern location, map the area, and report findings. Use the Spot to map UAV-discovered regions.";
+const TEAM: &str = "You have one Boston Dynamics Spot, one Clearpath Husky, one Clearpath Jackal, and one high-altitude UAV. The Jackal is equipped with a strong radio.";
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The `basestation` and `agent` binaries of this target folder, built first (a no-op when
+/// they are up to date).
+fn binaries() -> (PathBuf, PathBuf) {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
+    let cargo = option_env!("CARGO").unwrap_or("cargo");
+    let status = Command::new(cargo)
+        .args(["build", "-p", "basestation", "-p", "agent", "--bins"])
+        .current_dir(repo())
+        .status()
+        .expect("running cargo build");
+    assert!(status.success(), "building basestation and agent failed");
+    let bin = |name: &str| dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    let (b, a) = (bin("basestation"), bin("agent"));
+    assert!(b.is_file(), "no basestation binary at {}", b.display());
+    assert!(a.is_file(), "no agent binary at {}", a.display());
+    (b, a)
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("demo_test_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn last_json(stdout: &str) -> serde_json::Value {
+    let line = stdout
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON report in the output:\n{stdout}"));
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("report is not JSON ({e}): {line}"))
+}
+
+fn calls(report: &serde_json::Value) -> Vec<String> {
+    report["subtasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["call"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// Each subtask id dispatched once (assignments) and once in the event log.
+fn dispatched_once(report: &serde_json::Value, log: &Path) {
+    let mut ids: Vec<u64> = report["assignments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["subtask"].as_u64().unwrap())
+        .collect();
+    let n = ids.len();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), n, "a subtask was assigned twice: {ids:?}");
+    let text = std::fs::read_to_string(log).unwrap();
+    let mut logged: Vec<u64> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|e| e["event"] == "dispatched")
+        .map(|e| e["subtask"].as_u64().unwrap())
+        .collect();
+    let n = logged.len();
+    assert!(n > 0, "no dispatch in the event log");
+    logged.sort();
+    logged.dedup();
+    assert_eq!(logged.len(), n, "the event log dispatches a subtask twice");
+}
+
+#[test]
+fn short_demo_completes_the_triage_mission() {
+    let (basestation, _) = binaries();
+    let out = temp_dir("short");
+    let port = free_port();
+    let output = Command::new(&basestation)
+        .args(["demo", "--short", "--json", "--llm", "offline", "--port"])
+        .arg(port.to_string())
+        .arg("--out")
+        .arg(&out)
+        .current_dir(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    eprintln!("{stdout}\n{stderr}");
+    assert!(output.status.success(), "demo failed: {}", output.status);
+    let report = last_json(&stdout);
+    assert_eq!(report["completed"], true);
+    let answer = report["answer"].as_str().unwrap();
+    assert!(!answer.trim().is_empty());
+    // The paper's first round, run by the robots it names.
+    let calls = calls(&report);
+    for expected in [
+        "ugv_navigate(region_node='ground_3', ugv_type='jackal')",
+        "uav_explore_to(x=45.0, y=100.0)",
+        "ugv_map_region(region_node='terrain_1', ugv_type='husky')",
+    ] {
+        assert!(calls.iter().any(|c| c == expected), "{expected} not in {calls:?}");
+    }
+    for s in report["subtasks"].as_array().unwrap() {
+        assert_ne!(s["state"], "pending", "{s}");
+        assert_ne!(s["state"], "dispatched", "{s}");
+    }
+    let succeeded = |robot: &str| {
+        report["subtasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["robot"] == robot && s["state"] == "succeeded")
+    };
+    for robot in ["jackal_1", "husky_1", "uav_1"] {
+        assert!(succeeded(robot), "{robot} finished no subtask: {report}");
+    }
+    // Every robot reported in and the common map grew beyond the prior's 5 regions.
+    for robot in ["spot_1", "husky_1", "jackal_1", "uav_1"] {
+        assert!(
+            report["robots"][robot]["heartbeats"].as_u64().unwrap() > 0,
+            "{robot} never heard"
+        );
+    }
+    assert!(report["map"]["regions"].as_u64().unwrap() > 5);
+    dispatched_once(&report, &out.join("state/basestation/mission.jsonl"));
+    // The files: PNG, MCAP with the map and the robots, the final map.
+    let png = std::fs::read(out.join("map.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let mcap = std::fs::read(out.join("run.mcap")).unwrap();
+    assert_eq!(&mcap[..8], b"\x89MCAP0\r\n");
+    let text = String::from_utf8_lossy(&mcap);
+    for topic in ["/semantic_map/markers", "/robots/markers", "/robots/uav_1/pose"] {
+        assert!(text.contains(topic), "MCAP has no {topic}");
+    }
+    let map = mapping::read_prior_map_file(&out.join("map.json")).unwrap();
+    assert!(map.contains("ground_3") && map.contains("terrain_1"));
+    assert_eq!(map.robot_location("jackal_1"), Some("ground_3"));
+}
+
+/// Four agents started by the test, connecting to `port`.
+struct Agents(Vec<Child>);
+
+impl Drop for Agents {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+#[test]
+fn basestation_killed_mid_mission_resumes_without_double_dispatch() {
+    let (basestation, agent) = binaries();
+    let dir = temp_dir("restart");
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let speed = 10.0;
+    let prior = repo().join("maps/triage_prior.json");
+    // The agents, started together at ground_1 as in the demo.
+    let mut agents = Agents(Vec::new());
+    for (name, start) in [
+        ("spot_1", [0.8, 0.8]),
+        ("husky_1", [-0.8, -0.8]),
+        ("jackal_1", [-0.8, 0.8]),
+        ("uav_1", [0.8, -0.8]),
+    ] {
+        let text = std::fs::read_to_string(repo().join(format!("profiles/agents/{name}.json")))
+            .unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v["sim_start"] = serde_json::json!([start[0], start[1], 1.5708]);
+        let profile = dir.join(format!("{name}.json"));
+        std::fs::write(&profile, v.to_string()).unwrap();
+        let log = std::fs::File::create(dir.join(format!("{name}.log"))).unwrap();
+        let child = Command::new(&agent)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--sim", "triage_park", "--no-mapper", "--map"])
+            .arg(&prior)
+            .arg("--state")
+            .arg(dir.join("agents").join(name))
+            .args(["--connect", &endpoint, "--speed", &speed.to_string()])
+            .args(["--heartbeat", "2"])
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        agents.0.push(child);
+    }
+    let out = dir.join("out");
+    let run = |json: bool| {
+        let mut cmd = Command::new(&basestation);
+        cmd.args(["run", "--mission", MISSION, "--team", TEAM, "--prior"])
+            .arg(&prior)
+            .args(["--listen", &endpoint, "--time-scale", &speed.to_string()])
+            .args(["--max-wall", "400", "--no-mcap"])
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        if json {
+            cmd.arg("--json");
+        }
+        cmd.spawn().unwrap()
+    };
+    // First basestation: killed right after its first dispatch, while subtasks run.
+    let mut first = run(false);
+    let reader = BufReader::new(first.stdout.take().unwrap());
+    let mut seen = Vec::new();
+    for line in reader.lines() {
+        let line = line.unwrap();
+        eprintln!("first: {line}");
+        let dispatched = line.contains("— running on");
+        seen.push(line);
+        if dispatched {
+            break;
+        }
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(
+        seen.iter().any(|l| l.contains("running on")),
+        "the first basestation dispatched nothing: {seen:?}"
+    );
+    // Second basestation on the same state folder.
+    let second = run(true);
+    let output = second.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    eprintln!("second:\n{stdout}");
+    assert!(output.status.success(), "resumed run failed: {}", output.status);
+    assert!(
+        stdout.contains("resumed from the event log"),
+        "the second basestation did not resume"
+    );
+    let report = last_json(&stdout);
+    assert_eq!(report["completed"], true, "{report}");
+    let calls = calls(&report);
+    assert!(
+        calls
+            .iter()
+            .any(|c| c == "ugv_navigate(region_node='ground_3', ugv_type='jackal')"),
+        "{calls:?}"
+    );
+    dispatched_once(&report, &out.join("state/mission.jsonl"));
+    // Each agent ran each subtask it was sent once: no more outcomes than dispatches.
+    let log = std::fs::read_to_string(out.join("state/mission.jsonl")).unwrap();
+    for name in ["spot_1", "husky_1", "jackal_1", "uav_1"] {
+        let sent = log
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|e| e["event"] == "dispatched" && e["robot"] == name)
+            .count();
+        let agent_log = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap();
+        let outcomes = agent_log
+            .lines()
+            .filter(|l| l.contains("): succeeded") || l.contains("): failed"))
+            .count();
+        assert!(
+            outcomes <= sent,
+            "{name}: {outcomes} outcomes for {sent} dispatches:\n{agent_log}"
+        );
+    }
+}
