@@ -12,5 +12,6 @@ pub mod offline;
 pub mod plan;
 pub mod prompt;
 pub mod report;
+pub mod suite;
 pub mod team;
 pub mod validate;

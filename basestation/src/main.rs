@@ -36,6 +36,9 @@ enum Llm {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the paper's mission suite in closed loop (in-process sim agents, no network) and
+    /// report success, subtasks vs. the expert, optimal assignment and tokens (docs/suite.md).
+    Suite(basestation::suite::SuiteArgs),
     /// Plan the first round without robots (all start at the prior's location) and print it.
     Plan {
         /// The mission specification (text, or a file to read it from).
@@ -299,6 +302,10 @@ fn print_out(text: &str) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Suite(args) => basestation::suite::run_command(&args).map(|(text, _)| {
+            print_out(&text);
+            ExitCode::SUCCESS
+        }),
         Command::Plan {
             mission,
             team,

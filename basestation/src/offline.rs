@@ -18,10 +18,142 @@ use crate::validate::candidates;
 pub trait Similarity {
     /// Similarity of `a` and `b` in [0, 1].
     fn similarity(&self, a: &str, b: &str) -> f64;
+
+    /// `true` when the scorer understands meaning beyond shared words (embeddings): the
+    /// planner then also grounds mission nouns outside its entity list.
+    fn semantic(&self) -> bool {
+        false
+    }
 }
 
 /// Token overlap with light stemming and synonyms: the built-in, dependency-free scorer.
 pub struct LexicalSimilarity;
+
+/// MiniLM sentence embeddings (issue D) combined with the lexical scorer: the score of a
+/// phrase and a node text is the larger of the lexical overlap and the embeddings' cosine
+/// similarity mapped from [`EmbeddingSimilarity::COS_FLOOR`, `COS_FULL`] onto [0, 0.95]
+/// (a lexical match of 1.0 always ranks first, so name ties stay ties). Embeddings are cached
+/// per text; an embedder error falls back to the lexical score (warned once).
+pub struct EmbeddingSimilarity {
+    embedder: std::sync::Mutex<Box<dyn models::TextEmbedder + Send>>,
+    cache: std::sync::Mutex<std::collections::HashMap<String, Vec<f32>>>,
+    warned: std::sync::atomic::AtomicBool,
+}
+
+impl EmbeddingSimilarity {
+    /// Cosine similarity at and below which a pair scores 0 (MiniLM's cosines of short
+    /// unrelated texts are 0.1–0.35).
+    pub const COS_FLOOR: f64 = 0.30;
+    /// Cosine similarity at and above which a pair scores the maximum, 0.95.
+    pub const COS_FULL: f64 = 0.65;
+
+    /// A scorer over `embedder`.
+    pub fn new(embedder: Box<dyn models::TextEmbedder + Send>) -> Self {
+        EmbeddingSimilarity {
+            embedder: std::sync::Mutex::new(embedder),
+            cache: Default::default(),
+            warned: Default::default(),
+        }
+    }
+
+    /// Loads MiniLM from `dir` (`model_int8.onnx`, `tokenizer.json`), one inference thread.
+    pub fn load(dir: &std::path::Path) -> Result<Self, models::ModelError> {
+        let opts = models::SessionOptions {
+            intra_threads: Some(1),
+        };
+        let embedder = models::MiniLmEmbedder::from_dir(dir, &opts)?;
+        Ok(Self::new(Box::new(embedder)))
+    }
+
+    /// The folder MiniLM is looked for in: `$SPINE_MINILM_DIR`, else the workspace's
+    /// `../shared/data/models/minilm`.
+    pub fn default_dir() -> std::path::PathBuf {
+        std::env::var_os("SPINE_MINILM_DIR")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../../shared/data/models/minilm")
+            })
+    }
+
+    fn vectors(&self, texts: &[&str]) -> Option<Vec<Vec<f32>>> {
+        let mut cache = self.cache.lock().ok()?;
+        let missing: Vec<&str> = texts
+            .iter()
+            .copied()
+            .filter(|t| !cache.contains_key(*t))
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        if !missing.is_empty() {
+            let result = self.embedder.lock().ok()?.embed(&missing);
+            match result {
+                Ok(vs) => {
+                    for (t, v) in missing.iter().zip(vs) {
+                        cache.insert(t.to_string(), v);
+                    }
+                }
+                Err(e) => {
+                    if !self.warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                        eprintln!(
+                            "warning: MiniLM embedding failed ({e}); grounding by names only"
+                        );
+                    }
+                    return None;
+                }
+            }
+        }
+        texts.iter().map(|t| cache.get(*t).cloned()).collect()
+    }
+
+    /// The embeddings' cosine similarity of `a` and `b` (None when the embedder failed).
+    pub fn cosine(&self, a: &str, b: &str) -> Option<f64> {
+        let v = self.vectors(&[a, b])?;
+        Some(f64::from(models::embed::cosine(&v[0], &v[1])))
+    }
+
+    fn calibrated(cos: f64) -> f64 {
+        ((cos - Self::COS_FLOOR) / (Self::COS_FULL - Self::COS_FLOOR)).clamp(0.0, 1.0) * 0.95
+    }
+}
+
+impl Similarity for EmbeddingSimilarity {
+    fn similarity(&self, a: &str, b: &str) -> f64 {
+        let lexical = LexicalSimilarity.similarity(a, b);
+        match self.cosine(a, b) {
+            Some(cos) => lexical.max(Self::calibrated(cos)),
+            None => lexical,
+        }
+    }
+
+    fn semantic(&self) -> bool {
+        true
+    }
+}
+
+/// The grounding scorer the planner uses by default: MiniLM from
+/// [`EmbeddingSimilarity::default_dir`] combined with names and descriptions, or, when the
+/// model or ONNX Runtime is absent, names and descriptions only (with one warning on stderr).
+pub fn default_similarity() -> Box<dyn Similarity + Send + Sync> {
+    similarity_from(&EmbeddingSimilarity::default_dir())
+}
+
+/// MiniLM from `dir` combined with names and descriptions, or names and descriptions only
+/// when it cannot be loaded (one warning per process on stderr).
+pub fn similarity_from(dir: &std::path::Path) -> Box<dyn Similarity + Send + Sync> {
+    static WARNED: std::sync::Once = std::sync::Once::new();
+    match EmbeddingSimilarity::load(dir) {
+        Ok(s) => Box::new(s),
+        Err(e) => {
+            WARNED.call_once(|| {
+                eprintln!(
+                    "warning: MiniLM text embeddings unavailable ({e}); the offline planner grounds mission terms by names and descriptions only"
+                )
+            });
+            Box::new(LexicalSimilarity)
+        }
+    }
+}
 
 const SYNONYMS: [(&str, &str); 16] = [
     ("people", "person"),
@@ -186,10 +318,6 @@ fn named_nodes(mission: &str, map: &SemanticMap) -> Vec<String> {
     out
 }
 
-fn member_with<'a>(team: &'a [TeamMember], capability: &Capability) -> Option<&'a TeamMember> {
-    team.iter().find(|m| m.robot.has(capability))
-}
-
 fn selector_for(member: &TeamMember, team: &[TeamMember]) -> RobotSelector {
     let same_platform = team
         .iter()
@@ -256,6 +384,102 @@ impl OfflinePlanner {
         OfflinePlanner { scorer }
     }
 
+    /// Refinement for "find … and deliver": once an object the mission is about is in the map
+    /// (discovered by a look-around, or named in an inspection's answer — "an ambulance is
+    /// parked at the site gate"), the robot with the package goes to the region that sees it,
+    /// after its inspection when that is planned in the same round.
+    #[allow(clippy::too_many_arguments)]
+    fn deliver_found(
+        &self,
+        mission: &str,
+        team: &[TeamMember],
+        map: &SemanticMap,
+        state: &PlanningState,
+        tasks: &mut Vec<BehaviorCall>,
+        deps: &mut Vec<(usize, usize)>,
+        grounding: &mut Vec<String>,
+    ) {
+        let lower = mission.to_lowercase();
+        if !["deliver", "containment", "care package"]
+            .iter()
+            .any(|w| lower.contains(w))
+        {
+            return;
+        }
+        let Some(carrier) = team
+            .iter()
+            .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
+        else {
+            return;
+        };
+        let wanted: Vec<&str> = ENTITIES
+            .iter()
+            .copied()
+            .filter(|e| mentions(mission, e) && !["package", "site", "chemical"].contains(e))
+            .collect();
+        // An object whose own label is what the mission is after…
+        let by_label = map.objects().find(|o| {
+            wanted.iter().any(|e| {
+                self.scorer
+                    .similarity(e, &format!("{} {}", o.label, o.name.replace('_', " ")))
+                    >= 0.5
+            })
+        });
+        // …or an inspected object whose answer names it.
+        let by_answer = || {
+            state.answers.iter().find_map(|a| {
+                let (call, answer) = a.split_once(": ")?;
+                let call = BehaviorCall::parse(call).ok()?;
+                let object = call.target_node()?.to_string();
+                let answer = words(answer);
+                wanted
+                    .iter()
+                    .any(|e| answer.contains(&stem(e)))
+                    .then_some(object)
+            })
+        };
+        let Some(object) = by_label.map(|o| o.name.clone()).or_else(by_answer) else {
+            return;
+        };
+        let Some(region) = map
+            .regions_seeing(&object)
+            .ok()
+            .and_then(|r| r.first().map(|n| n.name.clone()))
+        else {
+            return;
+        };
+        let call = BehaviorCall::UgvNavigate {
+            region_node: region.clone(),
+            ugv_type: selector_for(carrier, team),
+        };
+        if state.planned.contains(&call.to_string()) {
+            return;
+        }
+        let inspect = BehaviorCall::UgvInspect {
+            object_node: object.clone(),
+            query: inspection_query(mission),
+            ugv_type: RobotSelector::Any,
+        };
+        let inspected = state
+            .answers
+            .iter()
+            .any(|a| a.contains(&format!("'{object}'")));
+        let i = if inspected || state.planned.contains(&inspect.to_string()) {
+            None
+        } else {
+            tasks.push(inspect);
+            Some(tasks.len() - 1)
+        };
+        tasks.push(call);
+        if let Some(i) = i {
+            deps.push((i, tasks.len() - 1));
+        }
+        grounding.push(format!(
+            "deliver: {object} is what the mission is after; {} carries the package to {region}",
+            carrier.robot.name
+        ));
+    }
+
     /// One planning round in the paper's output format.
     pub fn plan(
         &self,
@@ -294,12 +518,27 @@ impl OfflinePlanner {
         let mut enabling = None;
         let mut entity_objects: Vec<String> = Vec::new();
         if state.round == 0 {
+            // Places named only as where to report or what to block are destinations
+            // (steps 5b and 6), not things to inspect.
+            let looked_at = without_destinations(&lower);
             // 1. Comms first: the radio robot to a central (northern) location.
             let comms = ["comms", "communication", "radio"]
                 .iter()
                 .any(|w| lower.contains(w));
             if comms {
-                let radio = member_with(team, &Capability::Radio).or(ugvs.first().copied());
+                // The radio robot with the longest stated range ("can communicate farther").
+                let radio = team
+                    .iter()
+                    .filter(|m| m.robot.has(&Capability::Radio))
+                    .fold(None::<&TeamMember>, |best, m| match best {
+                        Some(b)
+                            if b.radio_range_m.unwrap_or(0.0) >= m.radio_range_m.unwrap_or(0.0) =>
+                        {
+                            Some(b)
+                        }
+                        _ => Some(m),
+                    })
+                    .or(ugvs.first().copied());
                 // "between the factory and HQ": the region nearest the places' centroid;
                 // otherwise a central northern region (the paper's triage wording).
                 let places: Vec<mapping::Position> = ENTITIES
@@ -374,7 +613,25 @@ impl OfflinePlanner {
             }
 
             // 3. Named regions ("terrain 1"): map them, rough terrain with a rugged robot.
-            for region in named_nodes(mission, map) {
+            // In a comms-only mission ("help reestablish comms") the places are the relay's
+            //    endpoints, not things to look at.
+            let comms_only = enabling.is_some()
+                && ![
+                    "report",
+                    "inspect",
+                    "check",
+                    "investigate",
+                    "survey",
+                    "find",
+                    "map",
+                    "triage",
+                ]
+                .iter()
+                .any(|w| lower.contains(w));
+            for region in named_nodes(&looked_at, map)
+                .into_iter()
+                .filter(|_| !comms_only)
+            {
                 let Some(node) = map.node(&region) else {
                     continue;
                 };
@@ -413,7 +670,10 @@ impl OfflinePlanner {
             }
 
             // 4. Entities of the mission grounded in map nodes: inspect objects, map regions.
-            for entity in ENTITIES.iter().filter(|e| mentions(mission, e)) {
+            for entity in ENTITIES
+                .iter()
+                .filter(|e| mentions(&looked_at, e) && !comms_only)
+            {
                 let matches = ground(entity, map, self.scorer.as_ref(), None);
                 let best = matches
                     .first()
@@ -451,6 +711,41 @@ impl OfflinePlanner {
                 }
             }
 
+            // 4c. With embeddings: mission nouns outside the entity list ("the vessels", "the
+            //     harbour") grounded in objects by meaning.
+            if self.scorer.semantic() && !comms_only && entity_objects.is_empty() {
+                for term in semantic_terms(&looked_at) {
+                    let Some((name, score)) =
+                        ground(&term, map, self.scorer.as_ref(), Some(NodeKind::Object))
+                            .into_iter()
+                            .next()
+                            .filter(|(_, s)| *s >= SEMANTIC_MIN)
+                    else {
+                        continue;
+                    };
+                    if entity_objects.contains(&name) {
+                        continue;
+                    }
+                    grounding.push(format!(
+                        "\"{term}\" → {name} (by meaning, score {score:.2})"
+                    ));
+                    let call = BehaviorCall::UgvInspect {
+                        object_node: name.clone(),
+                        query: inspection_query(mission),
+                        ugv_type: RobotSelector::Any,
+                    };
+                    if feasible(&call) {
+                        entity_objects.push(name);
+                        let i = push(&mut tasks, call);
+                        if let Some(e) = enabling
+                            && e != i
+                        {
+                            deps.push((e, i));
+                        }
+                    }
+                }
+            }
+
             // 5. Deliver: the payload robot goes to the found object's region after it is found.
             if ["deliver", "package", "containment"]
                 .iter()
@@ -459,6 +754,7 @@ impl OfflinePlanner {
                     .iter()
                     .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
                 && let Some(object) = entity_objects.first()
+                && !(lower.contains("one of the") && entity_objects.len() > 1)
                 && let Ok(regions) = map.regions_seeing(object)
                 && let Some(region) = regions.first()
             {
@@ -537,7 +833,10 @@ impl OfflinePlanner {
             }
 
             // 6. Block: a robot to the grounded gate/road region.
-            if lower.contains("block") || lower.contains("oncoming traffic") {
+            // ("Block the front of the factory" is step 5b's; "blockade" is no block.)
+            if (words(&lower).contains("block") || lower.contains("oncoming traffic"))
+                && !lower.contains("block the front of")
+            {
                 let target = ground("gate", map, self.scorer.as_ref(), Some(NodeKind::Region))
                     .into_iter()
                     .chain(ground(
@@ -598,6 +897,15 @@ impl OfflinePlanner {
         // 7. Refinement: objects discovered since (not in the plan yet) that the mission is
         //    about get inspected; UAV regions get explored by the named robot ("Use the Spot…").
         if state.round > 0 {
+            self.deliver_found(
+                mission,
+                team,
+                map,
+                state,
+                &mut tasks,
+                &mut deps,
+                &mut grounding,
+            );
             for object in map.objects() {
                 let relevant = ENTITIES.iter().any(|e| {
                     mentions(mission, e)
@@ -700,7 +1008,21 @@ impl OfflinePlanner {
             }
             let watch =
                 lower.contains("traffic") || lower.contains("block") || lower.contains("cars");
-            for region in regions.iter().take(wanted.min(ugvs.len())) {
+            // "Obtain the package and watch for traffic" looks for nothing: no mapping.
+            let looking = [
+                "find",
+                "map",
+                "triage",
+                "inspect",
+                "survey",
+                "explore",
+                "infrastructure",
+                "scene",
+            ]
+            .iter()
+            .any(|w| lower.contains(w));
+            let mapped = if looking { wanted.min(ugvs.len()) } else { 0 };
+            for region in regions.iter().take(mapped) {
                 let rough = map.node(region).is_some_and(|n| {
                     n.description.as_deref().unwrap_or("").contains("rough")
                         || n.name.contains("terrain")
@@ -768,6 +1090,34 @@ impl OfflinePlanner {
             );
         }
 
+        // Intruder missions: the robot with the speaker (to sound the alarm) takes the tasks
+        // at the gate.
+        if (lower.contains("intruder") || lower.contains("alarm"))
+            && let Some(speaker) = team.iter().find(|m| m.robot.has(&Capability::Speaker))
+        {
+            let gate: Vec<String> = ground("gate", map, self.scorer.as_ref(), None)
+                .into_iter()
+                .map(|(n, _)| n)
+                .collect();
+            for task in &mut tasks {
+                if task
+                    .target_node()
+                    .is_some_and(|t| gate.iter().any(|g| g == t))
+                {
+                    let selector = selector_for(speaker, team);
+                    if let Some(s) = task_selector(task) {
+                        *s = selector;
+                    }
+                }
+            }
+            if !gate.is_empty() {
+                grounding.push(format!(
+                    "the gate tasks go to {}, which has the speaker",
+                    speaker.robot.name
+                ));
+            }
+        }
+
         // Drop tasks already planned in earlier rounds (the plan is cumulative).
         let already: BTreeSet<&str> = state.planned.iter().map(String::as_str).collect();
         let strings: Vec<String> = tasks.iter().map(|t| t.to_string()).collect();
@@ -821,6 +1171,134 @@ impl OfflinePlanner {
             dependency_graph,
             is_extended: state.round > 0,
         }
+    }
+}
+
+/// Least score for grounding a mission noun outside the entity list by meaning alone.
+const SEMANTIC_MIN: f64 = 0.6;
+
+/// Words that are never things to look for (verbs, generic nouns of the paper's missions).
+const NOT_TERMS: &[&str] = &[
+    "report",
+    "reports",
+    "reported",
+    "survey",
+    "check",
+    "inspect",
+    "investigate",
+    "find",
+    "deliver",
+    "delivered",
+    "block",
+    "establish",
+    "reestablish",
+    "help",
+    "ensure",
+    "needs",
+    "need",
+    "important",
+    "going",
+    "what",
+    "there",
+    "been",
+    "have",
+    "struck",
+    "area",
+    "situation",
+    "safety",
+    "front",
+    "back",
+    "signs",
+    "also",
+    "sighted",
+    "last",
+    "entered",
+    "true",
+    "whether",
+    "mission",
+    "look",
+    "over",
+    "tell",
+    "broken",
+    "damage",
+    "damages",
+    "about",
+    "into",
+    "from",
+    "that",
+    "this",
+    "with",
+    "where",
+    "when",
+    "building",
+    "status",
+    "anything",
+    "unusual",
+    "condition",
+    "reports",
+    "their",
+    "them",
+    "emergency",
+    "triage",
+    "communications",
+];
+
+/// Mission words that may name things to look at, for grounding by meaning: at least four
+/// letters, not stop words, verbs or generic nouns, and not already an entity word.
+fn semantic_terms(lower: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for w in lower.split(|c: char| !c.is_alphabetic()) {
+        if w.len() < 4 || STOP.contains(&w) || NOT_TERMS.contains(&w) {
+            continue;
+        }
+        if ENTITIES.contains(&stem(w).as_str()) || out.iter().any(|o| o == w) {
+            continue;
+        }
+        out.push(w.to_string());
+    }
+    out
+}
+
+/// The robot selector of a ground behavior call, to set.
+fn task_selector(call: &mut BehaviorCall) -> Option<&mut RobotSelector> {
+    match call {
+        BehaviorCall::UgvNavigate { ugv_type, .. }
+        | BehaviorCall::UgvMapRegion { ugv_type, .. }
+        | BehaviorCall::UgvInspect { ugv_type, .. }
+        | BehaviorCall::UgvExploreToNode { ugv_type, .. }
+        | BehaviorCall::UgvExploreToCoord { ugv_type, .. } => Some(ugv_type),
+        _ => None,
+    }
+}
+
+/// The mission text without the places it names only as destinations: what follows "report
+/// the situation to/at", "report to", "go report" and "block" up to the end of the clause.
+fn without_destinations(lower: &str) -> String {
+    let mut out = String::new();
+    let mut rest = lower;
+    let markers = [
+        "report the situation to ",
+        "report the situation at ",
+        "report to ",
+        "block the ",
+        "block ",
+    ];
+    loop {
+        let next = markers
+            .iter()
+            .filter_map(|m| rest.find(m).map(|i| (i, m.len())))
+            .min();
+        let Some((at, len)) = next else {
+            out.push_str(rest);
+            return out;
+        };
+        out.push_str(&rest[..at]);
+        let tail = &rest[at + len..];
+        let end = tail.find(['.', ',']).unwrap_or(tail.len());
+        let clause = &tail[..end];
+        // "block the front of the factory": the factory is looked at elsewhere if at all.
+        let end = clause.find(" and ").map_or(end, |i| i);
+        rest = &tail[end..];
     }
 }
 

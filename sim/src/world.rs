@@ -324,7 +324,8 @@ struct StartFile {
 }
 
 /// The built-in worlds: name, description, JSON text.
-const BUILTIN: [(&str, &str); 2] = [
+const BUILTIN: [(&str, &str); 3] = [
+    ("sim_site", include_str!("../worlds/sim_site.json")),
     ("triage_park", include_str!("../worlds/triage_park.json")),
     ("yard", include_str!("../worlds/yard.json")),
 ];

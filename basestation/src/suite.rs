@@ -1,0 +1,978 @@
+//! The paper's mission suite in closed loop (`basestation suite`, issue I): every mission of
+//! the two appendix tables (`missions/paper_missions.json`) with its team, an expert plan and
+//! goals (`missions/suite.json`), run in process: the mission state machine
+//! ([`crate::mission`]) and one [`agent::Agent`] per robot on its own [`agent::SimRobot`] in
+//! the mission's sim world, exchanging the protocol's encoded messages directly (no zenoh),
+//! as fast as the simulator steps. Reports success (every goal met and the mission ended by
+//! itself), subtasks relative to the expert, the optimal-assignment rate and the tokens an
+//! LLM generation call would take, per mission and per category like the paper's Tab. I.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
+use behaviors::{BehaviorCall, Capability, Platform};
+use protocol::{to_agent, to_basestation};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::mission::{Mission, MissionConfig, PlanRequest, Planner, SubtaskState};
+use crate::offline::OfflinePlanner;
+use crate::plan::PlannerOutput;
+use crate::prompt::{PromptInput, build, count_tokens};
+use crate::team::{TeamMember, parse_team};
+
+/// Why the suite could not run a mission.
+#[derive(Debug, Error)]
+pub enum SuiteError {
+    /// A suite or mission file is malformed.
+    #[error("suite definition {what}: {problem}")]
+    Definition {
+        /// Which file or mission.
+        what: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The mission's world, prior or team could not be set up.
+    #[error("mission {mission}: {problem}")]
+    Setup {
+        /// The mission.
+        mission: String,
+        /// What failed.
+        problem: String,
+    },
+}
+
+/// One step of an expert's plan: a behavior on a target, by a robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertStep {
+    /// Behavior name (`ugv_inspect`).
+    pub behavior: String,
+    /// Target node(s): `a|b`, `*` for any; a pattern without digits matches names containing
+    /// it (`barrel` matches a discovered `chemical_barrel_spot_1_3_1`).
+    pub target: String,
+    /// Who an expert assigns: a robot name, a platform, `any`, or a capability (`camera`,
+    /// `radio`, `speaker`, `carrier`); `a|b` for alternatives.
+    pub robot: String,
+}
+
+/// What must hold at the end of a mission for it to count as a success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Goal {
+    /// A successful `ugv_inspect` of one of `objects` (name patterns) whose answer mentions
+    /// one of `mentions` (case-insensitive; `""` accepts any answer).
+    Inspected {
+        /// Object name patterns.
+        objects: Vec<String>,
+        /// Words the answer must contain one of.
+        mentions: Vec<String>,
+    },
+    /// A successful subtask targeting one of `regions`, run by a robot matching `robot`.
+    Reached {
+        /// Region names.
+        regions: Vec<String>,
+        /// Robot selector (see [`ExpertStep::robot`]).
+        robot: String,
+    },
+    /// At least `count` distinct regions among `regions` (`*`: any) mapped successfully.
+    Mapped {
+        /// Region names or `*`.
+        regions: Vec<String>,
+        /// How many.
+        count: usize,
+    },
+    /// At the end, a robot matching `robot` is within `within_m` of the world object.
+    Near {
+        /// A sim world object.
+        object: String,
+        /// Robot selector.
+        robot: String,
+        /// Distance, metres.
+        within_m: f64,
+    },
+    /// Each of these call strings ran successfully.
+    Succeeded {
+        /// Exact call strings.
+        calls: Vec<String>,
+    },
+    /// One of these goals holds.
+    Any {
+        /// Alternatives.
+        of: Vec<Goal>,
+    },
+}
+
+/// One mission of the suite.
+#[derive(Debug, Clone)]
+pub struct SuiteMission {
+    /// Name (`sim_factory_fire`).
+    pub name: String,
+    /// `subtask_generation`, `capability_reasoning` or `exploration`.
+    pub category: String,
+    /// `sim` (simulated missions table) or `real` (real-world table).
+    pub table: String,
+    /// Sim world (built-in name or path).
+    pub world: String,
+    /// Prior map, relative to the workspace root.
+    pub prior: String,
+    /// Mission specification.
+    pub mission: String,
+    /// Team specification.
+    pub team: String,
+    /// The expert's plan.
+    pub expert: Vec<ExpertStep>,
+    /// Success conditions.
+    pub goals: Vec<Goal>,
+    /// Success in words.
+    pub success_rule: String,
+}
+
+#[derive(Deserialize)]
+struct PaperFile {
+    missions: Vec<PaperMission>,
+}
+
+#[derive(Deserialize)]
+struct PaperMission {
+    name: String,
+    category: String,
+    prior: String,
+    mission: String,
+    team: String,
+}
+
+#[derive(Deserialize)]
+struct SuiteFile {
+    missions: Vec<SuiteEntry>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SuiteEntry {
+    name: String,
+    world: String,
+    #[serde(default)]
+    prior: Option<String>,
+    expert: Vec<ExpertStep>,
+    goals: Vec<Goal>,
+    success: String,
+}
+
+const PAPER_MISSIONS: &str = include_str!("../missions/paper_missions.json");
+const SUITE: &str = include_str!("../missions/suite.json");
+
+/// The suite's missions, in the paper tables' order.
+pub fn missions() -> Result<Vec<SuiteMission>, SuiteError> {
+    let bad = |what: &str, e: serde_json::Error| SuiteError::Definition {
+        what: what.into(),
+        problem: e.to_string(),
+    };
+    let paper: PaperFile = serde_json::from_str(PAPER_MISSIONS)
+        .map_err(|e| bad("basestation/missions/paper_missions.json", e))?;
+    let suite: SuiteFile =
+        serde_json::from_str(SUITE).map_err(|e| bad("basestation/missions/suite.json", e))?;
+    let mut out = Vec::new();
+    for p in paper.missions {
+        let Some(s) = suite.missions.iter().find(|s| s.name == p.name) else {
+            return Err(SuiteError::Definition {
+                what: "basestation/missions/suite.json".into(),
+                problem: format!("no entry for mission {}", p.name),
+            });
+        };
+        out.push(SuiteMission {
+            table: if p.name.starts_with("sim_") {
+                "sim"
+            } else {
+                "real"
+            }
+            .into(),
+            name: p.name,
+            category: p.category,
+            world: s.world.clone(),
+            prior: s.prior.clone().unwrap_or(p.prior),
+            mission: p.mission,
+            team: p.team,
+            expert: s.expert.clone(),
+            goals: s.goals.clone(),
+            success_rule: s.success.clone(),
+        });
+    }
+    Ok(out)
+}
+
+/// How a suite run is set up.
+#[derive(Debug, Clone)]
+pub struct SuiteOptions {
+    /// Simulated seconds a mission may take before it counts as failed.
+    pub max_sim_s: f64,
+    /// Agent control step, simulated seconds.
+    pub agent_dt: f64,
+    /// Seconds between basestation steps (planning, dispatch, silence checks).
+    pub basestation_dt: f64,
+    /// Workspace root (priors are relative to it).
+    pub root: PathBuf,
+    /// Print progress to stderr.
+    pub verbose: bool,
+    /// Sim seed.
+    pub seed: u64,
+}
+
+impl Default for SuiteOptions {
+    fn default() -> Self {
+        SuiteOptions {
+            max_sim_s: 1800.0,
+            agent_dt: 0.1,
+            basestation_dt: 1.0,
+            root: Path::new(env!("CARGO_MANIFEST_DIR")).join(".."),
+            verbose: false,
+            seed: 1,
+        }
+    }
+}
+
+/// One subtask as it ended.
+#[derive(Debug, Clone, Serialize)]
+pub struct SubtaskRecord {
+    /// The call string.
+    pub call: String,
+    /// Who ran it (empty: never dispatched).
+    pub robot: String,
+    /// `success`, `failure: …`, `running` or `pending`.
+    pub outcome: String,
+    /// Whether it matches a step of the expert plan.
+    pub expert_step: bool,
+    /// Whether the robot is one the expert would pick (only for expert steps).
+    pub optimal: Option<bool>,
+}
+
+/// A mission's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct MissionResult {
+    /// Mission name.
+    pub name: String,
+    /// Category.
+    pub category: String,
+    /// `sim` or `real`.
+    pub table: String,
+    /// Every goal met and the mission ended with the planner's answer.
+    pub success: bool,
+    /// Subtasks planned, relative to the expert plan's.
+    pub subtasks_ratio: f64,
+    /// Share of dispatched subtasks matching an expert step that went to a robot the expert
+    /// would pick (None: no dispatched subtask matched an expert step).
+    pub optimal_assignment: Option<f64>,
+    /// Mean tokens per generation call.
+    pub tokens: usize,
+    /// Subtasks planned.
+    pub subtasks: usize,
+    /// Steps of the expert plan.
+    pub expert_subtasks: usize,
+    /// Generation calls (planning rounds).
+    pub rounds: usize,
+    /// Tokens of all generation calls.
+    pub tokens_total: usize,
+    /// Simulated seconds until the mission ended.
+    pub sim_s: f64,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+    /// Goals not met, in words.
+    pub failed_goals: Vec<String>,
+    /// The mission answer (empty when it did not end).
+    pub answer: String,
+    /// The subtasks.
+    pub subtask_log: Vec<SubtaskRecord>,
+}
+
+/// Which subtask generator the suite runs.
+pub enum Backend {
+    /// The offline planner.
+    Offline(OfflinePlanner),
+    /// An OpenAI-compatible endpoint, with validation and feedback (up to 3 calls a round).
+    Openai(crate::llm::OpenAiChat),
+}
+
+/// A planner that records the tokens of each generation call: for the offline planner the
+/// tokens the same call would send an LLM (the prompt built from the request), for the LLM
+/// what it used.
+struct Counting<'a> {
+    backend: &'a mut Backend,
+    team_text: String,
+    tokens: Vec<usize>,
+    errors: Vec<String>,
+}
+
+fn prompt_input<'a>(r: &'a PlanRequest, team_text: &'a str) -> PromptInput<'a> {
+    let robots = r
+        .team
+        .iter()
+        .map(|m| {
+            format!(
+                "{} ({}) at {}",
+                m.robot.name,
+                m.robot.platform,
+                r.locations
+                    .get(&m.robot.name)
+                    .map(String::as_str)
+                    .or(r.map.init_location())
+                    .unwrap_or("unknown")
+            )
+        })
+        .collect();
+    PromptInput {
+        mission: r.mission,
+        team: team_text,
+        robots,
+        map: Some(r.map),
+        updates: r.updates.clone(),
+        completed: r.outcomes.clone(),
+        previous_tasks: r.planned.clone(),
+        feedback: Vec::new(),
+    }
+}
+
+impl Planner for Counting<'_> {
+    fn plan(&mut self, r: &PlanRequest) -> PlannerOutput {
+        let input = prompt_input(r, &self.team_text);
+        match self.backend {
+            Backend::Offline(planner) => {
+                let (system, user) = build(&input);
+                self.tokens
+                    .push(count_tokens(&system) + count_tokens(&user));
+                Planner::plan(planner, r)
+            }
+            Backend::Openai(chat) => {
+                match crate::llm::generate(chat, &input, r.team, r.locations, r.map, 3) {
+                    Ok(g) => {
+                        self.tokens
+                            .push(g.prompt_tokens.iter().sum::<usize>() + g.completion_tokens);
+                        g.output
+                    }
+                    Err(e) => {
+                        self.errors.push(e.to_string());
+                        PlannerOutput::default()
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `selector` (a name, platform, capability, `carrier`, `any`; `a|b`) matches `member`.
+pub fn robot_matches(selector: &str, member: &TeamMember) -> bool {
+    selector.split('|').any(|s| match s.trim() {
+        "any" | "*" => true,
+        "camera" => member.robot.has(&Capability::Camera),
+        "radio" => member.robot.has(&Capability::Radio),
+        "speaker" => member.robot.has(&Capability::Speaker),
+        "carrier" => !member.carries.is_empty() || member.robot.has(&Capability::Payload),
+        other => {
+            member.robot.name == other || Platform::parse(other) == Some(member.robot.platform)
+        }
+    })
+}
+
+/// `pattern` (`a|b`, `*`, or a digit-free substring) matches node `name`.
+pub fn target_matches(pattern: &str, name: Option<&str>) -> bool {
+    pattern.split('|').any(|p| {
+        let p = p.trim();
+        p == "*"
+            || name.is_some_and(|n| {
+                n == p || (!p.chars().any(|c| c.is_ascii_digit()) && n.contains(p))
+            })
+    })
+}
+
+struct Robot {
+    member: TeamMember,
+    agent: Agent,
+    sim: SimRobot,
+}
+
+/// The agent profile of a team member (through the profile's JSON, so that fields added to
+/// profiles later take their defaults).
+fn profile_of(member: &TeamMember, state: &Path) -> Result<AgentProfile, String> {
+    let speed = member.robot.platform.nominal_speed() * member.speed_factor.min(1.0);
+    let json = serde_json::json!({
+        "name": member.robot.name,
+        "platform": member.robot.platform,
+        "capabilities": member.robot.capabilities,
+        "speeds": {"max": speed, "nominal": speed * 0.9},
+        "region_spacing": 4.0,
+        "state_dir": state,
+    });
+    AgentProfile::from_json(
+        &json.to_string(),
+        &format!("suite profile of {}", member.robot.name),
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// Runs one mission in closed loop.
+pub fn run_mission(
+    m: &SuiteMission,
+    backend: &mut Backend,
+    opts: &SuiteOptions,
+) -> Result<MissionResult, SuiteError> {
+    let setup = |problem: String| SuiteError::Setup {
+        mission: m.name.clone(),
+        problem,
+    };
+    let wall = Instant::now();
+    let spec = sim::WorldSpec::load(&m.world).map_err(|e| setup(e.to_string()))?;
+    let prior = mapping::read_prior_map_file(&opts.root.join(&m.prior))
+        .map_err(|e| setup(e.to_string()))?;
+    let team = parse_team(&m.team).map_err(|e| setup(e.to_string()))?;
+    let state_root =
+        std::env::temp_dir().join(format!("spine-suite-{}-{}", std::process::id(), m.name));
+    let _ = std::fs::remove_dir_all(&state_root);
+    let mut robots = Vec::new();
+    for (i, member) in team.iter().enumerate() {
+        let dir = state_root.join(&member.robot.name);
+        std::fs::create_dir_all(&dir).map_err(|e| setup(format!("{}: {e}", dir.display())))?;
+        let profile = profile_of(member, &dir).map_err(setup)?;
+        // Side by side at the start, within a metre of it.
+        let offset = [0.0, 0.8, -0.8, 0.0, 0.0][i % 5];
+        let along = [0.0, 0.0, 0.0, 0.8, -0.8][i % 5];
+        let (s, c) = spec.start[2].sin_cos();
+        let start = [
+            spec.start[0] + along * c - offset * s,
+            spec.start[1] + along * s + offset * c,
+            spec.start[2],
+        ];
+        let sim = SimRobot::new(sim::World::new(spec.clone(), opts.seed), &profile, start)
+            .map_err(|e| setup(e.to_string()))?;
+        let agent = Agent::new(profile, prior.clone(), &dir, Timing::default())
+            .map_err(|e| setup(e.to_string()))?;
+        robots.push(Robot {
+            member: member.clone(),
+            agent,
+            sim,
+        });
+    }
+    let mut config = MissionConfig::new(&m.mission);
+    config.deadline_s = 600.0;
+    config.silence_s = 30.0;
+    let mut mission = Mission::new(config, team.clone(), prior.clone(), None);
+    let mut planner = Counting {
+        backend,
+        team_text: m.team.clone(),
+        tokens: Vec::new(),
+        errors: Vec::new(),
+    };
+    let mut now = 0.0;
+    let mut next_step = 0.0;
+    let mut inbox: Vec<(String, to_agent::Message)> = Vec::new();
+    while now <= opts.max_sim_s {
+        if now >= next_step {
+            next_step += opts.basestation_dt;
+            inbox.extend(mission.step(now, &mut planner));
+            if mission.answer().is_some() {
+                break;
+            }
+        }
+        deliver(&mut robots, &mission, &mut inbox, opts.verbose, now);
+        for r in &mut robots {
+            r.sim.advance(opts.agent_dt);
+            if let Err(e) = r.agent.tick(&mut r.sim) {
+                return Err(setup(format!("agent {}: {e}", r.member.robot.name)));
+            }
+            for (key, bytes) in r.agent.take_outgoing() {
+                match to_basestation::decode(&bytes) {
+                    Ok(message) => inbox.extend(mission.receive(now, message)),
+                    Err(e) => eprintln!("warning: {}: message on {key}: {e}", m.name),
+                }
+            }
+            r.agent.take_log();
+        }
+        deliver(&mut robots, &mission, &mut inbox, opts.verbose, now);
+        now += opts.agent_dt;
+    }
+    let result = evaluate(m, &mission, &robots, &spec, &planner, now, wall.elapsed());
+    let _ = std::fs::remove_dir_all(&state_root);
+    Ok(result)
+}
+
+/// Hands the basestation's messages to the agents; a subtask goes with the common map, so
+/// the robot plans on what the whole team found.
+fn deliver(
+    robots: &mut [Robot],
+    mission: &Mission,
+    inbox: &mut Vec<(String, to_agent::Message)>,
+    verbose: bool,
+    now: f64,
+) {
+    for (robot, message) in std::mem::take(inbox) {
+        let Some(r) = robots.iter_mut().find(|r| r.member.robot.name == robot) else {
+            continue;
+        };
+        if let to_agent::Message::Subtask(s) = &message {
+            if verbose {
+                eprintln!("  {now:7.1} s  {robot} ← {}", s.call);
+            }
+            let map = to_agent::Message::Map(Box::new(mission.map_snapshot()));
+            let _ = r.agent.handle(map, &mut r.sim);
+        }
+        // Messages go through the wire format, as over zenoh.
+        let bytes = to_agent::encode(&message);
+        if let Err(e) = r.agent.handle_bytes("suite", &bytes, &mut r.sim) {
+            eprintln!("warning: {robot}: {e}");
+        }
+    }
+}
+
+fn evaluate(
+    m: &SuiteMission,
+    mission: &Mission,
+    robots: &[Robot],
+    spec: &sim::WorldSpec,
+    planner: &Counting,
+    now: f64,
+    wall: std::time::Duration,
+) -> MissionResult {
+    let member = |name: &str| robots.iter().find(|r| r.member.robot.name == name);
+    let mut log = Vec::new();
+    let (mut matched, mut optimal) = (0usize, 0usize);
+    for s in mission.subtasks() {
+        let (robot, outcome) = match &s.state {
+            SubtaskState::Pending => (String::new(), "pending".to_string()),
+            SubtaskState::Dispatched { robot, .. } => (robot.clone(), "running".to_string()),
+            SubtaskState::Done(o) => (
+                o.robot.clone(),
+                if o.success {
+                    "success".to_string()
+                } else {
+                    format!(
+                        "failure: {}",
+                        o.reason.as_ref().map(|r| r.to_string()).unwrap_or_default()
+                    )
+                },
+            ),
+        };
+        let steps: Vec<&ExpertStep> = m
+            .expert
+            .iter()
+            .filter(|e| {
+                e.behavior == s.call.name() && target_matches(&e.target, s.call.target_node())
+            })
+            .collect();
+        let is_optimal = (!steps.is_empty() && !robot.is_empty()).then(|| {
+            member(&robot).is_some_and(|r| steps.iter().any(|e| robot_matches(&e.robot, &r.member)))
+        });
+        if let Some(ok) = is_optimal {
+            matched += 1;
+            optimal += usize::from(ok);
+        }
+        log.push(SubtaskRecord {
+            call: s.call.to_string(),
+            robot,
+            outcome,
+            expert_step: !steps.is_empty(),
+            optimal: is_optimal,
+        });
+    }
+    let succeeded = |pred: &dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool| {
+        mission.subtasks().iter().any(|s| match &s.state {
+            SubtaskState::Done(o) if o.success => pred(&s.call, &o.robot, o.answer.as_deref()),
+            _ => false,
+        })
+    };
+    fn check(
+        goal: &Goal,
+        mission: &Mission,
+        robots: &[Robot],
+        spec: &sim::WorldSpec,
+        succeeded: &dyn Fn(&dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool) -> bool,
+    ) -> Result<(), String> {
+        let member_ok = |name: &str, selector: &str| {
+            robots
+                .iter()
+                .any(|r| r.member.robot.name == name && robot_matches(selector, &r.member))
+        };
+        match goal {
+            Goal::Inspected { objects, mentions } => {
+                let ok = succeeded(&|call, _, answer| {
+                    matches!(call, BehaviorCall::UgvInspect { .. })
+                        && target_matches(&objects.join("|"), call.target_node())
+                        && mentions.iter().any(|w| {
+                            answer
+                                .unwrap_or("")
+                                .to_lowercase()
+                                .contains(&w.to_lowercase())
+                        })
+                });
+                if ok {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "no successful inspection of {} mentioning {}",
+                        objects.join("/"),
+                        mentions.join("/")
+                    ))
+                }
+            }
+            Goal::Reached { regions, robot } => {
+                // A region, or an object seen from it (an inspection goes there).
+                let map = mission.map();
+                let ok = succeeded(&|call, who, _| {
+                    call.target_node().is_some_and(|t| {
+                        regions.iter().any(|r| {
+                            r == t
+                                || map
+                                    .regions_seeing(t)
+                                    .is_ok_and(|rs| rs.iter().any(|n| n.name == *r))
+                        })
+                    }) && member_ok(who, robot)
+                });
+                if ok {
+                    Ok(())
+                } else {
+                    Err(format!("no {robot} robot reached {}", regions.join("/")))
+                }
+            }
+            Goal::Mapped { regions, count } => {
+                let mut done: Vec<String> = mission
+                    .subtasks()
+                    .iter()
+                    .filter(|s| matches!(&s.state, SubtaskState::Done(o) if o.success))
+                    .filter(|s| matches!(s.call, BehaviorCall::UgvMapRegion { .. }))
+                    .filter_map(|s| s.call.target_node().map(str::to_string))
+                    .filter(|t| regions.iter().any(|r| r == "*" || r == t))
+                    .collect();
+                done.sort();
+                done.dedup();
+                if done.len() >= *count {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "{} of {count} regions mapped ({})",
+                        done.len(),
+                        regions.join("/")
+                    ))
+                }
+            }
+            Goal::Near {
+                object,
+                robot,
+                within_m,
+            } => {
+                let Some(o) = spec.object(object) else {
+                    return Err(format!("no object {object} in the world"));
+                };
+                let best = robots
+                    .iter()
+                    .filter(|r| robot_matches(robot, &r.member))
+                    .filter_map(|r| r.sim.pose())
+                    .map(|p| (p.x - o.position[0]).hypot(p.y - o.position[1]))
+                    .fold(f64::INFINITY, f64::min);
+                if best <= *within_m {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "the {robot} robot ended {best:.0} m from {object} (goal ≤ {within_m} m)"
+                    ))
+                }
+            }
+            Goal::Succeeded { calls } => {
+                let missing: Vec<&String> = calls
+                    .iter()
+                    .filter(|c| !succeeded(&|call, _, _| call.to_string() == **c))
+                    .collect();
+                if missing.is_empty() {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "not done: {}",
+                        missing
+                            .iter()
+                            .map(|s| s.as_str())
+                            .collect::<Vec<_>>()
+                            .join("; ")
+                    ))
+                }
+            }
+            Goal::Any { of } => {
+                let errors: Vec<String> = of
+                    .iter()
+                    .filter_map(|g| check(g, mission, robots, spec, succeeded).err())
+                    .collect();
+                if errors.len() < of.len() {
+                    Ok(())
+                } else {
+                    Err(errors.join(" and "))
+                }
+            }
+        }
+    }
+    let mut failed_goals: Vec<String> = m
+        .goals
+        .iter()
+        .filter_map(|g| check(g, mission, robots, spec, &succeeded).err())
+        .collect();
+    let answer = mission.answer().unwrap_or("").to_string();
+    let ended = !answer.is_empty() && !answer.starts_with("Stopped after");
+    if !ended {
+        failed_goals.push(if answer.is_empty() {
+            format!("the mission did not end within {now:.0} s of sim time")
+        } else {
+            "the planner never declared the mission complete (round limit)".to_string()
+        });
+    }
+    for e in &planner.errors {
+        failed_goals.push(format!("generation failed: {e}"));
+    }
+    let rounds = planner.tokens.len();
+    let tokens_total: usize = planner.tokens.iter().sum();
+    MissionResult {
+        name: m.name.clone(),
+        category: m.category.clone(),
+        table: m.table.clone(),
+        success: failed_goals.is_empty(),
+        subtasks_ratio: mission.subtasks().len() as f64 / m.expert.len().max(1) as f64,
+        optimal_assignment: (matched > 0).then(|| optimal as f64 / matched as f64),
+        tokens: tokens_total / rounds.max(1),
+        subtasks: mission.subtasks().len(),
+        expert_subtasks: m.expert.len(),
+        rounds,
+        tokens_total,
+        sim_s: now,
+        wall_s: wall.as_secs_f64(),
+        failed_goals,
+        answer,
+        subtask_log: log,
+    }
+}
+
+/// Figures over a group of missions (a category, a table, or all).
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupSummary {
+    /// Missions in the group.
+    pub missions: usize,
+    /// Share that succeeded.
+    pub success_rate: f64,
+    /// Mean subtasks ratio over the successful missions (None without any).
+    pub subtasks_ratio: Option<f64>,
+    /// Mean optimal-assignment rate over the missions that have one.
+    pub optimal_assignment: Option<f64>,
+    /// Mean tokens per generation call.
+    pub tokens: f64,
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let v: Vec<f64> = values.collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Summarises results.
+pub fn summarize(results: &[&MissionResult]) -> GroupSummary {
+    GroupSummary {
+        missions: results.len(),
+        success_rate: results.iter().filter(|r| r.success).count() as f64
+            / results.len().max(1) as f64,
+        subtasks_ratio: mean(
+            results
+                .iter()
+                .filter(|r| r.success)
+                .map(|r| r.subtasks_ratio),
+        ),
+        optimal_assignment: mean(results.iter().filter_map(|r| r.optimal_assignment)),
+        tokens: mean(results.iter().map(|r| r.tokens as f64)).unwrap_or(0.0),
+    }
+}
+
+/// The categories in Tab. I's order.
+pub const CATEGORIES: [&str; 3] = ["subtask_generation", "capability_reasoning", "exploration"];
+
+/// The summary object of `--json`: per table (`sim`, `real`), per category within each, and
+/// over everything.
+pub fn summary_json(results: &[MissionResult]) -> serde_json::Value {
+    let mut out = serde_json::Map::new();
+    for table in ["sim", "real"] {
+        let of_table: Vec<&MissionResult> = results.iter().filter(|r| r.table == table).collect();
+        if of_table.is_empty() {
+            continue;
+        }
+        let mut t = serde_json::Map::new();
+        t.insert(
+            "all".into(),
+            serde_json::to_value(summarize(&of_table)).unwrap_or_default(),
+        );
+        for c in CATEGORIES {
+            let of: Vec<&MissionResult> = of_table
+                .iter()
+                .copied()
+                .filter(|r| r.category == c)
+                .collect();
+            if !of.is_empty() {
+                t.insert(
+                    c.into(),
+                    serde_json::to_value(summarize(&of)).unwrap_or_default(),
+                );
+            }
+        }
+        out.insert(table.into(), serde_json::Value::Object(t));
+    }
+    let all: Vec<&MissionResult> = results.iter().collect();
+    out.insert(
+        "all".into(),
+        serde_json::to_value(summarize(&all)).unwrap_or_default(),
+    );
+    serde_json::Value::Object(out)
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{:.1}%", v * 100.0))
+}
+
+/// The results as text: one line per mission, then Tab. I-style figures per category.
+pub fn render_table(results: &[MissionResult]) -> String {
+    let mut out = String::from(
+        "| mission | category | success | ST | Opt. | Tok. | rounds | sim s | why not |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    for r in results {
+        out.push_str(&format!(
+            "| {} | {} | {} | {:.2} | {} | {} | {} | {:.0} | {} |\n",
+            r.name,
+            r.category,
+            if r.success { "yes" } else { "**no**" },
+            r.subtasks_ratio,
+            pct(r.optimal_assignment),
+            r.tokens,
+            r.rounds,
+            r.sim_s,
+            r.failed_goals.join("; ")
+        ));
+    }
+    out.push_str("\n| table | category | missions | Suc. | ST | Opt. | Tok. |\n| --- | --- | --- | --- | --- | --- | --- |\n");
+    for table in ["sim", "real"] {
+        let of_table: Vec<&MissionResult> = results.iter().filter(|r| r.table == table).collect();
+        if of_table.is_empty() {
+            continue;
+        }
+        let mut rows: Vec<(String, GroupSummary)> = CATEGORIES
+            .iter()
+            .filter_map(|c| {
+                let of: Vec<&MissionResult> = of_table
+                    .iter()
+                    .copied()
+                    .filter(|r| r.category == *c)
+                    .collect();
+                (!of.is_empty()).then(|| (c.to_string(), summarize(&of)))
+            })
+            .collect();
+        rows.push(("all".into(), summarize(&of_table)));
+        for (c, s) in rows {
+            out.push_str(&format!(
+                "| {table} | {c} | {} | {:.1}% | {} | {} | {:.1}k |\n",
+                s.missions,
+                s.success_rate * 100.0,
+                s.subtasks_ratio.map_or("-".into(), |v| format!("{v:.2}")),
+                pct(s.optimal_assignment),
+                s.tokens / 1000.0
+            ));
+        }
+    }
+    out
+}
+
+/// Which generator the `suite` command uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SuiteLlm {
+    /// The built-in offline planner (no network).
+    Offline,
+    /// An OpenAI-compatible endpoint (SPINE_LLM_BASE_URL, SPINE_LLM_MODEL, SPINE_LLM_API_KEY).
+    Openai,
+}
+
+/// Arguments of `basestation suite`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SuiteArgs {
+    /// Which planner.
+    #[arg(long, value_enum, default_value = "offline")]
+    pub llm: SuiteLlm,
+    /// Print one JSON object (`missions`, `summary`).
+    #[arg(long)]
+    pub json: bool,
+    /// Run only these missions: names, categories, or `sim` / `real` (repeatable).
+    #[arg(long)]
+    pub only: Vec<String>,
+    /// Simulated seconds a mission may take.
+    #[arg(long, default_value_t = 1800.0)]
+    pub max_sim_s: f64,
+    /// Print each dispatched subtask to stderr.
+    #[arg(long)]
+    pub verbose: bool,
+}
+
+/// Selects missions by name, category or table (all when `only` is empty).
+pub fn select(all: Vec<SuiteMission>, only: &[String]) -> Vec<SuiteMission> {
+    if only.is_empty() {
+        return all;
+    }
+    all.into_iter()
+        .filter(|m| {
+            only.iter()
+                .any(|o| *o == m.name || *o == m.category || *o == m.table)
+        })
+        .collect()
+}
+
+/// Runs the suite as the command does; returns the printed report and whether it ran.
+pub fn run_command(args: &SuiteArgs) -> anyhow::Result<(String, Vec<MissionResult>)> {
+    let chosen = select(missions()?, &args.only);
+    if chosen.is_empty() {
+        anyhow::bail!(
+            "--only {:?} selects no mission (names, categories, sim or real)",
+            args.only
+        );
+    }
+    let mut backend = match args.llm {
+        SuiteLlm::Offline => Backend::Offline(OfflinePlanner::with_similarity(
+            crate::offline::default_similarity(),
+        )),
+        SuiteLlm::Openai => Backend::Openai(crate::llm::OpenAiChat::new(
+            crate::llm::OpenAiConfig::from_env()?,
+        )),
+    };
+    let opts = SuiteOptions {
+        max_sim_s: args.max_sim_s,
+        verbose: args.verbose,
+        ..SuiteOptions::default()
+    };
+    let mut results = Vec::new();
+    for m in &chosen {
+        if args.verbose || !args.json {
+            eprintln!("mission {} ({}, {})", m.name, m.category, m.table);
+        }
+        let r = run_mission(m, &mut backend, &opts)?;
+        eprintln!(
+            "  {} in {:.0} sim s ({:.1} s wall): ST {:.2}, Opt. {}, {} tokens/call{}",
+            if r.success { "success" } else { "FAILED" },
+            r.sim_s,
+            r.wall_s,
+            r.subtasks_ratio,
+            pct(r.optimal_assignment),
+            r.tokens,
+            if r.failed_goals.is_empty() {
+                String::new()
+            } else {
+                format!(" — {}", r.failed_goals.join("; "))
+            }
+        );
+        results.push(r);
+    }
+    let text = if args.json {
+        let missions: Vec<serde_json::Value> = results
+            .iter()
+            .map(|r| serde_json::to_value(r).unwrap_or_default())
+            .collect();
+        format!(
+            "{}\n",
+            serde_json::json!({"missions": missions, "summary": summary_json(&results)})
+        )
+    } else {
+        render_table(&results)
+    };
+    Ok((text, results))
+}
