@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Load Must-show (issue I): 50 simulated agents (real agent::Agent + SimRobot + LiDAR mapper,
+# each its own zenoh session) stream deltas to one receiver applying them with
+# mapping::MapReplica, for 10 minutes of sim time; prints lag p50/p99 per sim minute.
+# Usage: bench/load.sh [open|secure]   (env LOAD_AGENTS, LOAD_SIM_SECONDS, LOAD_RATIO,
+#        LOAD_THREADS, LOAD_JSON override the defaults 50, 600, 2, 2, -)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+case "${1:-open}" in
+  open) export LOAD_SECURE=0 ;;
+  secure) export LOAD_SECURE=1 ;;
+  *) echo "usage: bench/load.sh [open|secure]" >&2; exit 2 ;;
+esac
+cargo bench -p integration-tests --bench load
