@@ -564,9 +564,7 @@ impl RegionGraph {
         p: &PlacementParams,
         st: &mut UpdateStats,
     ) -> Option<u32> {
-        let Some(ci) = view.index_of(q.0, q.1) else {
-            return None;
-        };
+        let ci = view.index_of(q.0, q.1)?;
         let (cx, cy) = ((ci % view.w) as i64, (ci / view.w) as i64);
         let k = (p.spacing / view.cell).ceil() as i64;
         let mut cands: Vec<(i64, usize)> = Vec::new();
