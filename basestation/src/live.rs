@@ -356,8 +356,7 @@ impl Live {
         let mut warnings: BTreeMap<String, u64> = BTreeMap::new();
         let mut warned_strangers = BTreeSet::new();
         let mut assignments: Vec<AssignmentReport> = Vec::new();
-        let mut map_version: u64 = 0;
-        let mut last_map_len = (0usize, 0usize);
+        let mut map_version: u64;
         let mut last_recorded_map: Option<u64> = None;
         let mut last_map_record = Instant::now() - Duration::from_secs(10);
         let mut last_robot_record = Instant::now() - Duration::from_secs(10);
@@ -471,17 +470,13 @@ impl Live {
                 }
             }
             // 2. Map version (changes of the common map).
-            let map_len = (mission.map().len(), mission.map().edges().count());
-            let snapshot_seqs: u64 = mission.applied_seqs().values().sum();
-            if map_len != last_map_len || snapshot_seqs != map_version {
-                last_map_len = map_len;
-                map_version = snapshot_seqs;
-            }
+            // Every applied batch (or adopted snapshot) raises a robot's applied seq.
+            map_version = mission.applied_seqs().values().sum();
             // 3. Start once the team reported in (or the wait is over).
             if !planning {
                 let all_in = robots.values().all(|v| v.heard_wall.is_some());
                 if all_in || resuming || Instant::now() >= wait_until {
-                    if !all_in {
+                    if !all_in && !resuming {
                         let missing: Vec<&String> = robots
                             .iter()
                             .filter(|(_, v)| v.heard_wall.is_none())

@@ -462,7 +462,7 @@ impl RunRecorder {
                 id: i as i32,
                 marker_type: MARKER_ARROW,
                 pose: Pose {
-                    position: position.clone(),
+                    position,
                     orientation: yaw_quaternion(pose[2]),
                 },
                 scale: Vector3 {

@@ -125,7 +125,10 @@ fn short_demo_completes_the_triage_mission() {
         "uav_explore_to(x=45.0, y=100.0)",
         "ugv_map_region(region_node='terrain_1', ugv_type='husky')",
     ] {
-        assert!(calls.iter().any(|c| c == expected), "{expected} not in {calls:?}");
+        assert!(
+            calls.iter().any(|c| c == expected),
+            "{expected} not in {calls:?}"
+        );
     }
     for s in report["subtasks"].as_array().unwrap() {
         assert_ne!(s["state"], "pending", "{s}");
@@ -156,7 +159,11 @@ fn short_demo_completes_the_triage_mission() {
     let mcap = std::fs::read(out.join("run.mcap")).unwrap();
     assert_eq!(&mcap[..8], b"\x89MCAP0\r\n");
     let text = String::from_utf8_lossy(&mcap);
-    for topic in ["/semantic_map/markers", "/robots/markers", "/robots/uav_1/pose"] {
+    for topic in [
+        "/semantic_map/markers",
+        "/robots/markers",
+        "/robots/uav_1/pose",
+    ] {
         assert!(text.contains(topic), "MCAP has no {topic}");
     }
     let map = mapping::read_prior_map_file(&out.join("map.json")).unwrap();
@@ -192,8 +199,8 @@ fn basestation_killed_mid_mission_resumes_without_double_dispatch() {
         ("jackal_1", [-0.8, 0.8]),
         ("uav_1", [0.8, -0.8]),
     ] {
-        let text = std::fs::read_to_string(repo().join(format!("profiles/agents/{name}.json")))
-            .unwrap();
+        let text =
+            std::fs::read_to_string(repo().join(format!("profiles/agents/{name}.json"))).unwrap();
         let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
         v["sim_start"] = serde_json::json!([start[0], start[1], 1.5708]);
         let profile = dir.join(format!("{name}.json"));
@@ -254,7 +261,11 @@ fn basestation_killed_mid_mission_resumes_without_double_dispatch() {
     let output = second.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     eprintln!("second:\n{stdout}");
-    assert!(output.status.success(), "resumed run failed: {}", output.status);
+    assert!(
+        output.status.success(),
+        "resumed run failed: {}",
+        output.status
+    );
     assert!(
         stdout.contains("resumed from the event log"),
         "the second basestation did not resume"
