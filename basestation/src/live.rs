@@ -367,6 +367,7 @@ impl Live {
         let mut request_id: u64 = 0;
         let mut states: BTreeMap<u64, String> = BTreeMap::new();
         let mut planning = false;
+        let mut warned_waiting: BTreeSet<u64> = BTreeSet::new();
         let wait_until = started + Duration::from_secs_f64(o.wait_for_team_s.max(0.0));
         let ns = |t: Instant| -> u64 {
             let wall = SystemTime::now()
@@ -562,6 +563,59 @@ impl Live {
                         say(format!("#{} {} — {state}", s.id, s.call));
                     }
                     states.insert(s.id, state);
+                }
+            }
+            // A ready subtask no robot can take waits for the map to change: say why, once.
+            let busy: BTreeSet<&str> = mission
+                .subtasks()
+                .iter()
+                .filter_map(|s| match &s.state {
+                    SubtaskState::Dispatched { robot, .. } => Some(robot.as_str()),
+                    _ => None,
+                })
+                .collect();
+            let done_ok = |id: &u64| {
+                mission
+                    .subtasks()
+                    .iter()
+                    .any(|s| s.id == *id && matches!(&s.state, SubtaskState::Done(o) if o.success))
+            };
+            for s in mission.subtasks() {
+                if s.state != SubtaskState::Pending
+                    || !s.after.iter().all(done_ok)
+                    || warned_waiting.contains(&s.id)
+                {
+                    continue;
+                }
+                let free: Vec<&TeamMember> = mission
+                    .team()
+                    .iter()
+                    .filter(|m| !busy.contains(m.robot.name.as_str()))
+                    .collect();
+                if free.is_empty() {
+                    continue;
+                }
+                let why: Vec<String> = free
+                    .iter()
+                    .filter_map(|m| {
+                        let at = mission
+                            .locations()
+                            .get(&m.robot.name)
+                            .map(String::as_str)
+                            .or_else(|| mission.map().init_location());
+                        behaviors::check(&s.call, &m.robot, at, mission.map())
+                            .err()
+                            .map(|e| e.feedback)
+                    })
+                    .collect();
+                if why.len() == free.len() {
+                    warned_waiting.insert(s.id);
+                    say(format!(
+                        "#{} {} waits: no free robot can run it now ({})",
+                        s.id,
+                        s.call,
+                        why.join("; ")
+                    ));
                 }
             }
             if let Some(answer) = mission.answer() {
