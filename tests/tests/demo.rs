@@ -299,3 +299,101 @@ fn basestation_killed_mid_mission_resumes_without_double_dispatch() {
         );
     }
 }
+
+/// A scripted OpenAI-compatible server on 127.0.0.1: the first call gets `first`, every later
+/// one `rest`. Returns the base URL and the number of calls so far.
+fn llm_server(first: String, rest: String) -> (String, std::sync::Arc<std::sync::Mutex<usize>>) {
+    use std::io::{Read, Write};
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    let calls = std::sync::Arc::new(std::sync::Mutex::new(0usize));
+    let count = calls.clone();
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            let mut reader = BufReader::new(stream.try_clone().unwrap());
+            let mut length = 0;
+            loop {
+                let mut line = String::new();
+                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+                if let Some(v) = line.to_lowercase().strip_prefix("content-length:") {
+                    length = v.trim().parse().unwrap_or(0);
+                }
+            }
+            let mut body = vec![0; length];
+            let _ = reader.read_exact(&mut body);
+            let n = {
+                let mut c = count.lock().unwrap();
+                *c += 1;
+                *c
+            };
+            let content = if n == 1 { &first } else { &rest };
+            let reply = serde_json::json!({
+                "choices": [{"message": {"role": "assistant", "content": content}}],
+                "usage": {"prompt_tokens": 1234, "completion_tokens": 56}
+            })
+            .to_string();
+            let _ = write!(
+                stream,
+                "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{reply}",
+                reply.len()
+            );
+        }
+    });
+    (url, calls)
+}
+
+fn plan_json(tasks: &[&str], answer: &str) -> String {
+    serde_json::json!({"conceptual_checklist": [], "robot_team": "", "reasoning": "",
+        "relevant_regions": [], "grounding_explanation": "", "tasking_explaination": "",
+        "relevant_graph": "", "mission_answer": answer, "tasks": tasks,
+        "dependency_reasoning": "", "dependency_graph": [], "is_extended": false})
+    .to_string()
+}
+
+#[test]
+fn demo_plans_with_the_llm_when_an_endpoint_is_configured() {
+    let (basestation, _) = binaries();
+    let first = plan_json(
+        &[
+            "uav_explore_to(x=45.0, y=100.0)",
+            "ugv_navigate(region_node='ground_3', ugv_type='jackal')",
+            "ugv_map_region(region_node='terrain_1', ugv_type='husky')",
+        ],
+        "",
+    );
+    let answer =
+        "The LLM's findings: comms at ground_3, terrain_1 mapped, the UAV reached (45, 100).";
+    let (url, llm_calls) = llm_server(first, plan_json(&[], answer));
+    let out = temp_dir("llm");
+    let output = Command::new(&basestation)
+        .args(["demo", "--short", "--json", "--port"])
+        .arg(free_port().to_string())
+        .arg("--out")
+        .arg(&out)
+        .env("SPINE_LLM_BASE_URL", &url)
+        .env("SPINE_LLM_MODEL", "scripted")
+        .env_remove("OPENAI_BASE_URL")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    eprintln!("{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "demo failed: {}", output.status);
+    let report = last_json(&stdout);
+    assert_eq!(report["tokens"]["planner"], "openai");
+    assert_eq!(report["answer"], answer);
+    let n = *llm_calls.lock().unwrap();
+    assert!(n >= 2, "{n} LLM calls");
+    let per_call = report["tokens"]["prompt_per_call"].as_array().unwrap();
+    assert_eq!(per_call.len(), n);
+    assert!(per_call.iter().all(|t| t == 1234), "{per_call:?}");
+    assert_eq!(report["tokens"]["completion_total"], 56 * n as u64);
+    let calls = calls(&report);
+    assert!(
+        calls.iter().any(|c| c == "uav_explore_to(x=45.0, y=100.0)"),
+        "{calls:?}"
+    );
+    assert!(report["warnings"].get("planner").is_none(), "{report}");
+}
