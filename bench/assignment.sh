@@ -6,13 +6,15 @@ cd "$(dirname "$0")/.."
 python3 -c "import scipy" 2>/dev/null || python3 -m pip install -q scipy
 cargo bench -p mapping --bench assignment -- --warm-up-time 1 --measurement-time 3
 python3 - <<'PY'
-import timeit, numpy as np
+import time, timeit, numpy as np
 from scipy.optimize import linear_sum_assignment
 for n in (50, 200):
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     m = ((i * 7919 + j * 104729 + (i * j) % 97) % 1000).astype(float)
     reps = 200
-    t = min(timeit.repeat(lambda: linear_sum_assignment(m), number=reps, repeat=5)) / reps
+    times = sorted(t / reps for t in timeit.repeat(lambda: linear_sum_assignment(m), number=reps, repeat=11))
+    cpu = sorted(t / reps for t in timeit.repeat(lambda: linear_sum_assignment(m), number=reps, repeat=11, timer=time.thread_time))
+    print(f"scipy linear_sum_assignment {n}x{n} (thread CPU time): median {cpu[5]*1e6:.1f} us, min {cpu[0]*1e6:.1f} us")
     r, c = linear_sum_assignment(m)
-    print(f"scipy linear_sum_assignment {n}x{n}: {t*1e6:.1f} us  (optimum total {m[r, c].sum():.0f})")
+    print(f"scipy linear_sum_assignment {n}x{n}: median {times[5]*1e6:.1f} us, min {times[0]*1e6:.1f} us  (optimum total {m[r, c].sum():.0f})")
 PY

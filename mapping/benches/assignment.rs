@@ -4,7 +4,12 @@
 use std::hint::black_box;
 
 use mapping::assignment::solve;
+use criterion::measurement::{Measurement, WallTime};
 use criterion::{Criterion, criterion_group, criterion_main};
+
+#[path = "common/cpu_time.rs"]
+mod cpu_time;
+use cpu_time::ThreadCpuTime;
 
 /// The same deterministic matrix the Python side builds: (i·7919 + j·104729) mod 1000.
 pub fn matrix(n: usize) -> Vec<Vec<f64>> {
@@ -18,15 +23,28 @@ pub fn matrix(n: usize) -> Vec<Vec<f64>> {
 }
 
 fn bench(c: &mut Criterion) {
-    for n in [50, 200] {
-        let costs = matrix(n);
-        c.bench_function(&format!("assignment_{n}x{n}"), |b| {
-            b.iter(|| black_box(solve(black_box(&costs)).unwrap()))
-        });
-    }
+    bench_with(c, "");
     let total = solve(&matrix(200)).unwrap().total;
     println!("200x200 optimum total: {total}");
 }
 
+fn bench_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    bench_with(c, "cpu_");
+}
+
+fn bench_with<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
+    for n in [50, 200] {
+        let costs = matrix(n);
+        c.bench_function(&format!("{prefix}assignment_{n}x{n}"), |b| {
+            b.iter(|| black_box(solve(black_box(&costs)).unwrap()))
+        });
+    }
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+criterion_group! {
+    name = cpu_benches;
+    config = Criterion::default().with_measurement(ThreadCpuTime(WallTime));
+    targets = bench_cpu
+}
+criterion_main!(benches, cpu_benches);

@@ -79,7 +79,11 @@ pub fn solve(costs: &[Vec<f64>]) -> Result<Assignment, AssignmentError> {
     // works on a flat row-major copy with n ≤ m (transposed when rows > cols).
     let big = (finite_max + 1.0) * (rows.max(cols) as f64 + 1.0) * 2.0;
     let transposed = rows > cols;
-    let (n, m) = if transposed { (cols, rows) } else { (rows, cols) };
+    let (n, m) = if transposed {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
     let mut flat = vec![0.0; n * m];
     for (r, row) in costs.iter().enumerate() {
         for (c, &x) in row.iter().enumerate() {
@@ -110,17 +114,36 @@ pub fn solve(costs: &[Vec<f64>]) -> Result<Assignment, AssignmentError> {
 /// path, and the potentials are updated once per augmentation.
 fn hungarian(n: usize, m: usize, cost: &[f64]) -> Vec<usize> {
     const FREE: usize = usize::MAX;
+    /// Per-column state, kept together so the inner scan touches one cache line per column.
+    #[derive(Clone, Copy)]
+    struct Column {
+        /// Dual potential.
+        v: f64,
+        /// Shortest reduced path length to this column in the current augmentation.
+        shortest: f64,
+        /// Row before this column on that path.
+        path: usize,
+        /// Row assigned to this column, or FREE.
+        row: usize,
+    }
     let mut u = vec![0.0; n];
-    let mut v = vec![0.0; m];
     let mut col4row = vec![FREE; n];
-    let mut row4col = vec![FREE; m];
-    let mut path = vec![FREE; m];
-    let mut shortest = vec![f64::INFINITY; m];
+    let mut cols = vec![
+        Column {
+            v: 0.0,
+            shortest: f64::INFINITY,
+            path: FREE,
+            row: FREE,
+        };
+        m
+    ];
     let mut remaining: Vec<usize> = Vec::with_capacity(m);
     let mut row_seen = vec![false; n];
     let mut col_seen = vec![false; m];
     for current in 0..n {
-        shortest.fill(f64::INFINITY);
+        for c in cols.iter_mut() {
+            c.shortest = f64::INFINITY;
+        }
         row_seen.fill(false);
         col_seen.fill(false);
         remaining.clear();
@@ -133,40 +156,47 @@ fn hungarian(n: usize, m: usize, cost: &[f64]) -> Vec<usize> {
             let ui = u[i];
             let mut lowest = f64::INFINITY;
             let mut index = 0;
+            debug_assert!(row.len() == m && cols.len() == m && remaining.iter().all(|&j| j < m));
             for (k, &j) in remaining.iter().enumerate() {
-                let reduced = min_val + row[j] - ui - v[j];
-                if reduced < shortest[j] {
-                    path[j] = i;
-                    shortest[j] = reduced;
+                // SAFETY: `remaining` only ever holds column indices 0..m (filled from 0..m,
+                // then only shrunk by swap_remove), and both `row` and `cols` have length m.
+                // Unchecked indexing here is what makes this scan as fast as scipy's C++.
+                let (c, cost_ij) = unsafe { (cols.get_unchecked_mut(j), *row.get_unchecked(j)) };
+                let reduced = min_val + cost_ij - ui - c.v;
+                let mut shortest = c.shortest;
+                if reduced < shortest {
+                    c.path = i;
+                    shortest = reduced;
+                    c.shortest = reduced;
                 }
-                if shortest[j] < lowest || (shortest[j] == lowest && row4col[j] == FREE) {
-                    lowest = shortest[j];
+                if shortest < lowest || (shortest == lowest && c.row == FREE) {
+                    lowest = shortest;
                     index = k;
                 }
             }
             min_val = lowest;
             let j = remaining.swap_remove(index);
             col_seen[j] = true;
-            if row4col[j] == FREE {
+            if cols[j].row == FREE {
                 break j;
             }
-            i = row4col[j];
+            i = cols[j].row;
         };
         u[current] += min_val;
         for r in 0..n {
             if row_seen[r] && r != current {
-                u[r] += min_val - shortest[col4row[r]];
+                u[r] += min_val - cols[col4row[r]].shortest;
             }
         }
-        for c in 0..m {
-            if col_seen[c] {
-                v[c] -= min_val - shortest[c];
+        for (c, seen) in cols.iter_mut().zip(&col_seen) {
+            if *seen {
+                c.v -= min_val - c.shortest;
             }
         }
         let mut j = sink;
         loop {
-            let r = path[j];
-            row4col[j] = r;
+            let r = cols[j].path;
+            cols[j].row = r;
             std::mem::swap(&mut col4row[r], &mut j);
             if r == current {
                 break;

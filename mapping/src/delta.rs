@@ -675,7 +675,7 @@ impl SemanticMap {
             && v >= &ver.description
         {
             let old_version = std::mem::replace(&mut ver.description, v.clone());
-            let old = std::mem::replace(&mut n.description, Some(d.clone()));
+            let old = n.description.replace(d.clone());
             patch.description = Some((old, old_version));
             changed = true;
         }
@@ -683,7 +683,7 @@ impl SemanticMap {
             && v >= &ver.confidence
         {
             let old_version = std::mem::replace(&mut ver.confidence, v.clone());
-            patch.confidence = Some((std::mem::replace(&mut n.confidence, Some(c)), old_version));
+            patch.confidence = Some((n.confidence.replace(c), old_version));
             changed = true;
         }
         for (key, value) in &u.attributes {

@@ -1,6 +1,6 @@
 //! The assignment solver against brute force, and on awkward inputs.
 
-use basestation::assignment::{AssignmentError, solve};
+use mapping::assignment::{AssignmentError, solve};
 use proptest::prelude::*;
 
 /// Minimum total over all injective maps of the smaller side into the larger (forbidden = ∞).
@@ -38,6 +38,7 @@ fn brute_force(costs: &[Vec<f64>]) -> (usize, f64) {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig::with_cases(5000))]
     #[test]
     fn matches_brute_force(rows in 0usize..6, cols in 0usize..6, seed in prop::collection::vec((0u32..100, 0u8..8), 36)) {
         let costs: Vec<Vec<f64>> = (0..rows)

@@ -43,23 +43,24 @@ pub fn run(args: Args) -> Result<ExitCode> {
             "robot_location": map.init_location(),
             "robot_locations": robot_locations,
         });
-        println!("{report}");
+        print_out(&format!("{report}\n"));
     } else {
-        println!("{}", args.file.display());
-        println!("  regions             {regions}");
-        println!("  objects             {objects}");
-        println!("  region_connections  {region_connections}");
-        println!("  object_connections  {object_connections}");
-        println!("  components          {components}");
+        use std::fmt::Write;
+        let mut out = String::new();
         let traversable = map.components(Connectivity::Traversable).len();
-        println!("  drivable components {traversable}");
-        println!(
-            "  robot_location      {}",
-            map.init_location().unwrap_or("(none)")
-        );
+        let init = map.init_location().unwrap_or("(none)");
+        let _ = writeln!(out, "{}", args.file.display());
+        let _ = writeln!(out, "  regions             {regions}");
+        let _ = writeln!(out, "  objects             {objects}");
+        let _ = writeln!(out, "  region_connections  {region_connections}");
+        let _ = writeln!(out, "  object_connections  {object_connections}");
+        let _ = writeln!(out, "  components          {components}");
+        let _ = writeln!(out, "  drivable components {traversable}");
+        let _ = writeln!(out, "  robot_location      {init}");
         for (robot, region) in robot_locations {
-            println!("    {robot:<17} {}", region.unwrap_or("(unknown)"));
+            let _ = writeln!(out, "    {robot:<17} {}", region.unwrap_or("(unknown)"));
         }
+        print_out(&out);
     }
     Ok(ExitCode::SUCCESS)
 }
