@@ -3,9 +3,9 @@
 
 use std::hint::black_box;
 
-use mapping::assignment::solve;
 use criterion::measurement::{Measurement, WallTime};
 use criterion::{Criterion, criterion_group, criterion_main};
+use mapping::assignment::solve;
 
 #[path = "common/cpu_time.rs"]
 mod cpu_time;

@@ -39,4 +39,3 @@ impl Measurement for ThreadCpuTime {
         self.0.formatter()
     }
 }
-
