@@ -48,6 +48,17 @@ pub enum Event {
         /// The robot.
         robot: String,
     },
+    /// What a robot's snapshot added to the common map (closing a gap in its delta stream
+    /// that resend requests did not heal). Logged instead of the snapshot itself: a batch
+    /// of the robot's stream up to `batch.seq`.
+    Adopted {
+        /// Mission time.
+        at: f64,
+        /// The robot.
+        robot: String,
+        /// What the snapshot adds; `seq` is the stream position it covers.
+        batch: DeltaBatch,
+    },
     /// A subtask declared failed for silence.
     Silent {
         /// Mission time.
@@ -347,17 +358,8 @@ impl Mission {
                 self.silent_robots.remove(&robot);
                 match message {
                     to_basestation::Message::Announce(_) => {}
-                    to_basestation::Message::Snapshot(reply) => {
-                        if let Some(up_to) = self.adopt_snapshot(&robot, &reply.snapshot) {
-                            out.push((
-                                robot,
-                                to_agent::Message::Ack(Ack {
-                                    stream: Stream::Deltas,
-                                    up_to,
-                                }),
-                            ));
-                        }
-                    }
+                    // Snapshots are logged as `Adopted` (see `receive`).
+                    to_basestation::Message::Snapshot(_) => {}
                     to_basestation::Message::Heartbeat(h) => {
                         if let Some(region) = &h.region {
                             self.locations.insert(robot.clone(), region.clone());
@@ -448,6 +450,29 @@ impl Mission {
                     ));
                 }
             }
+            Event::Adopted { at, robot, batch } => {
+                self.last_heard.insert(robot.clone(), *at);
+                self.silent_robots.remove(robot);
+                let mut merged = self.replica.snapshot();
+                match merged.map.apply(batch) {
+                    Ok(_) => {
+                        merged.seqs.insert(robot.clone(), batch.seq);
+                        self.replica.resync(merged);
+                        self.updates.push(batch.clone());
+                        if let Some(location) = self.replica.map().robot_location(robot) {
+                            self.locations.insert(robot.clone(), location.to_string());
+                        }
+                        out.push((
+                            robot.clone(),
+                            to_agent::Message::Ack(Ack {
+                                stream: Stream::Deltas,
+                                up_to: batch.seq,
+                            }),
+                        ));
+                    }
+                    Err(e) => eprintln!("warning: snapshot of {robot} not adopted: {e}"),
+                }
+            }
             Event::Dispatched { at, subtask, robot } => {
                 if let Some(s) = self.subtasks.iter_mut().find(|s| s.id == *subtask) {
                     s.state = SubtaskState::Dispatched {
@@ -474,36 +499,22 @@ impl Mission {
         out
     }
 
-    /// Takes what a robot's snapshot adds over the common map (its nodes, edges, attributes
-    /// and location; nothing is removed, so other robots' newer edits stay) when the snapshot
-    /// covers more of its delta stream than the replica has applied — the way out of a gap
-    /// that resend requests did not heal. Returns the robot's new applied sequence number.
-    fn adopt_snapshot(&mut self, robot: &str, snapshot: &mapping::MapSnapshot) -> Option<u64> {
+    /// What a robot's snapshot adds over the common map (its nodes, edges, attributes and
+    /// own location; nothing is removed, so other robots' newer edits stay), when the
+    /// snapshot covers more of its delta stream than the replica has applied.
+    fn snapshot_batch(&self, robot: &str, snapshot: &mapping::MapSnapshot) -> Option<DeltaBatch> {
         let theirs = snapshot.seqs.get(robot).copied()?;
         let ours = self.replica.applied_seqs().get(robot).copied().unwrap_or(0);
         if theirs <= ours {
             return None;
         }
-        let mut merged = self.replica.snapshot();
-        let mut batch = mapping::diff::diff(&merged.map, &snapshot.map, robot, theirs, 0.0);
-        batch.ops.retain(|op| {
-            !matches!(
-                op,
-                mapping::DeltaOp::RemoveNodes(_) | mapping::DeltaOp::RemoveConnections(_)
-            )
+        let mut batch = mapping::diff::diff(self.replica.map(), &snapshot.map, robot, theirs, 0.0);
+        batch.ops.retain(|op| match op {
+            mapping::DeltaOp::RemoveNodes(_) | mapping::DeltaOp::RemoveConnections(_) => false,
+            mapping::DeltaOp::UpdateRobotLocation { robot: Some(r), .. } => r == robot,
+            _ => true,
         });
-        if let Err(e) = merged.map.apply(&batch) {
-            eprintln!("warning: snapshot of {robot} not adopted: {e}");
-            return None;
-        }
-        merged.seqs.insert(robot.to_string(), theirs);
-        self.replica.resync(merged);
-        self.updates.push(batch);
-        if let Some(location) = self.replica.map().robot_location(robot) {
-            self.locations
-                .insert(robot.to_string(), location.to_string());
-        }
-        Some(theirs)
+        Some(batch)
     }
 
     fn finish(&mut self, subtask: u64, outcome: Outcome) {
@@ -538,6 +549,17 @@ impl Mission {
         now: f64,
         message: to_basestation::Message,
     ) -> Vec<(String, to_agent::Message)> {
+        if let to_basestation::Message::Snapshot(reply) = &message {
+            let robot = reply.robot.clone();
+            return match self.snapshot_batch(&robot, &reply.snapshot) {
+                Some(batch) => self.record(Event::Adopted {
+                    at: now,
+                    robot,
+                    batch,
+                }),
+                None => Vec::new(),
+            };
+        }
         self.record(Event::Inbound { at: now, message })
     }
 
