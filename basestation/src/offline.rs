@@ -615,19 +615,7 @@ impl OfflinePlanner {
             // 3. Named regions ("terrain 1"): map them, rough terrain with a rugged robot.
             // In a comms-only mission ("help reestablish comms") the places are the relay's
             //    endpoints, not things to look at.
-            let comms_only = enabling.is_some()
-                && ![
-                    "report",
-                    "inspect",
-                    "check",
-                    "investigate",
-                    "survey",
-                    "find",
-                    "map",
-                    "triage",
-                ]
-                .iter()
-                .any(|w| lower.contains(w));
+            let comms_only = enabling.is_some() && !LOOK_WORDS.iter().any(|w| lower.contains(w));
             for region in named_nodes(&looked_at, map)
                 .into_iter()
                 .filter(|_| !comms_only)
@@ -747,9 +735,15 @@ impl OfflinePlanner {
             }
 
             // 5. Deliver: the payload robot goes to the found object's region after it is found.
-            if ["deliver", "package", "containment"]
+            //    A containment device in the team goes to a chemical spill unasked.
+            let containment = team
+                .iter()
+                .any(|m| m.carries.iter().any(|c| c.contains("containment")))
+                && (lower.contains("spill") || lower.contains("chemical"));
+            if (["deliver", "package", "containment"]
                 .iter()
                 .any(|w| lower.contains(w))
+                || containment)
                 && let Some(carrier) = team
                     .iter()
                     .find(|m| !m.carries.is_empty() || m.robot.has(&Capability::Payload))
@@ -858,16 +852,18 @@ impl OfflinePlanner {
             }
         }
 
-        // 6b. Failed subtasks that named a robot are retried once with any capable robot.
+        // 6b. Failed subtasks are retried once: a navigation (its path on the graph blocked)
+        //     as an exploration to the same region by the same robot, which finds its own way
+        //     around; the others, when they named a robot, with any capable robot.
         for failed in &state.failed {
             if let Ok(call) = BehaviorCall::parse(failed) {
                 let retry = match call {
                     BehaviorCall::UgvNavigate {
                         region_node,
                         ugv_type,
-                    } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvNavigate {
+                    } => Some(BehaviorCall::UgvExploreToNode {
                         region_node,
-                        ugv_type: RobotSelector::Any,
+                        ugv_type,
                     }),
                     BehaviorCall::UgvMapRegion {
                         region_node,
@@ -906,7 +902,11 @@ impl OfflinePlanner {
                 &mut deps,
                 &mut grounding,
             );
-            for object in map.objects() {
+            let relaying_only = ["comms", "communication", "radio"]
+                .iter()
+                .any(|w| lower.contains(w))
+                && !LOOK_WORDS.iter().any(|w| lower.contains(w));
+            for object in map.objects().filter(|_| !relaying_only) {
                 let relevant = ENTITIES.iter().any(|e| {
                     mentions(mission, e)
                         && self.scorer.similarity(
@@ -987,11 +987,15 @@ impl OfflinePlanner {
                 .iter()
                 .filter_map(|t| t.target_node().map(str::to_string))
                 .collect();
-            let regions: Vec<String> =
-                spread_regions(map, wanted.max(ugvs.len()) + targeted.len(), north)
-                    .into_iter()
-                    .filter(|r| !targeted.contains(r))
-                    .collect();
+            let regions: Vec<String> = spread_regions(
+                map,
+                wanted.max(ugvs.len()) + targeted.len(),
+                north,
+                ugvs.iter().any(|m| m.robot.has(&Capability::RoughTerrain)),
+            )
+            .into_iter()
+            .filter(|r| !targeted.contains(r))
+            .collect();
             if let Some(far) = regions.first()
                 && uav.is_some()
                 && !uav_tasked
@@ -1079,6 +1083,7 @@ impl OfflinePlanner {
             ));
         }
         if tasks.is_empty()
+            && state.round == 0
             && let Some(start) = map.init_location()
         {
             push(
@@ -1259,6 +1264,23 @@ fn semantic_terms(lower: &str) -> Vec<String> {
     out
 }
 
+/// Words that ask for looking at things (a comms mission without them only places relays).
+const LOOK_WORDS: [&str; 8] = [
+    "report",
+    "inspect",
+    "check",
+    "investigate",
+    "survey",
+    "find",
+    "map",
+    "triage",
+];
+
+/// A region in rough terrain (its description says so, or its name is `terrain_*`).
+fn is_rough(n: &mapping::Node) -> bool {
+    n.description.as_deref().unwrap_or("").contains("rough") || n.name.starts_with("terrain")
+}
+
 /// The robot selector of a ground behavior call, to set.
 fn task_selector(call: &mut BehaviorCall) -> Option<&mut RobotSelector> {
     match call {
@@ -1332,8 +1354,8 @@ fn number_in(lower: &str) -> Option<usize> {
 
 /// `count` regions spread over the map: farthest-first traversal from the start (or, for
 /// "north", starting from the northernmost region).
-fn spread_regions(map: &SemanticMap, count: usize, north: bool) -> Vec<String> {
-    let regions: Vec<&mapping::Node> = map.regions().collect();
+fn spread_regions(map: &SemanticMap, count: usize, north: bool, rough_ok: bool) -> Vec<String> {
+    let regions: Vec<&mapping::Node> = map.regions().filter(|n| rough_ok || !is_rough(n)).collect();
     if regions.is_empty() {
         return Vec::new();
     }
