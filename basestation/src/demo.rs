@@ -167,6 +167,9 @@ pub fn run_demo(options: &DemoOptions) -> Result<MissionReport> {
     if options.short {
         live.config.max_rounds = 4;
     }
+    // Silence is judged on the basestation's clock: keep at least 10 wall seconds of it, so
+    // agents slowed down by a busy machine are not taken for silent.
+    live.config.silence_s = (10.0 * speed).max(live.config.silence_s);
     println!(
         "demo: world {WORLD}, prior {}, robots {}, simulation ×{speed}, basestation on {endpoint}",
         prior_path.display(),

@@ -227,7 +227,7 @@ fn basestation_killed_mid_mission_resumes_without_double_dispatch() {
         cmd.args(["run", "--mission", MISSION, "--team", TEAM, "--prior"])
             .arg(&prior)
             .args(["--listen", &endpoint, "--time-scale", &speed.to_string()])
-            .args(["--max-wall", "400", "--no-mcap"])
+            .args(["--max-wall", "400", "--no-mcap", "--silence", "100"])
             .arg("--out")
             .arg(&out)
             .stdout(Stdio::piped())
