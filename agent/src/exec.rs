@@ -589,6 +589,10 @@ impl Execution {
                         },
                         Some(o.answer),
                     ),
+                    Err(crate::robot::RobotError::NoVlm { hint, .. }) => Finished::fail(
+                        FailureReason::NoVlm,
+                        Some(format!("no VLM configured to answer {query:?}: {hint}")),
+                    ),
                     Err(e) => Finished::fail(
                         FailureReason::Other {
                             message: e.to_string(),

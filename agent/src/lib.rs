@@ -8,7 +8,8 @@
 //!   map_region, explore);
 //! - [`outbox`]: the durable store-and-forward outbox (write-ahead, fsync, survives kill -9);
 //! - [`agent`]: the core tying them together, plain data in and out;
-//! - [`link`]: the zenoh session (loopback peer default, multicast scouting off).
+//! - [`link`]: the zenoh session (loopback peer default, multicast scouting off);
+//! - `ros2` (feature `ros2`, on by default): the ROS 2 robot interface over `ros2-client`.
 
 #![warn(missing_docs)]
 
@@ -18,6 +19,8 @@ pub mod link;
 pub mod outbox;
 pub mod profile;
 pub mod robot;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 
 pub use agent::{Agent, AgentError, Timing};
 pub use outbox::Outbox;

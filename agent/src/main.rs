@@ -1,6 +1,8 @@
 //! `agent --profile FILE [--zenoh-config FILE] [--sim WORLD]`: runs one robot's agent.
 //! With `--sim` the robot is simulated (issue F) in its own copy of the world; the prior map
-//! is `--map FILE` or the world's ground-truth map.
+//! is `--map FILE` or the world's ground-truth map. Without `--sim` the robot is reached over
+//! ROS 2 (the profile's `topics`, `namespace` and `ros2` section); the prior map is `--map
+//! FILE` or empty.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -9,6 +11,7 @@ use agent::link::{DEFAULT_CONNECT, ZenohLink, default_config, load_config};
 use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use mapping::SemanticMap;
 
 #[derive(Parser, Debug)]
 #[command(about = "The per-robot SPINE-HT agent")]
@@ -63,25 +66,79 @@ fn main() -> Result<()> {
         bail!("--speed {} must be ≥ 0", args.speed);
     }
     let profile = AgentProfile::load(&args.profile)?;
-    let name = profile.name.clone();
     let config = match &args.zenoh_config {
         Some(path) => load_config(path)?,
         None => default_config(&args.connect, &args.listen)?,
     };
-    let Some(world_name) = &args.sim else {
-        bail!(
-            "only the simulator robot interface is built into this agent: pass --sim WORLD (the ROS 2 interface is not implemented yet)"
-        );
+    let read_map = |path: &PathBuf| -> Result<SemanticMap> {
+        mapping::read_prior_map_file(path).with_context(|| format!("--map {}", path.display()))
     };
-    let spec = sim::WorldSpec::load(world_name).with_context(|| format!("--sim {world_name}"))?;
+    match &args.sim {
+        Some(world_name) => {
+            let spec =
+                sim::WorldSpec::load(world_name).with_context(|| format!("--sim {world_name}"))?;
+            let prior = match &args.map {
+                Some(path) => read_map(path)?,
+                None => sim::truth_map(&spec).context("ground-truth map of the world")?,
+            };
+            let start = profile.sim_start.unwrap_or(spec.start);
+            let world = sim::World::new(spec, args.seed);
+            let robot = SimRobot::new(world, &profile, start)?;
+            let height = robot.lidar_height();
+            run(&args, profile, prior, config, robot, height)
+        }
+        None => ros2(&args, profile, config, read_map),
+    }
+}
+
+#[cfg(feature = "ros2")]
+fn ros2(
+    args: &Args,
+    profile: AgentProfile,
+    config: zenoh::Config,
+    read_map: impl Fn(&PathBuf) -> Result<SemanticMap>,
+) -> Result<()> {
     let prior = match &args.map {
-        Some(path) => mapping::read_prior_map_file(path)
-            .with_context(|| format!("--map {}", path.display()))?,
-        None => sim::truth_map(&spec).context("ground-truth map of the world")?,
+        Some(path) => read_map(path)?,
+        None => SemanticMap::new(),
     };
-    let start = profile.sim_start.unwrap_or(spec.start);
-    let world = sim::World::new(spec, args.seed);
-    let mut robot = SimRobot::new(world, &profile, start)?;
+    let robot = agent::ros2::Ros2Robot::connect(&profile)?;
+    eprintln!(
+        "[{}] ROS 2 domain {} ({:?} navigation), namespace {}: {}",
+        profile.name,
+        profile.ros2.domain_id,
+        profile.ros2.navigation,
+        profile.namespace.as_deref().unwrap_or("/"),
+        robot
+            .topics()
+            .iter()
+            .map(|(f, t)| format!("{f} ({t})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let height = profile.ros2.lidar_height;
+    run(args, profile, prior, config, robot, height)
+}
+
+#[cfg(not(feature = "ros2"))]
+fn ros2(
+    _args: &Args,
+    _profile: AgentProfile,
+    _config: zenoh::Config,
+    _read_map: impl Fn(&PathBuf) -> Result<SemanticMap>,
+) -> Result<()> {
+    bail!("this agent was built without the `ros2` feature: pass --sim WORLD, or rebuild with it")
+}
+
+fn run<R: RobotInterface>(
+    args: &Args,
+    profile: AgentProfile,
+    prior: SemanticMap,
+    config: zenoh::Config,
+    mut robot: R,
+    lidar_height: f64,
+) -> Result<()> {
+    let name = profile.name.clone();
     let state = args.state.clone().unwrap_or_else(|| profile.state_dir());
     let timing = Timing {
         heartbeat: args.heartbeat,
@@ -93,7 +150,7 @@ fn main() -> Result<()> {
     let mut agent = Agent::new(profile, prior, &state, timing)?;
     if lidar && !args.no_mapper {
         agent
-            .enable_free_space_mapper(robot.lidar_height())
+            .enable_free_space_mapper(lidar_height)
             .map_err(|e| anyhow::anyhow!("free-space mapper: {e}"))?;
     }
     let r = agent.recovery().clone();
@@ -126,7 +183,7 @@ fn main() -> Result<()> {
                 eprintln!("[{name}] {e}");
             }
         }
-        for line in agent.take_log() {
+        for line in agent.take_log().into_iter().chain(robot.take_log()) {
             eprintln!("[{name}] t={:.1} {line}", robot.time());
         }
         let elapsed = robot.time() - start_time;

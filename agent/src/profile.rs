@@ -61,6 +61,72 @@ impl Default for Topics {
     }
 }
 
+/// How goals reach the robot's navigation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Navigation {
+    /// Nav2 `NavigateToPose` action; when no server answers, the `cmd_vel` controller.
+    Nav2,
+    /// A `geometry_msgs/PoseStamped` on `topics.goal_pose`; arrival judged from odometry.
+    GoalPose,
+    /// The agent's own controller on `topics.cmd_vel` (stops for scan returns ahead).
+    CmdVel,
+}
+
+/// The ROS 2 side of a profile (used when the agent runs without `--sim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2Settings {
+    /// DDS domain id (`ROS_DOMAIN_ID`), 0 to 232.
+    pub domain_id: u16,
+    /// Addresses of the network interfaces DDS uses (default: loopback only; list the
+    /// robot's interface address to reach other hosts).
+    pub networks: Vec<String>,
+    /// How goals are sent.
+    pub navigation: Navigation,
+    /// Service mapping of the robot's RMW: `enhanced` (Fast DDS, default), `cyclone`, `basic`.
+    pub service_mapping: String,
+    /// Frame of goals and odometry poses.
+    pub frame_id: String,
+    /// LiDAR height above the ground, metres.
+    pub lidar_height: f64,
+    /// Seconds to wait for the Nav2 action server to accept a goal before falling back to
+    /// `cmd_vel`.
+    pub action_wait_s: f64,
+    /// Goal reached within this distance (goal topic and `cmd_vel` modes), metres.
+    pub arrive_tolerance: f64,
+    /// The `cmd_vel` controller stops for a scan return closer than this ahead, metres.
+    pub stop_distance: f64,
+    /// Yaw-rate limit of the `cmd_vel` controller, rad/s.
+    pub max_turn_rate: f64,
+    /// A camera image older than this is not inspected, seconds.
+    pub image_max_age_s: f64,
+    /// OpenAI-compatible VLM base URL (default: the environment, see `models::vlm`).
+    pub vlm_base_url: Option<String>,
+    /// VLM model name (default: the environment).
+    pub vlm_model: Option<String>,
+}
+
+impl Default for Ros2Settings {
+    fn default() -> Self {
+        Ros2Settings {
+            domain_id: 0,
+            networks: vec!["127.0.0.1".into()],
+            navigation: Navigation::Nav2,
+            service_mapping: "enhanced".into(),
+            frame_id: "map".into(),
+            lidar_height: 0.4,
+            action_wait_s: 3.0,
+            arrive_tolerance: 0.5,
+            stop_distance: 0.6,
+            max_turn_rate: 1.0,
+            image_max_age_s: 2.0,
+            vlm_base_url: None,
+            vlm_model: None,
+        }
+    }
+}
+
 /// One robot's profile.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -83,6 +149,9 @@ pub struct AgentProfile {
     /// ROS 2 namespace (`/jackal_1`).
     #[serde(default)]
     pub namespace: Option<String>,
+    /// ROS 2 settings (domain, networks, navigation mode, ...).
+    #[serde(default)]
+    pub ros2: Ros2Settings,
     /// Distance between regions the agent places along its driven path, metres.
     #[serde(default = "default_spacing")]
     pub region_spacing: f64,
@@ -121,6 +190,45 @@ impl AgentProfile {
                 "speeds.nominal {} exceeds speeds.max {}",
                 profile.speeds.nominal, profile.speeds.max
             )));
+        }
+        let r = &profile.ros2;
+        if r.domain_id > 232 {
+            return Err(fail(format!("ros2.domain_id {} is above 232", r.domain_id)));
+        }
+        for n in &r.networks {
+            if n.parse::<std::net::IpAddr>().is_err() {
+                return Err(fail(format!(
+                    "ros2.networks entry {n:?} is not an IP address"
+                )));
+            }
+        }
+        if !["enhanced", "cyclone", "basic"].contains(&r.service_mapping.as_str()) {
+            return Err(fail(format!(
+                "ros2.service_mapping {:?} is not enhanced, cyclone or basic",
+                r.service_mapping
+            )));
+        }
+        for (what, v) in [
+            ("ros2.action_wait_s", r.action_wait_s),
+            ("ros2.arrive_tolerance", r.arrive_tolerance),
+            ("ros2.stop_distance", r.stop_distance),
+            ("ros2.max_turn_rate", r.max_turn_rate),
+            ("ros2.image_max_age_s", r.image_max_age_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(fail(format!("{what} must be a positive number, found {v}")));
+            }
+        }
+        if !(r.lidar_height.is_finite() && r.lidar_height >= 0.0) {
+            return Err(fail(format!(
+                "ros2.lidar_height must be ≥ 0, found {}",
+                r.lidar_height
+            )));
+        }
+        if let Some(ns) = &profile.namespace
+            && !ns.starts_with('/')
+        {
+            return Err(fail(format!("namespace {ns:?} must start with '/'")));
         }
         if let Some(s) = profile.sim_start
             && !s.iter().all(|v| v.is_finite())

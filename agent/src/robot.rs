@@ -77,6 +77,14 @@ pub enum RobotError {
         /// What is wrong.
         problem: String,
     },
+    /// Inspection needs a VLM and none is configured.
+    #[error("robot {robot}: no VLM configured ({hint})")]
+    NoVlm {
+        /// Robot name.
+        robot: String,
+        /// What is missing.
+        hint: String,
+    },
     /// The middleware failed.
     #[error("robot {robot}: {problem}")]
     Transport {
@@ -108,6 +116,10 @@ pub trait RobotInterface {
     fn detections(&mut self) -> Vec<Detection>;
     /// Captures an image of `object` and asks the VLM `query` about it.
     fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError>;
+    /// Log lines of the interface since the last call (fallbacks, bad messages).
+    fn take_log(&mut self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// A robot in the simulator: its own copy of the world with this one robot, stepped in

@@ -1,0 +1,851 @@
+//! The ROS 2 robot interface ([`Ros2Robot`]) over `ros2-client` (DDS): odometry, laser scans,
+//! point clouds and camera images in; navigation goals out as a Nav2 `NavigateToPose`
+//! action, a `geometry_msgs/PoseStamped` goal topic, or velocity commands on `cmd_vel`
+//! (the fallback when no Nav2 action server answers). Topic names come from the robot
+//! profile (`topics`, relative to `namespace`); the DDS settings from its `ros2` section.
+//!
+//! Robot time is wall-clock seconds since the interface was created; [`Ros2Robot::advance`]
+//! waits that long while it takes the messages that arrive.
+
+pub mod convert;
+pub mod msgs;
+
+use std::net::{IpAddr, Ipv4Addr};
+use std::time::{Duration, Instant};
+
+use models::Vlm;
+use protocol::to_basestation::Pose2;
+use ros2_client::action::ActionClientQosPolicies;
+use ros2_client::action_msgs::GoalStatusEnum;
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::{ActionClient, Context, Node, Publisher, ServiceMapping, Subscription};
+use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
+use ros2_client::{ActionTypeName, MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId};
+
+use crate::profile::{AgentProfile, Navigation, Ros2Settings, Topics};
+use crate::robot::{Detection, Motion, Observation, RobotError, RobotInterface, Scan};
+pub use convert::{cloud_to_scan, image_to_rgb};
+use msgs::{
+    Header, Image, LaserScan, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult,
+    Odometry, PointCloud2, Pose, PoseStamped, Quaternion, Time, Twist,
+};
+
+type NavClient = ActionClient<NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseFeedback>;
+type GoalId = ros2_client::action_msgs::GoalId;
+
+/// Velocity commands are repeated at this period while one is active, seconds.
+const CMD_PERIOD_S: f64 = 0.1;
+
+/// How many messages of each kind arrived (for logs and tests).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Received {
+    /// `nav_msgs/Odometry`.
+    pub odometry: u64,
+    /// `sensor_msgs/LaserScan`.
+    pub scans: u64,
+    /// `sensor_msgs/PointCloud2`.
+    pub clouds: u64,
+    /// `sensor_msgs/Image`.
+    pub images: u64,
+    /// Messages that failed to decode or convert (logged).
+    pub bad: u64,
+}
+
+#[derive(Debug, Clone)]
+enum NavPhase {
+    /// Goal sent, waiting for the server to accept it.
+    Requested { req: RmwRequestId },
+    /// Accepted; result requested.
+    Accepted { result_req: RmwRequestId },
+}
+
+#[derive(Debug, Clone)]
+enum Drive {
+    Idle,
+    /// A Nav2 goal.
+    Nav2 {
+        goal: [f64; 2],
+        goal_id: GoalId,
+        sent: f64,
+        phase: NavPhase,
+    },
+    /// A goal published on the `PoseStamped` topic: arrival judged from odometry.
+    GoalTopic {
+        goal: [f64; 2],
+    },
+    /// The agent's own controller on `cmd_vel`; `blocked` names what is in the way.
+    Controller {
+        goal: [f64; 2],
+        blocked: Option<String>,
+    },
+    /// A velocity the behavior asked for.
+    Velocity {
+        v: f64,
+        w: f64,
+    },
+    /// The last goal ended so.
+    Ended(Motion),
+}
+
+/// A robot reached over ROS 2.
+pub struct Ros2Robot {
+    name: String,
+    settings: Ros2Settings,
+    names: Topics,
+    max_speed: f64,
+    topics: Vec<(String, String)>,
+    // Entities before the node and context they belong to (drop order).
+    odom: Subscription<Odometry>,
+    scan: Option<Subscription<LaserScan>>,
+    points: Option<Subscription<PointCloud2>>,
+    image_sub: Option<Subscription<Image>>,
+    cmd_vel: Publisher<Twist>,
+    goal_pub: Option<Publisher<PoseStamped>>,
+    nav: Option<NavClient>,
+    _node: Node,
+    _context: Context,
+    start: Instant,
+    next_advance: f64,
+    pose: Option<Pose2>,
+    latest_scan: Option<Scan>,
+    pending: Vec<Scan>,
+    image: Option<(f64, Image)>,
+    drive: Drive,
+    nav2_missing: bool,
+    last_cmd: f64,
+    vlm: Box<dyn Vlm + Send>,
+    received: Received,
+    log: Vec<String>,
+}
+
+fn wrap(a: f64) -> f64 {
+    let mut a = a % std::f64::consts::TAU;
+    if a > std::f64::consts::PI {
+        a -= std::f64::consts::TAU;
+    } else if a <= -std::f64::consts::PI {
+        a += std::f64::consts::TAU;
+    }
+    a
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// Reliable, volatile, keep the last 10: commands, goals and action services.
+fn reliable() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(20)),
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// Best effort, keep the last 10: matches both reliable and best-effort sensor writers.
+fn sensor() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .history(History::KeepLast { depth: 10 })
+}
+
+impl Ros2Robot {
+    /// Joins DDS domain `profile.ros2.domain_id` on the profile's networks (loopback by
+    /// default), creates node `spine_agent` in the profile's namespace and its topics; the
+    /// VLM comes from the profile's `ros2.vlm_*` settings or the environment
+    /// (`models::vlm::vlm_from_settings`), a `NoVlm` naming what is missing otherwise.
+    pub fn connect(profile: &AgentProfile) -> Result<Ros2Robot, RobotError> {
+        let settings = profile.ros2.clone();
+        let vlm = models::vlm::vlm_from_settings(&models::VlmSettings {
+            base_url: settings.vlm_base_url.clone(),
+            model: settings.vlm_model.clone(),
+            api_key: None,
+        });
+        let networks: Vec<IpAddr> = if settings.networks.is_empty() {
+            vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]
+        } else {
+            settings
+                .networks
+                .iter()
+                .map(|n| {
+                    n.parse().map_err(|e| RobotError::Refused {
+                        robot: profile.name.clone(),
+                        problem: format!("ros2.networks entry {n:?}: {e}"),
+                    })
+                })
+                .collect::<Result<_, _>>()?
+        };
+        let transport = |what: String| RobotError::Transport {
+            robot: profile.name.clone(),
+            problem: what,
+        };
+        let participant = DomainParticipantBuilder::new(settings.domain_id)
+            .with_only_networks(networks)
+            .build()
+            .map_err(|e| transport(format!("DDS domain {}: {e:?}", settings.domain_id)))?;
+        let context = Context::from_domain_participant(participant)
+            .map_err(|e| transport(format!("ROS 2 context: {e:?}")))?;
+        Ros2Robot::with_context(context, profile, vlm)
+    }
+
+    /// Like [`Ros2Robot::connect`] on an existing context and with a given VLM.
+    pub fn with_context(
+        context: Context,
+        profile: &AgentProfile,
+        vlm: Box<dyn Vlm + Send>,
+    ) -> Result<Ros2Robot, RobotError> {
+        let name = profile.name.clone();
+        let settings = profile.ros2.clone();
+        let fail = |what: String| RobotError::Transport {
+            robot: name.clone(),
+            problem: what,
+        };
+        let namespace = profile.namespace.clone().unwrap_or_else(|| "/".to_string());
+        let node_name = NodeName::new(&namespace, "spine_agent")
+            .map_err(|e| fail(format!("node name in namespace {namespace:?}: {e:?}")))?;
+        let mut node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .map_err(|e| fail(format!("node: {e:?}")))?;
+        let mut topics = Vec::new();
+        let t = &profile.topics;
+        macro_rules! topic {
+            ($field:literal, $name:expr, $pkg:literal, $ty:literal, $qos:expr) => {{
+                let full = Name::parse(&$name)
+                    .map_err(|e| fail(format!("topics.{} {:?}: {e:?}", $field, $name)))?;
+                let topic = node
+                    .create_topic(&full, MessageTypeName::new($pkg, $ty), &$qos)
+                    .map_err(|e| fail(format!("topic {}: {e:?}", $name)))?;
+                topics.push(($field.to_string(), format!("{}/{}", $pkg, $ty)));
+                topic
+            }};
+        }
+        let odom_topic = topic!("odom", t.odom, "nav_msgs", "Odometry", sensor());
+        let odom = node
+            .create_subscription(&odom_topic, Some(sensor()))
+            .map_err(|e| fail(format!("subscribe {}: {e:?}", t.odom)))?;
+        let scan = if t.scan.is_empty() {
+            None
+        } else {
+            let tp = topic!("scan", t.scan, "sensor_msgs", "LaserScan", sensor());
+            Some(
+                node.create_subscription(&tp, Some(sensor()))
+                    .map_err(|e| fail(format!("subscribe {}: {e:?}", t.scan)))?,
+            )
+        };
+        let points = if t.points.is_empty() {
+            None
+        } else {
+            let tp = topic!("points", t.points, "sensor_msgs", "PointCloud2", sensor());
+            Some(
+                node.create_subscription(&tp, Some(sensor()))
+                    .map_err(|e| fail(format!("subscribe {}: {e:?}", t.points)))?,
+            )
+        };
+        let image_sub = if t.image.is_empty() {
+            None
+        } else {
+            let tp = topic!("image", t.image, "sensor_msgs", "Image", sensor());
+            Some(
+                node.create_subscription(
+                    &tp,
+                    Some(sensor().history(History::KeepLast { depth: 1 })),
+                )
+                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image)))?,
+            )
+        };
+        let cmd_topic = topic!("cmd_vel", t.cmd_vel, "geometry_msgs", "Twist", reliable());
+        let cmd_vel = node
+            .create_publisher(&cmd_topic, Some(reliable()))
+            .map_err(|e| fail(format!("publish {}: {e:?}", t.cmd_vel)))?;
+        let goal_pub = if settings.navigation == Navigation::GoalPose {
+            let tp = topic!(
+                "goal_pose",
+                t.goal_pose,
+                "geometry_msgs",
+                "PoseStamped",
+                reliable()
+            );
+            Some(
+                node.create_publisher(&tp, Some(reliable()))
+                    .map_err(|e| fail(format!("publish {}: {e:?}", t.goal_pose)))?,
+            )
+        } else {
+            None
+        };
+        let nav = if settings.navigation == Navigation::Nav2 {
+            let action = Name::parse(&t.navigate_to_pose).map_err(|e| {
+                fail(format!(
+                    "topics.navigate_to_pose {:?}: {e:?}",
+                    t.navigate_to_pose
+                ))
+            })?;
+            let qos = ActionClientQosPolicies {
+                goal_service: reliable(),
+                result_service: reliable(),
+                cancel_service: reliable(),
+                feedback_subscription: reliable(),
+                status_subscription: reliable(),
+            };
+            let mapping = match settings.service_mapping.as_str() {
+                "basic" => ServiceMapping::Basic,
+                "cyclone" => ServiceMapping::Cyclone,
+                _ => ServiceMapping::Enhanced,
+            };
+            let client = node
+                .create_action_client(
+                    mapping,
+                    &action,
+                    &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
+                    qos,
+                )
+                .map_err(|e| fail(format!("action client {}: {e:?}", t.navigate_to_pose)))?;
+            topics.push((
+                "navigate_to_pose".into(),
+                "nav2_msgs/action/NavigateToPose".into(),
+            ));
+            Some(client)
+        } else {
+            None
+        };
+        Ok(Ros2Robot {
+            name,
+            max_speed: profile.speeds.max,
+            settings,
+            names: profile.topics.clone(),
+            topics,
+            odom,
+            scan,
+            points,
+            image_sub,
+            cmd_vel,
+            goal_pub,
+            nav,
+            _node: node,
+            _context: context,
+            start: Instant::now(),
+            next_advance: 0.0,
+            pose: None,
+            latest_scan: None,
+            pending: Vec::new(),
+            image: None,
+            drive: Drive::Idle,
+            nav2_missing: false,
+            last_cmd: f64::NEG_INFINITY,
+            vlm,
+            received: Received::default(),
+            log: Vec::new(),
+        })
+    }
+
+    /// Profile field and message type of each topic in use.
+    pub fn topics(&self) -> &[(String, String)] {
+        &self.topics
+    }
+
+    /// Message counts so far.
+    pub fn received(&self) -> Received {
+        self.received
+    }
+
+    /// `true` once a Nav2 goal went unanswered and goals go to the `cmd_vel` controller.
+    pub fn using_fallback(&self) -> bool {
+        self.nav2_missing
+    }
+
+    /// Replaces the VLM (tests, or a model chosen at run time).
+    pub fn set_vlm(&mut self, vlm: Box<dyn Vlm + Send>) {
+        self.vlm = vlm;
+    }
+
+    fn now(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    fn refused(&self, problem: String) -> RobotError {
+        RobotError::Refused {
+            robot: self.name.clone(),
+            problem,
+        }
+    }
+
+    fn publish_twist(&mut self, v: f64, w: f64) -> Result<(), RobotError> {
+        self.last_cmd = self.now();
+        self.cmd_vel
+            .publish(Twist::planar(v, w))
+            .map_err(|e| RobotError::Transport {
+                robot: self.name.clone(),
+                problem: format!("publish on {}: {e:?}", self.names.cmd_vel),
+            })
+    }
+
+    fn cancel_nav2(&mut self) {
+        if let (Drive::Nav2 { goal_id, .. }, Some(nav)) = (&self.drive, &self.nav)
+            && let Err(e) = nav.cancel_goal(*goal_id)
+        {
+            self.log.push(format!("Nav2 cancel failed: {e:?}"));
+        }
+    }
+
+    fn pose_stamped(&self, x: f64, y: f64) -> PoseStamped {
+        let yaw = self.pose.map_or(0.0, |p| (y - p.y).atan2(x - p.x));
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        PoseStamped {
+            header: Header {
+                stamp: Time::from_secs(now),
+                frame_id: self.settings.frame_id.clone(),
+            },
+            pose: Pose {
+                position: msgs::Point { x, y, z: 0.0 },
+                orientation: Quaternion::from_yaw(yaw),
+            },
+        }
+    }
+
+    /// Takes every message that arrived.
+    fn drain(&mut self) {
+        let now = self.now();
+        loop {
+            match self.odom.take() {
+                Ok(Some((o, _))) => {
+                    let p = o.pose.pose;
+                    let pose = Pose2 {
+                        x: p.position.x,
+                        y: p.position.y,
+                        yaw: p.orientation.yaw(),
+                    };
+                    if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
+                        self.pose = Some(pose);
+                        self.received.odometry += 1;
+                    } else {
+                        self.received.bad += 1;
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    self.received.bad += 1;
+                    self.log
+                        .push(format!("odometry {}: {e:?}", self.names.odom));
+                    break;
+                }
+            }
+        }
+        let mut scans = Vec::new();
+        if let Some(sub) = &self.scan {
+            loop {
+                match sub.take() {
+                    Ok(Some((s, _))) => scans.push(Ok(s)),
+                    Ok(None) => break,
+                    Err(e) => {
+                        scans.push(Err(format!("scan {}: {e:?}", self.names.scan)));
+                        break;
+                    }
+                }
+            }
+        }
+        let mut clouds = Vec::new();
+        if let Some(sub) = &self.points {
+            loop {
+                match sub.take() {
+                    Ok(Some((c, _))) => clouds.push(Ok(c)),
+                    Ok(None) => break,
+                    Err(e) => {
+                        clouds.push(Err(format!("{e:?}")));
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some(sub) = &self.image_sub {
+            loop {
+                match sub.take() {
+                    Ok(Some((img, _))) => {
+                        self.received.images += 1;
+                        self.image = Some((now, img));
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        self.received.bad += 1;
+                        self.log.push(format!("image {}: {e:?}", self.names.image));
+                        break;
+                    }
+                }
+            }
+        }
+        let Some(pose) = self.pose else {
+            return; // scans without a pose are of no use
+        };
+        let height = self.settings.lidar_height;
+        for s in scans {
+            match s {
+                Ok(s) => {
+                    self.received.scans += 1;
+                    self.pending.push(Scan {
+                        stamp: now,
+                        pose,
+                        height,
+                        angle_min: s.angle_min,
+                        angle_increment: s.angle_increment,
+                        range_min: s.range_min,
+                        range_max: s.range_max,
+                        ranges: s.ranges,
+                    });
+                }
+                Err(e) => {
+                    self.received.bad += 1;
+                    self.log.push(e);
+                }
+            }
+        }
+        for c in clouds {
+            match c.and_then(|c| cloud_to_scan(&c, height, 360)) {
+                Ok(planar) => {
+                    self.received.clouds += 1;
+                    self.pending.push(Scan {
+                        stamp: now,
+                        pose,
+                        height,
+                        angle_min: planar.angle_min,
+                        angle_increment: planar.angle_increment,
+                        range_min: planar.range_min,
+                        range_max: planar.range_max,
+                        ranges: planar.ranges,
+                    });
+                }
+                Err(e) => {
+                    self.received.bad += 1;
+                    self.log.push(format!("points {}: {e}", self.names.points));
+                }
+            }
+        }
+        if let Some(last) = self.pending.last() {
+            self.latest_scan = Some(last.clone());
+        }
+    }
+}
+
+impl Ros2Robot {
+    /// The nearest return ahead (±20°) closer than the stop distance, in the latest scan
+    /// of the last second.
+    fn obstacle_ahead(&self, now: f64) -> Option<String> {
+        let s = self.latest_scan.as_ref().filter(|s| now - s.stamp <= 1.0)?;
+        let mut nearest: Option<f32> = None;
+        for (i, r) in s.ranges.iter().enumerate() {
+            let bearing = s.angle_min + i as f32 * s.angle_increment;
+            let bearing = wrap(bearing as f64);
+            if bearing.abs() <= 0.35
+                && r.is_finite()
+                && *r >= s.range_min
+                && (*r as f64) < self.settings.stop_distance
+            {
+                nearest = Some(nearest.map_or(*r, |n| n.min(*r)));
+            }
+        }
+        nearest.map(|d| format!("a scan return {d:.2} m ahead"))
+    }
+
+    /// Moves the goal state machine on: Nav2 responses and results, arrival on the goal
+    /// topic, the cmd_vel controller, repeated velocity commands.
+    fn update_drive(&mut self) {
+        let now = self.now();
+        let pos = self.pose.map(|p| [p.x, p.y]);
+        let tolerance = self.settings.arrive_tolerance;
+        match self.drive.clone() {
+            Drive::Nav2 {
+                goal,
+                goal_id,
+                sent,
+                phase,
+            } => {
+                let Some(nav) = &self.nav else {
+                    self.drive = Drive::Controller {
+                        goal,
+                        blocked: None,
+                    };
+                    return;
+                };
+                let mut next = None;
+                match phase {
+                    NavPhase::Requested { req } => match nav.receive_goal_response(req) {
+                        Ok(Some(resp)) if resp.accepted => match nav.request_result(goal_id) {
+                            Ok(result_req) => {
+                                next = Some(Drive::Nav2 {
+                                    goal,
+                                    goal_id,
+                                    sent,
+                                    phase: NavPhase::Accepted { result_req },
+                                })
+                            }
+                            Err(e) => {
+                                self.log.push(format!(
+                                    "Nav2 {}: result request failed: {e:?}",
+                                    self.names.navigate_to_pose
+                                ));
+                                next = Some(Drive::Ended(Motion::NoPath));
+                            }
+                        },
+                        Ok(Some(_)) => {
+                            self.log.push(format!(
+                                "Nav2 {} rejected the goal ({:.1}, {:.1})",
+                                self.names.navigate_to_pose, goal[0], goal[1]
+                            ));
+                            next = Some(Drive::Ended(Motion::NoPath));
+                        }
+                        Ok(None) if now - sent > self.settings.action_wait_s => {
+                            self.log.push(format!(
+                                "no Nav2 action server answered on {} within {:.1} s: driving with {} instead",
+                                self.names.navigate_to_pose, self.settings.action_wait_s, self.names.cmd_vel
+                            ));
+                            self.nav2_missing = true;
+                            next = Some(Drive::Controller {
+                                goal,
+                                blocked: None,
+                            });
+                        }
+                        Ok(None) => {}
+                        Err(e) => {
+                            self.log.push(format!(
+                                "Nav2 {}: {e:?}; driving with {} instead",
+                                self.names.navigate_to_pose, self.names.cmd_vel
+                            ));
+                            self.nav2_missing = true;
+                            next = Some(Drive::Controller {
+                                goal,
+                                blocked: None,
+                            });
+                        }
+                    },
+                    NavPhase::Accepted { result_req } => match nav.receive_result(result_req) {
+                        Ok(Some((GoalStatusEnum::Succeeded, _))) => {
+                            next = Some(Drive::Ended(Motion::Arrived))
+                        }
+                        Ok(Some((GoalStatusEnum::Canceled, _))) => {
+                            next = Some(Drive::Ended(Motion::Idle))
+                        }
+                        Ok(Some((status, result))) => {
+                            self.log.push(format!(
+                                "Nav2 ended the goal ({:.1}, {:.1}) as {status:?}: error {} {}",
+                                goal[0], goal[1], result.error_code, result.error_msg
+                            ));
+                            next = Some(Drive::Ended(Motion::NoPath));
+                        }
+                        Ok(None) => {}
+                        Err(e) => self.log.push(format!(
+                            "Nav2 {}: result: {e:?}",
+                            self.names.navigate_to_pose
+                        )),
+                    },
+                }
+                // Feedback and status are not needed (odometry gives the pose): drop them.
+                while let Ok(Some(_)) = nav.receive_feedback(goal_id) {}
+                while let Ok(Some(_)) = nav.receive_status() {}
+                if let Some(n) = next {
+                    self.drive = n;
+                }
+            }
+            Drive::GoalTopic { goal } => {
+                if pos.is_some_and(|p| dist(p, goal) <= tolerance) {
+                    self.drive = Drive::Ended(Motion::Arrived);
+                }
+            }
+            Drive::Controller { goal, .. } => {
+                let Some(p) = self.pose else {
+                    return;
+                };
+                if now - self.last_cmd < CMD_PERIOD_S {
+                    return;
+                }
+                let d = dist([p.x, p.y], goal);
+                if d <= tolerance {
+                    let _ = self.publish_twist(0.0, 0.0);
+                    self.drive = Drive::Ended(Motion::Arrived);
+                    return;
+                }
+                let err = wrap((goal[1] - p.y).atan2(goal[0] - p.x) - p.yaw);
+                let turn = self.settings.max_turn_rate;
+                let w = (1.5 * err).clamp(-turn, turn);
+                let mut v = if err.abs() > 0.6 {
+                    0.0
+                } else {
+                    (self.max_speed * err.cos() * (d / 1.5).min(1.0)).max(0.1)
+                };
+                let blocked = if v > 0.0 {
+                    self.obstacle_ahead(now)
+                } else {
+                    None
+                };
+                if blocked.is_some() {
+                    v = 0.0;
+                }
+                if let Err(e) = self.publish_twist(v, if blocked.is_some() { 0.0 } else { w }) {
+                    self.log.push(e.to_string());
+                }
+                self.drive = Drive::Controller { goal, blocked };
+            }
+            Drive::Velocity { v, w } => {
+                if now - self.last_cmd >= CMD_PERIOD_S
+                    && let Err(e) = self.publish_twist(v, w)
+                {
+                    self.log.push(e.to_string());
+                }
+            }
+            Drive::Idle | Drive::Ended(_) => {}
+        }
+    }
+}
+
+impl RobotInterface for Ros2Robot {
+    fn time(&self) -> f64 {
+        self.now()
+    }
+
+    fn advance(&mut self, dt: f64) -> Vec<Scan> {
+        let dt = if dt.is_finite() {
+            dt.clamp(0.0, 10.0)
+        } else {
+            0.0
+        };
+        let now = self.now();
+        // A steady cadence; after falling far behind, start again from now.
+        let mut target = self.next_advance + dt;
+        if target < now - dt {
+            target = now;
+        }
+        self.next_advance = target;
+        loop {
+            self.drain();
+            self.update_drive();
+            let left = target - self.now();
+            if left <= 0.0 {
+                break;
+            }
+            std::thread::sleep(Duration::from_secs_f64(left.min(0.002)));
+        }
+        std::mem::take(&mut self.pending)
+    }
+
+    fn pose(&self) -> Option<Pose2> {
+        self.pose
+    }
+
+    fn motion(&self) -> Motion {
+        match &self.drive {
+            Drive::Idle => Motion::Idle,
+            Drive::Nav2 { .. } | Drive::GoalTopic { .. } | Drive::Velocity { .. } => Motion::Moving,
+            Drive::Controller { blocked, .. } => match blocked {
+                Some(by) => Motion::Blocked { by: by.clone() },
+                None => Motion::Moving,
+            },
+            Drive::Ended(m) => m.clone(),
+        }
+    }
+
+    fn go_to(&mut self, x: f64, y: f64) -> Result<(), RobotError> {
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(self.refused(format!("goal ({x}, {y}) is not finite")));
+        }
+        let goal = [x, y];
+        // A new Nav2 goal pre-empts the active one on the server; other modes cancel here.
+        let renav = matches!(self.drive, Drive::Nav2 { .. })
+            && self.settings.navigation == Navigation::Nav2
+            && !self.nav2_missing;
+        if !renav {
+            self.cancel_nav2();
+        }
+        self.drive = match (&self.settings.navigation, &self.nav, &self.goal_pub) {
+            (Navigation::Nav2, Some(nav), _) if !self.nav2_missing => {
+                let g = NavigateToPoseGoal {
+                    pose: self.pose_stamped(x, y),
+                    behavior_tree: String::new(),
+                };
+                match nav.send_goal(g) {
+                    Ok((req, goal_id)) => Drive::Nav2 {
+                        goal,
+                        goal_id,
+                        sent: self.now(),
+                        phase: NavPhase::Requested { req },
+                    },
+                    Err(e) => {
+                        self.log.push(format!(
+                            "Nav2 {}: goal not sent ({e:?}); driving with {} instead",
+                            self.names.navigate_to_pose, self.names.cmd_vel
+                        ));
+                        self.nav2_missing = true;
+                        Drive::Controller {
+                            goal,
+                            blocked: None,
+                        }
+                    }
+                }
+            }
+            (Navigation::GoalPose, _, Some(publisher)) => {
+                publisher
+                    .publish(self.pose_stamped(x, y))
+                    .map_err(|e| RobotError::Transport {
+                        robot: self.name.clone(),
+                        problem: format!("publish on {}: {e:?}", self.names.goal_pose),
+                    })?;
+                Drive::GoalTopic { goal }
+            }
+            _ => Drive::Controller {
+                goal,
+                blocked: None,
+            },
+        };
+        self.last_cmd = f64::NEG_INFINITY;
+        self.update_drive();
+        Ok(())
+    }
+
+    fn set_velocity(&mut self, v: f64, w: f64) -> Result<(), RobotError> {
+        if !(v.is_finite() && w.is_finite()) {
+            return Err(self.refused(format!("velocity ({v}, {w}) is not finite")));
+        }
+        self.cancel_nav2();
+        let v = v.clamp(-self.max_speed, self.max_speed);
+        self.drive = Drive::Velocity { v, w };
+        self.publish_twist(v, w)
+    }
+
+    fn stop(&mut self) -> Result<(), RobotError> {
+        self.cancel_nav2();
+        self.drive = Drive::Idle;
+        self.publish_twist(0.0, 0.0)
+    }
+
+    fn detections(&mut self) -> Vec<Detection> {
+        // No detector runs on the ROS side yet: map_region finds no objects here.
+        Vec::new()
+    }
+
+    fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError> {
+        let now = self.now();
+        let max_age = self.settings.image_max_age_s;
+        let Some((at, image)) = self.image.as_ref().filter(|(t, _)| now - t <= max_age) else {
+            return Err(self.refused(format!(
+                "no camera image on {} in the last {max_age:.1} s",
+                self.names.image
+            )));
+        };
+        let _ = at;
+        let rgb = image_to_rgb(image)
+            .map_err(|e| self.refused(format!("image on {}: {e}", self.names.image)))?;
+        let question = format!("The robot is looking at {object}. {query}");
+        match self.vlm.ask(&rgb, &question) {
+            Ok(answer) => Ok(Observation {
+                visible: true,
+                answer,
+            }),
+            Err(models::ModelError::VlmNotConfigured { hint }) => Err(RobotError::NoVlm {
+                robot: self.name.clone(),
+                hint,
+            }),
+            Err(e) => Err(self.refused(format!("VLM: {e}"))),
+        }
+    }
+
+    fn take_log(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.log)
+    }
+}
