@@ -263,7 +263,11 @@ impl Live {
         }
         let session = zenoh::open(options.zenoh.clone())
             .wait()
-            .map_err(|e| anyhow::anyhow!("zenoh: open session: {e}"))?;
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "zenoh: open session: {e} (an endpoint in use? another basestation may be listening there: pick another with --listen, or --port for the demo)"
+                )
+            })?;
         let (tx, rx) = mpsc::channel();
         let mut subscribers = Vec::new();
         for topic in [
