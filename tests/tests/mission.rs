@@ -102,21 +102,46 @@ impl Proxy {
 struct Agents {
     children: BTreeMap<String, Child>,
     dir: PathBuf,
+    bin: PathBuf,
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn world_path() -> PathBuf {
+    repo().join("agent/worlds/outpost.json")
+}
+
+/// The `agent` binary of this target folder, built first (a no-op when it is up to date).
+fn agent_binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
+    let cargo = option_env!("CARGO").unwrap_or("cargo");
+    let status = Command::new(cargo)
+        .args(["build", "-p", "agent", "--bin", "agent"])
+        .current_dir(repo())
+        .status()
+        .expect("running cargo build");
+    assert!(status.success(), "building the agent failed");
+    let bin = dir.join(format!("agent{}", std::env::consts::EXE_SUFFIX));
+    assert!(bin.is_file(), "no agent binary at {}", bin.display());
+    bin
 }
 
 impl Agents {
     fn spawn(&mut self, name: &str, port: u16, prior: &Path) {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let root = repo();
         let log = File::options()
             .create(true)
             .append(true)
             .open(self.dir.join(format!("{name}.log")))
             .unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_agent"))
+        let child = Command::new(&self.bin)
             .args(["--profile"])
-            .arg(root.join(format!("../profiles/agents/{name}.json")))
+            .arg(root.join(format!("profiles/agents/{name}.json")))
             .arg("--sim")
-            .arg(root.join("worlds/outpost.json"))
+            .arg(world_path())
             .arg("--map")
             .arg(prior)
             .arg("--state")
@@ -362,13 +387,10 @@ fn partial_prior(spec: &sim::WorldSpec) -> SemanticMap {
 
 #[test]
 fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
+    let bin = agent_binary();
     let t_start = Instant::now();
     let dir = tempfile::tempdir().unwrap();
-    let spec = sim::WorldSpec::load(&format!(
-        "{}/worlds/outpost.json",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap();
+    let spec = sim::WorldSpec::load(&world_path().display().to_string()).unwrap();
     let prior = partial_prior(&spec);
     let prior_path = dir.path().join("prior.json");
     std::fs::write(&prior_path, mapping::write_prior_map(&prior)).unwrap();
@@ -397,6 +419,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     let mut agents = Agents {
         children: BTreeMap::new(),
         dir: dir.path().to_path_buf(),
+        bin,
     };
     agents.spawn("jackal_1", port, &prior_path);
     agents.spawn("husky_1", husky_proxy.port, &prior_path);
