@@ -76,6 +76,8 @@ struct Measured {
     rejected: u64,
     outcomes: u64,
     succeeded: u64,
+    /// Failed outcomes by reason.
+    failures: BTreeMap<String, u64>,
     subtasks: u64,
     heartbeats: u64,
 }
@@ -212,8 +214,17 @@ fn receiver(
                     m.outcomes += 1;
                     if o.success {
                         m.succeeded += 1;
-                    } else if m.outcomes - m.succeeded <= 3 {
-                        eprintln!("  outcome {} {}: failed: {:?}", o.robot, o.call, o.reason);
+                    } else {
+                        let why = format!("{:?}", o.reason);
+                        let kind = why
+                            .split(|c: char| !c.is_alphanumeric())
+                            .nth(1)
+                            .unwrap_or("none")
+                            .to_string();
+                        *m.failures.entry(kind).or_default() += 1;
+                        if m.outcomes - m.succeeded <= 3 {
+                            eprintln!("  outcome {} {}: failed: {why}", o.robot, o.call);
+                        }
                     }
                 }
                 let up_to = *next - 1;
@@ -228,8 +239,14 @@ fn receiver(
                         }),
                     );
                 }
-                if fresh && tasks.get(&o.robot).is_some_and(|t| t.0 == o.subtask) {
-                    give(&o.robot, o.stamp, &mut tasks);
+                if fresh && let Some(t) = tasks.get_mut(&o.robot) {
+                    if t.0 == o.subtask && o.success {
+                        give(&o.robot, o.stamp, &mut tasks);
+                    } else if t.0 == o.subtask {
+                        // A failure: the next subtask comes with a heartbeat ≥ 5 s after
+                        // this one was sent (no tight retry loop for a cut-off robot).
+                        t.2 = true;
+                    }
                 }
             }
             to_basestation::Message::Heartbeat(h) => {
@@ -238,9 +255,7 @@ fn receiver(
                 match tasks.get(&h.robot) {
                     None => give(&h.robot, h.stamp, &mut tasks),
                     // An idle robot whose subtask was sent a while ago: the next one.
-                    Some(t) if idle && h.stamp - t.1 > 5.0 && !t.2 => {
-                        give(&h.robot, h.stamp, &mut tasks)
-                    }
+                    Some(t) if idle && h.stamp - t.1 > 5.0 => give(&h.robot, h.stamp, &mut tasks),
                     _ => {}
                 }
             }
@@ -485,6 +500,7 @@ fn main() {
         m.subtasks,
         m.heartbeats
     );
+    println!("failed outcomes by reason: {:?}", m.failures);
     println!(
         "process CPU {cpu:.1} s over {wall:.1} s wall ({:.0}% of one core), peak RSS {:.0} MiB",
         100.0 * cpu / wall,
