@@ -202,7 +202,7 @@ fn basestation_killed_mid_mission_resumes_without_double_dispatch() {
         let text =
             std::fs::read_to_string(repo().join(format!("profiles/agents/{name}.json"))).unwrap();
         let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-        v["sim_start"] = serde_json::json!([start[0], start[1], 1.5708]);
+        v["sim_start"] = serde_json::json!([start[0], start[1], std::f64::consts::FRAC_PI_2]);
         let profile = dir.join(format!("{name}.json"));
         std::fs::write(&profile, v.to_string()).unwrap();
         let log = std::fs::File::create(dir.join(format!("{name}.log"))).unwrap();
