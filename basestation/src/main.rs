@@ -195,7 +195,7 @@ fn text_or_file(value: &str) -> Result<String> {
     Ok(value.to_string())
 }
 
-fn plan(mission: &str, team: &str, prior: &PathBuf, llm: Llm, as_json: bool) -> Result<ExitCode> {
+fn plan(mission: &str, team: &str, prior: &Path, llm: Llm, as_json: bool) -> Result<ExitCode> {
     let mission = text_or_file(mission)?;
     let team_text = text_or_file(team)?;
     let map = mapping::read_prior_map_file(prior)?;

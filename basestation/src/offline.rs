@@ -783,7 +783,7 @@ impl OfflinePlanner {
                     continue;
                 };
                 let phrase: String = lower[at + marker.len()..]
-                    .split(|c: char| c == '.' || c == ',')
+                    .split(['.', ','])
                     .next()
                     .unwrap_or("")
                     .split(" and ")
@@ -906,13 +906,16 @@ impl OfflinePlanner {
                 .iter()
                 .any(|w| lower.contains(w))
                 && !LOOK_WORDS.iter().any(|w| lower.contains(w));
+            // Only what the mission asks to look at (not its report/block destinations), and
+            // only close matches: a loose semantic one ("container" ~ "dock") is no reason.
+            let looked_at = without_destinations(&lower);
             for object in map.objects().filter(|_| !relaying_only) {
                 let relevant = ENTITIES.iter().any(|e| {
-                    mentions(mission, e)
+                    mentions(&looked_at, e)
                         && self.scorer.similarity(
                             e,
                             &format!("{} {}", object.label, object.name.replace('_', " ")),
-                        ) >= 0.5
+                        ) >= 0.75
                 });
                 if relevant
                     && !map

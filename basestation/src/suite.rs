@@ -553,7 +553,11 @@ pub fn run_mission(
                     Err(e) => eprintln!("warning: {}: message on {key}: {e}", m.name),
                 }
             }
-            r.agent.take_log();
+            for line in r.agent.take_log() {
+                if opts.verbose {
+                    eprintln!("  {now:7.1} s  {}: {line}", r.member.robot.name);
+                }
+            }
         }
         deliver(&mut robots, &mission, &mut inbox, opts.verbose, now);
         now += opts.agent_dt;
@@ -590,6 +594,11 @@ fn deliver(
         }
     }
 }
+
+/// A test on a finished subtask: its call, robot and answer.
+type SubtaskTest<'a> = dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool + 'a;
+/// Whether some successful subtask passes a test.
+type Succeeded<'a> = dyn Fn(&SubtaskTest) -> bool + 'a;
 
 fn evaluate(
     m: &SuiteMission,
@@ -641,7 +650,7 @@ fn evaluate(
             optimal: is_optimal,
         });
     }
-    let succeeded = |pred: &dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool| {
+    let succeeded = |pred: &SubtaskTest| {
         mission.subtasks().iter().any(|s| match &s.state {
             SubtaskState::Done(o) if o.success => pred(&s.call, &o.robot, o.answer.as_deref()),
             _ => false,
@@ -652,7 +661,7 @@ fn evaluate(
         mission: &Mission,
         robots: &[Robot],
         spec: &sim::WorldSpec,
-        succeeded: &dyn Fn(&dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool) -> bool,
+        succeeded: &Succeeded,
     ) -> Result<(), String> {
         let member_ok = |name: &str, selector: &str| {
             robots
