@@ -683,17 +683,17 @@ impl UgvMapper {
         let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
         let mut st = super::regions::UpdateStats::default();
         let p = self.placement();
+        // Checked at the published positions (1 cm), so "no edge crosses an occupied cell"
+        // holds for the map as sent, and driven edges may then keep no clearance at all.
+        self.graph.round_positions(100.0);
         self.graph.check(&view, &ids, &p, true, &mut st);
         let samples = self.path_tuples(0);
-        self.graph.repair_path(
-            &view,
-            &samples,
-            usize::MAX,
-            0.6 * self.grid.cell_size(),
-            &p,
-            &mut st,
-        );
+        self.graph
+            .repair_path(&view, &samples, usize::MAX, 0.0, &p, &mut st);
         self.graph.join_components(&view, &p, &mut st);
+        self.graph.round_positions(100.0);
+        let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
+        self.graph.check(&view, &ids, &p, true, &mut st);
         self.stats.placed += st.added;
         self.stats.moved += st.moved;
         self.stats.removed += st.removed;

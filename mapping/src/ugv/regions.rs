@@ -285,6 +285,20 @@ impl RegionGraph {
         }
     }
 
+    /// Rounds every node's position to `1 / per_metre` (the published precision: 100 for
+    /// 1 cm), so that checks against the grid see the positions as published.
+    pub fn round_positions(&mut self, per_metre: f64) {
+        let ids: Vec<u32> = self.nodes.keys().copied().collect();
+        let round = |v: f64| (v * per_metre).round() / per_metre;
+        for id in ids {
+            let pos = self.nodes[&id].pos;
+            let r = (round(pos.0), round(pos.1));
+            if r != pos {
+                self.move_to(id, r);
+            }
+        }
+    }
+
     /// The nearest node within `r` of `p` that `p` sees (no occupied cell between them).
     pub fn nearest_visible(&self, view: &LocalView, p: (f64, f64), r: f64) -> Option<u32> {
         self.within(p, r)
@@ -456,7 +470,7 @@ impl RegionGraph {
     /// the chord keeps half the radius clear of occupied cells; else, unless a path of edges
     /// already joins them (searched over `limit` nodes), through the node that sees both so
     /// with the shortest detour, else through a new path node at one of `via` (places the
-    /// robot was). Where half the radius is not clear, the same is tried with `min_clear`
+    /// robot was, nearest first), else through two of them. Where half the radius is not clear, the same is tried with `min_clear`
     /// (the final pass: drift leaves walls closer to the driven path than the robot's
     /// radius). Returns the node added at a `via` place.
     #[allow(clippy::too_many_arguments)]
@@ -533,6 +547,37 @@ impl RegionGraph {
                 self.link_driven(m, b);
                 st.edges_added += 2;
                 return Some(m);
+            }
+            // Two places of the driven path: one that sees `a`, one that sees `b`, and
+            // each other.
+            let free = |v: &(f64, f64)| {
+                view.state_at(v.0, v.1) != CellState::Occupied
+                    && self.nearest(*v, p.spacing / 4.0).is_none()
+            };
+            let from_a: Vec<(f64, f64)> = via
+                .iter()
+                .filter(|v| free(v) && clear(pa, **v))
+                .copied()
+                .collect();
+            let to_b: Vec<(f64, f64)> = via
+                .iter()
+                .filter(|v| free(v) && clear(**v, pb))
+                .copied()
+                .collect();
+            let pair = from_a.iter().find_map(|&u| {
+                to_b.iter()
+                    .find(|&&w| dist(u, w) >= p.spacing / 4.0 && clear(u, w))
+                    .map(|&w| (u, w))
+            });
+            if let Some((u, w)) = pair {
+                let mu = self.insert(u, stamp, true);
+                let mw = self.insert(w, stamp, true);
+                st.added += 2;
+                self.link_driven(a, mu);
+                self.link_driven(mu, mw);
+                self.link_driven(mw, b);
+                st.edges_added += 3;
+                return Some(mw);
             }
             if min_clear >= half {
                 break;
@@ -622,7 +667,7 @@ impl RegionGraph {
     ) {
         let margin = p.radius + 2.0 * view.cell;
         let mut last: Option<((f64, f64), u32)> = None;
-        for &(x, y, stamp) in path {
+        for (k, &(x, y, stamp)) in path.iter().enumerate() {
             let q = (x, y);
             if !view.inside(x, y, margin) {
                 last = None;
@@ -641,7 +686,19 @@ impl RegionGraph {
             if let Some((lq, ln)) = last
                 && ln != n
             {
-                self.join_driven(view, ln, n, &[lq, q], stamp, limit, min_clear, p, st);
+                // Places the robot was around here (±2 m of path), nearest first.
+                let mut via = vec![lq, q];
+                for d in 1..=20 {
+                    for i in [k.checked_sub(d + 1), k.checked_add(d)]
+                        .into_iter()
+                        .flatten()
+                    {
+                        if let Some(s) = path.get(i) {
+                            via.push((s.0, s.1));
+                        }
+                    }
+                }
+                self.join_driven(view, ln, n, &via, stamp, limit, min_clear, p, st);
             }
             last = Some((q, n));
         }
