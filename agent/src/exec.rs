@@ -21,6 +21,45 @@ pub const BLOCKED_FOR_S: f64 = 4.0;
 /// Distance within which the robot is "at" a region, metres.
 pub const AT_REGION_M: f64 = 1.6;
 
+/// Frontier-guided exploration steps this far into unknown space at a time, metres.
+pub const FRONTIER_STEP_M: f64 = 8.0;
+/// Closed frontier points tried before exploration gives up.
+pub const FRONTIER_TRIES: usize = 6;
+
+/// The next intermediate goal of an exploration from `pos` toward `goal`: the goal itself
+/// when it is within one step; otherwise, among points one [`FRONTIER_STEP_M`] away at
+/// bearings within ±90° of the goal's (30° apart), those not next to a point that proved
+/// closed (`failed`), the one nearest the goal, with points outside the known map (no
+/// region within [`AT_REGION_M`] × 2.5) preferred by 1 m. `None` when every way is closed.
+pub fn frontier_waypoint(
+    map: &SemanticMap,
+    pos: [f64; 2],
+    goal: [f64; 2],
+    failed: &[[f64; 2]],
+) -> Option<[f64; 2]> {
+    let open = |p: [f64; 2]| failed.iter().all(|f| dist(*f, p) > 3.0);
+    if dist(pos, goal) <= FRONTIER_STEP_M * 1.5 && open(goal) {
+        return Some(goal);
+    }
+    let base = (goal[1] - pos[1]).atan2(goal[0] - pos[0]);
+    let known = |p: [f64; 2]| {
+        map.nearest_region(p[0], p[1])
+            .is_some_and(|(_, d)| d <= AT_REGION_M * 2.5)
+    };
+    (-3..=3)
+        .map(|k| {
+            let a = base + k as f64 * PI / 6.0;
+            [
+                pos[0] + FRONTIER_STEP_M * a.cos(),
+                pos[1] + FRONTIER_STEP_M * a.sin(),
+            ]
+        })
+        .filter(|p| open(*p))
+        .map(|p| (dist(p, goal) - if known(p) { 0.0 } else { 1.0 }, p))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, p)| p)
+}
+
 /// How a finished subtask ended.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Finished {
@@ -114,6 +153,10 @@ enum Phase {
         initial: f64,
         started: bool,
         stuck_since: Option<f64>,
+        /// Frontier-guided (ground robots): intermediate goals at the edge of the known map.
+        frontier: bool,
+        waypoint: [f64; 2],
+        failed: Vec<[f64; 2]>,
     },
     Done,
 }
@@ -379,6 +422,9 @@ impl Execution {
                     initial: dist(pos, [*x, *y]).max(1e-6),
                     started: false,
                     stuck_since: None,
+                    frontier: ctx.robot.platform.is_ground(),
+                    waypoint: [*x, *y],
+                    failed: Vec::new(),
                 }
             }
             BehaviorCall::UgvExploreToNode { region_node, .. }
@@ -395,6 +441,9 @@ impl Execution {
                     initial: dist(pos, goal).max(1e-6),
                     started: false,
                     stuck_since: None,
+                    frontier: ctx.robot.platform.is_ground(),
+                    waypoint: goal,
+                    failed: Vec::new(),
                 }
             }
             BehaviorCall::SetLabels { .. } => {
@@ -607,34 +656,67 @@ impl Execution {
                 initial,
                 started,
                 stuck_since,
+                frontier,
+                waypoint,
+                failed,
             } => {
+                let (goal, tol) = (*goal, *tolerance);
+                let d = dist(pos, goal);
+                self.progress = 1.0 - d / *initial;
+                let mut next = None;
                 if !*started {
                     *started = true;
-                    if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
-                        step.finished = Some(f);
-                        self.phase = Phase::Done;
-                    }
-                    return step;
-                }
-                let d = dist(pos, *goal);
-                self.progress = 1.0 - d / *initial;
-                let motion = robot.motion();
-                if matches!(motion, Motion::Blocked { .. }) {
-                    stuck_since.get_or_insert(now);
-                } else {
-                    *stuck_since = None;
-                }
-                let ended = matches!(motion, Motion::Arrived | Motion::NoPath | Motion::Idle)
-                    || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S);
-                if d <= (*tolerance).min(2.0) || ended {
-                    let _ = robot.stop();
-                    let tol = *tolerance;
-                    self.phase = Phase::Done;
-                    step.finished = Some(if d <= tol {
-                        Finished::ok(Some(format!("reached within {d:.1} m")))
+                    next = Some(if *frontier {
+                        frontier_waypoint(map, pos, goal, failed)
                     } else {
-                        Finished::fail(FailureReason::NotReached { distance_m: d }, None)
+                        Some(goal)
                     });
+                } else if d <= tol.min(2.0) {
+                    let _ = robot.stop();
+                    self.phase = Phase::Done;
+                    step.finished = Some(Finished::ok(Some(format!("reached within {d:.1} m"))));
+                    return step;
+                } else {
+                    let motion = robot.motion();
+                    if matches!(motion, Motion::Blocked { .. }) {
+                        stuck_since.get_or_insert(now);
+                    } else {
+                        *stuck_since = None;
+                    }
+                    let stuck = motion == Motion::NoPath
+                        || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S);
+                    let at_goal = *waypoint == goal;
+                    let reached = dist(pos, *waypoint) <= ARRIVE_TOLERANCE_M
+                        || matches!(motion, Motion::Arrived | Motion::Idle);
+                    if stuck && *frontier && failed.len() < FRONTIER_TRIES {
+                        // This way is closed: try another frontier point.
+                        failed.push(*waypoint);
+                        next = Some(frontier_waypoint(map, pos, goal, failed));
+                    } else if stuck || (reached && at_goal) {
+                        next = Some(None);
+                    } else if reached {
+                        next = Some(frontier_waypoint(map, pos, goal, failed));
+                    }
+                }
+                match next {
+                    None => {}
+                    Some(Some(w)) => {
+                        *waypoint = w;
+                        *stuck_since = None;
+                        if let Some(f) = command(robot.go_to(w[0], w[1])) {
+                            step.finished = Some(f);
+                            self.phase = Phase::Done;
+                        }
+                    }
+                    Some(None) => {
+                        let _ = robot.stop();
+                        self.phase = Phase::Done;
+                        step.finished = Some(if d <= tol {
+                            Finished::ok(Some(format!("reached within {d:.1} m")))
+                        } else {
+                            Finished::fail(FailureReason::NotReached { distance_m: d }, None)
+                        });
+                    }
                 }
             }
         }
@@ -741,5 +823,36 @@ impl Execution {
         }
         ops.push(DeltaOp::UpdateNodeAttributes(refresh));
         (ops, description)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frontier_waypoints_head_for_the_goal_and_go_around_closed_ones() {
+        let map = SemanticMap::new();
+        let w = frontier_waypoint(&map, [0.0, 0.0], [30.0, 0.0], &[]).unwrap();
+        assert!(dist(w, [FRONTIER_STEP_M, 0.0]) < 1e-9, "{w:?}");
+        // Straight ahead is closed: 30° to one side.
+        let w = frontier_waypoint(&map, [0.0, 0.0], [30.0, 0.0], &[[8.0, 0.0]]).unwrap();
+        assert!((w[1].abs() - 4.0).abs() < 1e-6, "{w:?}");
+        // Near the goal: the goal itself.
+        assert_eq!(
+            frontier_waypoint(&map, [20.0, 0.0], [30.0, 0.0], &[]),
+            Some([30.0, 0.0])
+        );
+        // Every way closed.
+        let closed: Vec<[f64; 2]> = (-3..=3)
+            .map(|k| {
+                let a = k as f64 * PI / 6.0;
+                [FRONTIER_STEP_M * a.cos(), FRONTIER_STEP_M * a.sin()]
+            })
+            .collect();
+        assert_eq!(
+            frontier_waypoint(&map, [0.0, 0.0], [30.0, 0.0], &closed),
+            None
+        );
     }
 }
