@@ -4,7 +4,8 @@
 //! `--export DIR` writes the nuScenes sweep of the bag as `DIR/nuscenes.bin` (float32 x y z
 //! intensity, the KITTI layout) for Patchwork++; `--compare DIR` reads `DIR/<stem>.pwpp`
 //! (Patchwork++'s labels) and `DIR/pwpp.json` (its times) and prints agreement and speed.
-//! `--dump DIR` writes our labels as `DIR/<stem>.ours`. Without `--bench` (as under
+//! `--dump DIR` writes our labels as `DIR/<stem>.ours`. Times are medians of 20 repetitions,
+//! and minima (less disturbed by other processes on a shared machine). Without `--bench` (as under
 //! `cargo test`) it times one repetition per cloud.
 
 use std::path::{Path, PathBuf};
@@ -105,8 +106,17 @@ fn main() {
     let mut seg = GroundSegmenter::new(params);
     let mut out = GroundLabels::default();
     println!(
-        "{:<10} {:>8} {:>9} {:>9} {:>10} {:>12} {:>8}",
-        "cloud", "points", "ours ms", "pw++ ms", "speed-up", "agreement %", "ground"
+        "{:<10} {:>8} {:>9} {:>9} {:>10} {:>12} {:>8} {:>8} {:>8} {:>8}",
+        "cloud",
+        "points",
+        "ours ms",
+        "pw++ ms",
+        "speed-up",
+        "agreement %",
+        "ground",
+        "ours min",
+        "pw++ min",
+        "min/min"
     );
     let (mut agree_all, mut n_all) = (0usize, 0usize);
     for (name, pts) in &clouds {
@@ -125,11 +135,13 @@ fn main() {
         }
         times.sort_by(f64::total_cmp);
         let ms = times[times.len() / 2];
+        let ms_min = times[0];
         if let Some(d) = arg("--dump") {
             let bytes: Vec<u8> = out.ground.iter().map(|g| *g as u8).collect();
             std::fs::write(d.join(format!("{name}.ours")), bytes).expect("write labels");
         }
         let theirs_ms = pwpp[name.as_str()]["ms_median"].as_f64();
+        let theirs_min = pwpp[name.as_str()]["ms_min"].as_f64();
         let labels = compare
             .as_ref()
             .and_then(|d| std::fs::read(d.join(format!("{name}.pwpp"))).ok());
@@ -144,14 +156,17 @@ fn main() {
             100.0 * same as f64 / l.len() as f64
         });
         println!(
-            "{:<10} {:>8} {:>9.2} {:>9} {:>10} {:>12} {:>8}",
+            "{:<10} {:>8} {:>9.2} {:>9} {:>10} {:>12} {:>8} {:>8.2} {:>8} {:>8}",
             name,
             pts.len(),
             ms,
             theirs_ms.map_or("-".into(), |t| format!("{t:.2}")),
             theirs_ms.map_or("-".into(), |t| format!("{:.1}x", t / ms)),
             agreement.map_or("-".into(), |a| format!("{a:.2}")),
-            out.ground_count()
+            out.ground_count(),
+            ms_min,
+            theirs_min.map_or("-".into(), |t| format!("{t:.2}")),
+            theirs_min.map_or("-".into(), |t| format!("{:.1}x", t / ms_min)),
         );
     }
     if n_all > 0 {
