@@ -55,6 +55,12 @@ struct Args {
     /// Heartbeat period, robot seconds.
     #[arg(long, default_value_t = 1.0)]
     heartbeat: f64,
+    /// Fault drill: once a subtask has run this many robot seconds, the agent goes silent
+    /// (the paper's real-world failure: a robot that could not do its subtask and sent no
+    /// update). The robot stops; no heartbeat, delta or outcome is sent any more and incoming
+    /// messages are dropped, while the process and its zenoh session stay up.
+    #[arg(long)]
+    stall_after_s: Option<f64>,
 }
 
 fn main() -> Result<()> {
@@ -64,6 +70,11 @@ fn main() -> Result<()> {
     }
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         bail!("--speed {} must be ≥ 0", args.speed);
+    }
+    if let Some(s) = args.stall_after_s
+        && !(s.is_finite() && s >= 0.0)
+    {
+        bail!("--stall-after-s {s} must be ≥ 0 seconds");
     }
     let profile = AgentProfile::load(&args.profile)?;
     let config = match &args.zenoh_config {
@@ -169,7 +180,22 @@ fn run<R: RobotInterface>(
     let link = ZenohLink::for_agent(config, &name)?;
     let t0 = Instant::now();
     let start_time = robot.time();
+    let mut busy_since: Option<f64> = None;
     loop {
+        if let Some(stall) = args.stall_after_s {
+            if agent.idle() {
+                busy_since = None;
+            } else {
+                let since = *busy_since.get_or_insert(robot.time());
+                if robot.time() - since >= stall {
+                    eprintln!(
+                        "[{name}] t={:.1} fault drill: subtask stalled after {stall} s; going silent",
+                        robot.time()
+                    );
+                    return stay_silent(&link, args);
+                }
+            }
+        }
         for (key, bytes) in link.receive(Duration::ZERO) {
             if let Err(e) = agent.handle_bytes(&key, &bytes, &mut robot) {
                 eprintln!("[{name}] {e}");
@@ -209,4 +235,19 @@ fn run<R: RobotInterface>(
     // Last messages out before the session closes.
     std::thread::sleep(Duration::from_millis(200));
     Ok(())
+}
+
+/// The stalled agent of `--stall-after-s`: keeps its zenoh session open and drops whatever
+/// arrives, sending nothing, until `--duration` (wall seconds at `--speed`) or forever.
+fn stay_silent(link: &ZenohLink, args: &Args) -> Result<()> {
+    let until = args
+        .duration
+        .filter(|_| args.speed > 0.0)
+        .map(|d| Instant::now() + Duration::from_secs_f64(d / args.speed));
+    loop {
+        let _ = link.receive(Duration::from_millis(200));
+        if until.is_some_and(|u| Instant::now() >= u) {
+            return Ok(());
+        }
+    }
 }
