@@ -187,6 +187,9 @@ pub struct PlanRequest<'a> {
     pub round: usize,
     /// Call strings of failed subtasks.
     pub failed: Vec<String>,
+    /// Subtasks still pending or running (a planner should not declare the mission complete
+    /// while some are).
+    pub running: usize,
 }
 
 /// A subtask generator (the offline planner, or an LLM with validation).
@@ -203,6 +206,7 @@ impl Planner for crate::offline::OfflinePlanner {
             answers: r.answers.clone(),
             round: r.round,
             failed: r.failed.clone(),
+            running: r.running,
         };
         crate::offline::OfflinePlanner::plan(self, r.mission, r.team, r.map, &state)
     }
@@ -645,6 +649,11 @@ impl Mission {
                     .filter(|s| matches!(&s.state, SubtaskState::Done(o) if !o.success))
                     .map(|s| s.call.to_string())
                     .collect(),
+                running: self
+                    .subtasks
+                    .iter()
+                    .filter(|s| !matches!(s.state, SubtaskState::Done(_)))
+                    .count(),
             };
             let output = planner.plan(&request);
             self.record(Event::Planned { at: now, output });

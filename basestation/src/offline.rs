@@ -223,6 +223,8 @@ pub struct PlanningState {
     pub round: usize,
     /// Call strings of subtasks that failed.
     pub failed: Vec<String>,
+    /// Subtasks still pending or running: the mission is not complete while there are any.
+    pub running: usize,
 }
 
 /// Entity words the mission families care about.
@@ -1132,7 +1134,7 @@ impl OfflinePlanner {
         let fresh: Vec<usize> = (0..tasks.len())
             .filter(|&i| !already.contains(strings[i].as_str()))
             .collect();
-        let finished = state.round > 0 && fresh.is_empty();
+        let finished = state.round > 0 && fresh.is_empty() && state.running == 0;
         let mission_answer = if finished {
             let mut answer = if state.answers.is_empty() {
                 "Mission complete; no further findings.".to_string()
