@@ -107,10 +107,20 @@ fn vlm_answers_at_the_viewpoints_carry_the_mission_facts() {
             "signs of chemical leakage, spills or people in distress",
             "chemical spill",
         ),
-        ("factory", "region_8", "signs of an intruder", "dark clothes"),
+        (
+            "factory",
+            "region_8",
+            "signs of an intruder",
+            "dark clothes",
+        ),
         ("ship_1", "region_7", "visible damage", "hull breached"),
         ("overpass", "region_12", describe, "traffic blockade"),
-        ("front_gate", "region_6", "signs of an intruder", "cut padlock"),
+        (
+            "front_gate",
+            "region_6",
+            "signs of an intruder",
+            "cut padlock",
+        ),
         ("building_2", "region_5", describe, "ambulance"),
         ("office", "region_10", describe, "collapsed"),
     ] {
