@@ -1,0 +1,478 @@
+//! Fault drills, counted (issue I's Must-show): the triage mission runs live — four sim
+//! agents and `basestation run` over zenoh on loopback — while, in one run,
+//!
+//! 1. the Husky's subtask silently stalls (`agent --stall-after-s`: the robot stops and the
+//!    agent sends nothing more, the paper's real-world failure), and the basestation must
+//!    report it failed for silence and give the work to another robot;
+//! 2. the Jackal's link (a TCP proxy between it and the basestation) drops for 60 s of
+//!    mission time;
+//! 3. the UAV's agent is killed with SIGKILL and restarted on its state folder;
+//! 4. the basestation is killed with SIGKILL after its first dispatch and restarted on its
+//!    state folder.
+//!
+//! Afterwards the mission has ended with an answer, and the delta batches are counted: the
+//! basestation's event log is replayed through a map replica as the basestation does it, and
+//! per robot the applied seqs are 1..=N with no gap and none applied twice, where N is the
+//! agent's last delta seq in its outbox (seqs after N the basestation never acknowledged are
+//! still in the agent's outbox, so nothing is lost). The counts are printed.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use mapping::{DeltaBatch, MapReplica, Receipt};
+use protocol::Stream;
+
+const MISSION: &str = "I got reports of a chemical barrel near people around (45, 100) and terrain 1. Establish comms in a central northern location, map the area, and report findings. Use the Spot to map UAV-discovered regions.";
+const TEAM: &str = "You have one Boston Dynamics Spot, one Clearpath Husky, one Clearpath Jackal, and one high-altitude UAV. The Jackal is equipped with a strong radio.";
+/// Mission seconds per wall second.
+const SPEED: f64 = 10.0;
+const ROBOTS: [&str; 4] = ["spot_1", "husky_1", "jackal_1", "uav_1"];
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The `basestation` and `agent` binaries of this target folder, built first (a no-op when
+/// they are up to date).
+fn binaries() -> (PathBuf, PathBuf) {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
+    let cargo = option_env!("CARGO").unwrap_or("cargo");
+    let status = Command::new(cargo)
+        .args(["build", "-p", "basestation", "-p", "agent", "--bins"])
+        .current_dir(repo())
+        .status()
+        .expect("running cargo build");
+    assert!(status.success(), "building basestation and agent failed");
+    let bin = |name: &str| dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    (bin("basestation"), bin("agent"))
+}
+
+/// A TCP proxy on loopback that can cut every connection and refuse new ones.
+struct Proxy {
+    port: u16,
+    up: Arc<AtomicBool>,
+    live: Arc<Mutex<Vec<TcpStream>>>,
+}
+
+impl Proxy {
+    fn start(target: u16) -> Proxy {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let up = Arc::new(AtomicBool::new(true));
+        let live: Arc<Mutex<Vec<TcpStream>>> = Arc::default();
+        let (up2, live2) = (up.clone(), live.clone());
+        std::thread::spawn(move || {
+            for conn in listener.incoming() {
+                let Ok(client) = conn else { continue };
+                if !up2.load(Ordering::SeqCst) {
+                    let _ = client.shutdown(Shutdown::Both);
+                    continue;
+                }
+                let Ok(server) = TcpStream::connect(("127.0.0.1", target)) else {
+                    let _ = client.shutdown(Shutdown::Both);
+                    continue;
+                };
+                live2
+                    .lock()
+                    .unwrap()
+                    .extend([client.try_clone().unwrap(), server.try_clone().unwrap()]);
+                for (mut from, mut to) in [
+                    (client.try_clone().unwrap(), server.try_clone().unwrap()),
+                    (server, client),
+                ] {
+                    std::thread::spawn(move || {
+                        let mut buf = [0u8; 16384];
+                        while let Ok(n) = from.read(&mut buf) {
+                            if n == 0 || to.write_all(&buf[..n]).is_err() {
+                                break;
+                            }
+                        }
+                        let _ = to.shutdown(Shutdown::Both);
+                        let _ = from.shutdown(Shutdown::Both);
+                    });
+                }
+            }
+        });
+        Proxy { port, up, live }
+    }
+
+    fn cut(&self) {
+        self.up.store(false, Ordering::SeqCst);
+        for s in self.live.lock().unwrap().drain(..) {
+            let _ = s.shutdown(Shutdown::Both);
+        }
+    }
+
+    fn restore(&self) {
+        self.up.store(true, Ordering::SeqCst);
+    }
+}
+
+/// The agent processes, killed on drop.
+struct Agents {
+    children: BTreeMap<String, Child>,
+    dir: PathBuf,
+    bin: PathBuf,
+    prior: PathBuf,
+}
+
+impl Agents {
+    /// Starts `name` at ground_1 (as the demo does), connecting to `port`.
+    fn spawn(&mut self, name: &str, port: u16, extra: &[&str]) {
+        let start = match name {
+            "spot_1" => [0.8, 0.8],
+            "husky_1" => [-0.8, -0.8],
+            "jackal_1" => [-0.8, 0.8],
+            _ => [0.8, -0.8],
+        };
+        let text =
+            std::fs::read_to_string(repo().join(format!("profiles/agents/{name}.json"))).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v["sim_start"] = serde_json::json!([start[0], start[1], std::f64::consts::FRAC_PI_2]);
+        let profile = self.dir.join(format!("{name}.json"));
+        std::fs::write(&profile, v.to_string()).unwrap();
+        let log = std::fs::File::options()
+            .create(true)
+            .append(true)
+            .open(self.dir.join(format!("{name}.log")))
+            .unwrap();
+        let child = Command::new(&self.bin)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--sim", "triage_park", "--no-mapper", "--map"])
+            .arg(&self.prior)
+            .arg("--state")
+            .arg(self.state(name))
+            .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+            .args(["--speed", &SPEED.to_string(), "--heartbeat", "2"])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        self.children.insert(name.to_string(), child);
+    }
+
+    fn state(&self, name: &str) -> PathBuf {
+        self.dir.join("agents").join(name)
+    }
+
+    fn kill(&mut self, name: &str) {
+        let mut c = self.children.remove(name).unwrap();
+        c.kill().unwrap(); // SIGKILL
+        c.wait().unwrap();
+    }
+
+    fn kill_all(&mut self) {
+        let names: Vec<String> = self.children.keys().cloned().collect();
+        for n in names {
+            self.kill(&n);
+        }
+    }
+
+    fn log(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.join(format!("{name}.log"))).unwrap_or_default()
+    }
+}
+
+impl Drop for Agents {
+    fn drop(&mut self) {
+        for c in self.children.values_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn last_json(stdout: &str) -> serde_json::Value {
+    let line = stdout
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON report in the output:\n{stdout}"));
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("report is not JSON ({e}): {line}"))
+}
+
+/// Per robot, what the basestation's event log shows of its delta stream.
+#[derive(Debug, Default)]
+struct Counted {
+    received: usize,
+    duplicates: usize,
+    applied: Vec<u64>,
+    adopted: usize,
+}
+
+/// Replays the log's delta batches (and snapshot adoptions) through a replica of `prior`,
+/// in log order, as the basestation applies them.
+fn replay_deltas(log: &Path, prior: &Path) -> BTreeMap<String, Counted> {
+    let mut replica = MapReplica::new(mapping::read_prior_map_file(prior).unwrap());
+    let mut streams: BTreeMap<String, Counted> = BTreeMap::new();
+    let text = std::fs::read_to_string(log).unwrap();
+    for line in text.lines() {
+        let Ok(e) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let batch = match e["event"].as_str() {
+            Some("inbound") => match e["message"].get("Deltas") {
+                Some(d) => d["batch"].clone(),
+                None => continue,
+            },
+            Some("adopted") => e["batch"].clone(),
+            _ => continue,
+        };
+        let adopted = e["event"] == "adopted";
+        let batch: DeltaBatch = serde_json::from_value(batch).unwrap();
+        let robot = batch.robot.clone();
+        let seq = batch.seq;
+        let receipt = replica.receive(batch);
+        let s = streams.entry(robot.clone()).or_default();
+        if adopted {
+            s.adopted += 1;
+        } else {
+            s.received += 1;
+        }
+        match receipt {
+            Ok(Receipt::Applied { unblocked, .. }) => {
+                s.applied.push(seq);
+                for (r, seq) in unblocked {
+                    streams.entry(r).or_default().applied.push(seq);
+                }
+            }
+            Ok(Receipt::Duplicate) => s.duplicates += 1,
+            _ => {}
+        }
+    }
+    streams
+}
+
+fn spawn_basestation(
+    bin: &Path,
+    prior: &Path,
+    port: u16,
+    out: &Path,
+    json: bool,
+) -> std::process::Child {
+    let mut cmd = Command::new(bin);
+    cmd.args(["run", "--mission", MISSION, "--team", TEAM, "--prior"])
+        .arg(prior)
+        .args(["--listen", &format!("tcp/127.0.0.1:{port}")])
+        .args(["--time-scale", &SPEED.to_string()])
+        .args(["--max-wall", "240", "--no-mcap", "--silence", "100"])
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit());
+    if json {
+        cmd.arg("--json");
+    }
+    cmd.spawn().unwrap()
+}
+
+#[test]
+fn triage_mission_survives_stall_link_drop_agent_and_basestation_crashes() {
+    let (basestation, agent) = binaries();
+    let dir = std::env::temp_dir().join(format!("drills_test_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let prior = repo().join("maps/triage_prior.json");
+    let port = free_port();
+    let proxy = Proxy::start(port);
+    let mut agents = Agents {
+        children: BTreeMap::new(),
+        dir: dir.clone(),
+        bin: agent,
+        prior: prior.clone(),
+    };
+    // Drill 1: the Husky's subtask stalls silently after 10 robot seconds.
+    agents.spawn("spot_1", port, &[]);
+    agents.spawn("husky_1", port, &["--stall-after-s", "10"]);
+    agents.spawn("jackal_1", proxy.port, &[]);
+    agents.spawn("uav_1", port, &[]);
+    let out = dir.join("out");
+
+    // Drill 4: the basestation is killed right after its first dispatch.
+    let mut first = spawn_basestation(&basestation, &prior, port, &out, false);
+    let reader = BufReader::new(first.stdout.take().unwrap());
+    let mut dispatched = false;
+    for line in reader.lines() {
+        let line = line.unwrap();
+        eprintln!("basestation 1: {line}");
+        if line.contains("— running on") {
+            dispatched = true;
+            break;
+        }
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(dispatched, "the first basestation dispatched nothing");
+    let mut second = spawn_basestation(&basestation, &prior, port, &out, true);
+    let reader = BufReader::new(second.stdout.take().unwrap());
+    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
+    let lines2 = lines.clone();
+    let printer = std::thread::spawn(move || {
+        for line in reader.lines() {
+            let Ok(line) = line else { break };
+            if !line.trim_start().starts_with('{') {
+                eprintln!("basestation 2: {line}");
+            }
+            lines2.lock().unwrap().push(line);
+        }
+    });
+
+    // Drill 2 and 3: the Jackal's link drops for 60 mission seconds; meanwhile the UAV's
+    // agent is killed and restarted.
+    proxy.cut();
+    agents.kill("uav_1");
+    std::thread::sleep(Duration::from_millis(500));
+    agents.spawn("uav_1", port, &[]);
+    std::thread::sleep(Duration::from_secs_f64(60.0 / SPEED - 0.5));
+    proxy.restore();
+
+    let status = second.wait().unwrap();
+    printer.join().unwrap();
+    agents.kill_all();
+    let stdout = lines.lock().unwrap().join("\n");
+    for name in ROBOTS {
+        eprintln!("--- {name}\n{}", agents.log(name));
+    }
+    assert!(status.success(), "the resumed basestation failed: {status}");
+    assert!(
+        stdout.contains("resumed from the event log"),
+        "the second basestation did not resume"
+    );
+    let report = last_json(&stdout);
+    assert_eq!(report["completed"], true, "{report}");
+    assert!(!report["answer"].as_str().unwrap().trim().is_empty());
+    let subtasks = report["subtasks"].as_array().unwrap();
+    for s in subtasks {
+        assert_ne!(s["state"], "pending", "{s}");
+        assert_ne!(s["state"], "dispatched", "{s}");
+    }
+
+    // Drill 1: the stall is reported with its reason, and the work goes to another robot.
+    let stalled: Vec<&serde_json::Value> = subtasks
+        .iter()
+        .filter(|s| s["robot"] == "husky_1" && s["state"] == "failed")
+        .collect();
+    assert_eq!(stalled.len(), 1, "no failed Husky subtask: {report}");
+    let reason = stalled[0]["reason"].as_str().unwrap_or_default();
+    assert!(reason.contains("no heartbeat or outcome"), "{reason}");
+    let call = stalled[0]["call"].as_str().unwrap();
+    let region = call
+        .split("region_node='")
+        .nth(1)
+        .and_then(|r| r.split('\'').next())
+        .unwrap_or_else(|| panic!("no region in {call}"));
+    let retry = subtasks
+        .iter()
+        .find(|s| {
+            s["id"] != stalled[0]["id"]
+                && s["call"].as_str().unwrap().contains(&format!("'{region}'"))
+                && s["robot"] != "husky_1"
+                && s["state"] == "succeeded"
+        })
+        .unwrap_or_else(|| panic!("`{call}` was not redone by another robot: {report}"));
+    assert!(stdout.contains("failed"), "no failure status line");
+    eprintln!(
+        "drill 1: #{} `{call}` on husky_1 failed: {reason}; #{} `{}` on {} succeeded",
+        stalled[0]["id"], retry["id"], retry["call"], retry["robot"]
+    );
+    assert!(
+        agents
+            .log("husky_1")
+            .contains("fault drill: subtask stalled")
+    );
+
+    // Drill 3: the UAV's agent booted twice and its work succeeded.
+    let uav = agents.log("uav_1");
+    assert!(
+        uav.contains("boot 2"),
+        "the UAV agent did not restart:\n{uav}"
+    );
+    assert!(
+        subtasks
+            .iter()
+            .any(|s| s["robot"] == "uav_1" && s["state"] == "succeeded"),
+        "{report}"
+    );
+    // Drill 2: the Jackal finished its subtask despite the drop.
+    assert!(
+        subtasks
+            .iter()
+            .any(|s| s["robot"] == "jackal_1" && s["state"] == "succeeded"),
+        "{report}"
+    );
+
+    // Each subtask dispatched once in the log.
+    let log_path = out.join("state/mission.jsonl");
+    let log = std::fs::read_to_string(&log_path).unwrap();
+    let mut ids: Vec<u64> = log
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|e| e["event"] == "dispatched")
+        .map(|e| e["subtask"].as_u64().unwrap())
+        .collect();
+    let n = ids.len();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), n, "a subtask was dispatched twice");
+
+    // The delta count.
+    let streams = replay_deltas(&log_path, &prior);
+    for name in ROBOTS {
+        let (outbox, _) = agent::Outbox::open(&agents.state(name)).unwrap();
+        let last = outbox.next_seq(Stream::Deltas) - 1;
+        let acked = outbox.acked(Stream::Deltas);
+        let unacked: Vec<u64> = outbox.unacked(Stream::Deltas).map(|(s, _)| s).collect();
+        let s = streams
+            .get(name)
+            .unwrap_or_else(|| panic!("no deltas from {name}"));
+        let mut sorted = s.applied.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(
+            sorted.len(),
+            s.applied.len(),
+            "{name}: a batch applied twice"
+        );
+        let top = sorted.last().copied().unwrap_or(0);
+        assert_eq!(
+            sorted,
+            (1..=top).collect::<Vec<_>>(),
+            "{name}: applied seqs have a gap"
+        );
+        assert!(acked <= top, "{name}: acked {acked} beyond applied {top}");
+        // Whatever the basestation did not apply is still in the agent's outbox.
+        for seq in top + 1..=last {
+            assert!(
+                unacked.contains(&seq),
+                "{name}: batch {seq} neither applied nor kept"
+            );
+        }
+        eprintln!(
+            "deltas {name}: agent last seq {last}, acked {acked}; basestation received {} \
+             messages ({} duplicates, {} adopted snapshots), applied {} = 1..={top} once each; \
+             {} created after the mission ended, still in the outbox",
+            s.received,
+            s.duplicates,
+            s.adopted,
+            s.applied.len(),
+            last - top
+        );
+    }
+}
