@@ -412,7 +412,7 @@ fn main() {
     let t0 = Instant::now();
     let created_total = Arc::new(AtomicU64::new(0));
     let mut drivers = Vec::new();
-    for mut group in rigs {
+    for (thread, mut group) in rigs.into_iter().enumerate() {
         let created_total = created_total.clone();
         drivers.push(std::thread::spawn(move || {
             let mut sim_t = 0.0;
@@ -439,7 +439,7 @@ fn main() {
                 }
                 if sim_t - last_report >= 60.0 {
                     last_report = sim_t;
-                    if group.first().is_some() {
+                    if thread == 0 {
                         eprintln!(
                             "  sim {:.0} s at wall {:.1} s",
                             sim_t,

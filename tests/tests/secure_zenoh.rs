@@ -25,6 +25,9 @@ use security::{Deployment, DeploymentSpec, agent_config, new_ca};
 use serde_json::{Value, json};
 use zenoh::Wait;
 
+/// What a subscriber collected: (key, payload).
+type Inbox = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
+
 /// Longest wait for something that should happen (a link, a delivery).
 const PATIENCE: Duration = Duration::from_secs(30);
 
@@ -45,7 +48,7 @@ struct Fixture {
     deployment: Deployment,
     basestation: zenoh::Session,
     /// Everything the basestation's session received on `spine/**`: (key, payload).
-    seen: Arc<Mutex<Vec<(String, Vec<u8>)>>>,
+    seen: Inbox,
     _all: zenoh::pubsub::Subscriber<()>,
     endpoint: String,
 }
@@ -65,7 +68,7 @@ fn fixture() -> Fixture {
     // The basestation reads the file written for it (JSON5 with comments).
     let bs_config = zenoh::Config::from_file(&written.basestation_config).unwrap();
     let basestation = zenoh::open(bs_config).wait().unwrap();
-    let seen: Arc<Mutex<Vec<(String, Vec<u8>)>>> = Arc::default();
+    let seen: Inbox = Arc::default();
     let sink = seen.clone();
     let all = basestation
         .declare_subscriber("spine/**")
@@ -148,14 +151,8 @@ fn put_until(from: &zenoh::Session, key: &str, payload: &[u8], arrived: impl Fn(
     puts
 }
 
-fn collector(
-    s: &zenoh::Session,
-    key: &str,
-) -> (
-    Arc<Mutex<Vec<(String, Vec<u8>)>>>,
-    zenoh::pubsub::Subscriber<()>,
-) {
-    let got: Arc<Mutex<Vec<(String, Vec<u8>)>>> = Arc::default();
+fn collector(s: &zenoh::Session, key: &str) -> (Inbox, zenoh::pubsub::Subscriber<()>) {
+    let got: Inbox = Arc::default();
     let sink = got.clone();
     let sub = s
         .declare_subscriber(key.to_string())
