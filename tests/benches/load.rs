@@ -291,8 +291,11 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
-    let agents: usize = env("LOAD_AGENTS", 50);
-    let sim_seconds: f64 = env("LOAD_SIM_SECONDS", 600.0);
+    // `cargo test --all-targets` runs bench targets without `--bench`: then a smoke run (2
+    // agents, 10 sim s) checks the harness instead of the 10-minute, 50-agent load.
+    let full = std::env::args().any(|a| a == "--bench");
+    let agents: usize = env("LOAD_AGENTS", if full { 50 } else { 2 });
+    let sim_seconds: f64 = env("LOAD_SIM_SECONDS", if full { 600.0 } else { 10.0 });
     let ratio: f64 = env("LOAD_RATIO", 2.0);
     let threads: usize = env("LOAD_THREADS", 2).max(1);
     let secure: bool = env("LOAD_SECURE", 0u8) == 1;
