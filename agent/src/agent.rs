@@ -8,7 +8,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use behaviors::{BehaviorCall, FailureReason, Outcome, Robot};
 use mapping::ugv::{RobotProfile, ScanData, UgvMapper};
-use mapping::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, SemanticMap};
+use mapping::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, NodeKind, SemanticMap};
 use nalgebra::{Isometry3, Vector3};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{
@@ -20,7 +20,8 @@ use thiserror::Error;
 use crate::exec::{AT_REGION_M, Context, Execution, Finished, region_at};
 use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
 use crate::profile::AgentProfile;
-use crate::robot::{RobotInterface, Scan};
+use crate::robot::{OverheadFrame, RobotInterface, Scan};
+use crate::uav_map::{UavMapper, UavMapperConfig};
 
 /// Agent failures.
 #[derive(Debug, Error)]
@@ -76,6 +77,8 @@ pub struct AgentStats {
     pub scans: u64,
     /// Batches of the free-space mapper forwarded.
     pub mapper_batches: u64,
+    /// Batches of the UAV road-graph mapper sent.
+    pub uav_batches: u64,
 }
 
 struct Running {
@@ -112,6 +115,8 @@ pub struct Agent {
     stats: AgentStats,
     log: Vec<String>,
     mapper: Option<UgvMapper>,
+    uav_mapper: Option<UavMapper>,
+    uav_link_m: f64,
 }
 
 fn unix_ns() -> u64 {
@@ -160,6 +165,8 @@ impl Agent {
             stats: AgentStats::default(),
             log: Vec::new(),
             mapper: None,
+            uav_mapper: None,
+            uav_link_m: 0.0,
         };
         // Own unacknowledged batches are part of what the robot knows.
         let own: Vec<Vec<u8>> = agent
@@ -247,6 +254,70 @@ impl Agent {
                 if let Some(r) = &mut self.current {
                     r.batches.push(seq);
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs the UAV road-graph mapper (`mapping::uav`, skeleton variant) on the robot's
+    /// overhead frames whenever it flies: road regions
+    /// (`<robot>_b<boot>_road_<i>_from_uav`), their edges and the objects seen near them go
+    /// out as delta batches, each new road region joined to the closest other region of the
+    /// map within `link_m` metres.
+    pub fn enable_uav_mapper(&mut self, config: UavMapperConfig, link_m: f64) {
+        let prefix = format!("{}_b{}_", self.robot.name, self.boot);
+        self.uav_mapper = Some(UavMapper::new(&self.robot.name, &prefix, config));
+        self.uav_link_m = link_m;
+    }
+
+    /// Footprints the UAV mapper has added (0 when it is off).
+    pub fn uav_footprints(&self) -> usize {
+        self.uav_mapper.as_ref().map_or(0, UavMapper::footprints)
+    }
+
+    /// Feeds one overhead frame to the UAV mapper (if enabled) and sends its batch.
+    pub fn map_overhead(&mut self, frame: &OverheadFrame, now: f64) -> Result<(), AgentError> {
+        let Some(mapper) = &mut self.uav_mapper else {
+            return Ok(());
+        };
+        let mut ops = match mapper.add(frame) {
+            Ok(ops) => ops,
+            Err(e) => {
+                self.log.push(format!("UAV mapper: {e}"));
+                return Ok(());
+            }
+        };
+        let prefix = format!("{}_b{}_", self.robot.name, self.boot);
+        let mut links = Vec::new();
+        for op in &ops {
+            let DeltaOp::AddNodes(nodes) = op else {
+                continue;
+            };
+            for n in nodes {
+                if n.kind != NodeKind::Region || self.map.contains(&n.name) {
+                    continue;
+                }
+                let p = [n.position.x, n.position.y];
+                let best = self
+                    .map
+                    .regions()
+                    .filter(|r| !r.name.starts_with(&prefix))
+                    .map(|r| (r, dist(p, [r.position.x, r.position.y])))
+                    .filter(|(_, d)| *d <= self.uav_link_m)
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((r, _)) = best {
+                    links.push(Connection::new(n.name.clone(), r.name.clone()));
+                }
+            }
+        }
+        if !links.is_empty() {
+            ops.push(DeltaOp::AddConnections(links));
+        }
+        let subtask = self.current.as_ref().map(|r| r.subtask.id);
+        if let Some(seq) = self.emit(ops, now, subtask)? {
+            self.stats.uav_batches += 1;
+            if let Some(r) = &mut self.current {
+                r.batches.push(seq);
             }
         }
         Ok(())
@@ -587,6 +658,11 @@ impl Agent {
             Some(p) if self.robot.platform.is_ground() => self.track(p, now),
             _ => Vec::new(),
         };
+        if self.uav_mapper.is_some()
+            && let Some(frame) = robot.take_overhead()
+        {
+            self.map_overhead(&frame, now)?;
+        }
         // Tracked edits first, so the execution sees them.
         if !ops.is_empty() {
             let subtask = self.current.as_ref().map(|r| r.subtask.id);

@@ -21,8 +21,10 @@ pub mod profile;
 pub mod robot;
 #[cfg(feature = "ros2")]
 pub mod ros2;
+pub mod uav_map;
 
 pub use agent::{Agent, AgentError, Timing};
 pub use outbox::Outbox;
 pub use profile::AgentProfile;
-pub use robot::{Motion, RobotInterface, SimRobot};
+pub use robot::{Motion, OverheadFrame, RobotInterface, SimRobot};
+pub use uav_map::{UavMapper, UavMapperConfig};

@@ -158,11 +158,17 @@ fn run<R: RobotInterface>(
     let lidar = profile
         .capabilities()
         .contains(&behaviors::Capability::Lidar);
+    let overhead = profile
+        .capabilities()
+        .contains(&behaviors::Capability::OverheadCamera);
     let mut agent = Agent::new(profile, prior, &state, timing)?;
     if lidar && !args.no_mapper {
         agent
             .enable_free_space_mapper(lidar_height)
             .map_err(|e| anyhow::anyhow!("free-space mapper: {e}"))?;
+    }
+    if overhead && !args.no_mapper {
+        agent.enable_uav_mapper(agent::UavMapperConfig::default(), 10.0);
     }
     let r = agent.recovery().clone();
     eprintln!(

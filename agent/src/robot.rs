@@ -57,6 +57,28 @@ pub struct Scan {
     pub ranges: Vec<f32>,
 }
 
+/// One frame of a downward (overhead) camera, already segmented: a class index per pixel,
+/// with the camera's intrinsics and nadir pose at the time of the frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OverheadFrame {
+    /// Robot time of the frame, seconds.
+    pub stamp: f64,
+    /// Image columns.
+    pub width: u32,
+    /// Image rows.
+    pub height: u32,
+    /// Row-major class index per pixel (into `classes`).
+    pub labels: Vec<u16>,
+    /// Class names; index 0 is `background` (outside the world / unknown).
+    pub classes: Vec<String>,
+    /// Focal lengths and principal point `[fx, fy, cx, cy]`, pixels.
+    pub intrinsics: [f64; 4],
+    /// Camera centre `[x, y]` in the map frame and height above the ground, metres.
+    pub position: [f64; 3],
+    /// Heading of the image top (radians from the map x axis).
+    pub yaw: f64,
+}
+
 /// What the VLM said about an object the robot looked at.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
@@ -116,6 +138,11 @@ pub trait RobotInterface {
     fn detections(&mut self) -> Vec<Detection>;
     /// Captures an image of `object` and asks the VLM `query` about it.
     fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError>;
+    /// The latest overhead camera frame since the last call (`None` without an overhead
+    /// camera or when no new frame came).
+    fn take_overhead(&mut self) -> Option<OverheadFrame> {
+        None
+    }
     /// Log lines of the interface since the last call (fallbacks, bad messages).
     fn take_log(&mut self) -> Vec<String> {
         Vec::new()
@@ -130,6 +157,8 @@ pub struct SimRobot {
     id: sim::RobotId,
     name: String,
     lidar_height: f64,
+    overhead: Option<OverheadFrame>,
+    overhead_fov_deg: f64,
 }
 
 impl SimRobot {
@@ -165,6 +194,7 @@ impl SimRobot {
             c.rate_hz = 0.01;
         }
         let lidar_height = sim_profile.lidar.as_ref().map_or(0.0, |l| l.height);
+        let overhead_fov_deg = sim_profile.overhead.as_ref().map_or(90.0, |o| o.fov_deg);
         let id = world
             .add_robot(&profile.name, sim_profile, start)
             .map_err(|e| RobotError::Refused {
@@ -176,6 +206,8 @@ impl SimRobot {
             id,
             name: profile.name.clone(),
             lidar_height,
+            overhead: None,
+            overhead_fov_deg,
         })
     }
 
@@ -191,6 +223,67 @@ impl SimRobot {
 
     fn robot(&self) -> &sim::Robot {
         self.world.robot(self.id)
+    }
+
+    /// The simulator's "segmenter": the overhead label image (0 outside, 1–6 terrain
+    /// classes, 7 objects and hazards) with object pixels given their object's class,
+    /// looked up at the pixel's ground point.
+    fn overhead_frame(&self, img: &bags::Image) -> Option<OverheadFrame> {
+        let (w, h) = (img.width, img.height);
+        if img.encoding != "mono8" || w == 0 || h == 0 || img.data.len() < (w * h) as usize {
+            return None;
+        }
+        let spec = self.world.spec();
+        let pose = self.robot().pose();
+        let alt = (pose.z - spec.ground_height(pose.x, pose.y)).max(1.0);
+        let f = (w as f64 / 2.0) / (self.overhead_fov_deg.to_radians() / 2.0).tan();
+        let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+        let mut classes: Vec<String> = std::iter::once("background".to_string())
+            .chain(
+                sim::TerrainClass::ALL
+                    .iter()
+                    .map(|c| c.as_str().to_string()),
+            )
+            .collect();
+        let (s, c) = pose.yaw.sin_cos();
+        let mut labels = Vec::with_capacity((w * h) as usize);
+        for v in 0..h {
+            for u in 0..w {
+                let id = img.data[(v * img.step.max(w) + u) as usize];
+                let class = if id == sim::world::OBJECT_LABEL_ID {
+                    // Optical x right, y backward (as the simulator renders it).
+                    let fwd = -((v as f64 + 0.5 - cy) / f) * alt;
+                    let left = -((u as f64 + 0.5 - cx) / f) * alt;
+                    let (x, y) = (pose.x + c * fwd - s * left, pose.y + s * fwd + c * left);
+                    let label = spec
+                        .cell_of(x, y)
+                        .and_then(|(gx, gy)| spec.cell_object(gx, gy))
+                        .map_or("hazard".to_string(), |o| o.label.clone());
+                    match classes.iter().position(|k| *k == label) {
+                        Some(i) => i as u16,
+                        None => {
+                            classes.push(label);
+                            (classes.len() - 1) as u16
+                        }
+                    }
+                } else if (id as usize) < 7 {
+                    id as u16
+                } else {
+                    0
+                };
+                labels.push(class);
+            }
+        }
+        Some(OverheadFrame {
+            stamp: self.world.time(),
+            width: w,
+            height: h,
+            labels,
+            classes,
+            intrinsics: [f, f, cx, cy],
+            position: [pose.x, pose.y, alt],
+            yaw: pose.yaw,
+        })
     }
 }
 
@@ -211,9 +304,14 @@ impl RobotInterface for SimRobot {
         let outputs = self.world.step(dt);
         let pose = pose2(self.robot().pose());
         let t = self.world.time();
-        outputs
+        let mut overhead = None;
+        let scans = outputs
             .into_iter()
             .filter_map(|o| match o.msg {
+                sim::Msg::Image(img) if o.topic == "overhead/labels" => {
+                    overhead = Some(img);
+                    None
+                }
                 sim::Msg::Scan(s) => Some(Scan {
                     stamp: t,
                     pose,
@@ -226,7 +324,17 @@ impl RobotInterface for SimRobot {
                 }),
                 _ => None,
             })
-            .collect()
+            .collect();
+        if let Some(img) = overhead
+            && let Some(frame) = self.overhead_frame(&img)
+        {
+            self.overhead = Some(frame);
+        }
+        scans
+    }
+
+    fn take_overhead(&mut self) -> Option<OverheadFrame> {
+        self.overhead.take()
     }
 
     fn pose(&self) -> Option<Pose2> {
