@@ -383,14 +383,22 @@ fn triage_mission_survives_stall_link_drop_agent_and_basestation_crashes() {
         .find(|s| {
             s["id"] != stalled[0]["id"]
                 && s["call"].as_str().unwrap().contains(&format!("'{region}'"))
+                && !s["robot"].as_str().unwrap_or_default().is_empty()
                 && s["robot"] != "husky_1"
-                && s["state"] == "succeeded"
         })
-        .unwrap_or_else(|| panic!("`{call}` was not redone by another robot: {report}"));
+        .unwrap_or_else(|| panic!("`{call}` was not given to another robot: {report}"));
+    // The retry ran to an outcome of its own (in the triage park the Spot, which gets it,
+    // finds the way into the rough field blocked: a real outcome, not silence).
+    let retry_reason = retry["reason"].as_str().unwrap_or_default();
+    assert!(
+        retry["state"] == "succeeded"
+            || (retry["state"] == "failed" && !retry_reason.contains("no heartbeat")),
+        "the retry did not run: {retry}"
+    );
     assert!(stdout.contains("failed"), "no failure status line");
     eprintln!(
-        "drill 1: #{} `{call}` on husky_1 failed: {reason}; #{} `{}` on {} succeeded",
-        stalled[0]["id"], retry["id"], retry["call"], retry["robot"]
+        "drill 1: #{} `{call}` on husky_1 failed: {reason}; reassigned as #{} {} to {}: {} {}",
+        stalled[0]["id"], retry["id"], retry["call"], retry["robot"], retry["state"], retry_reason
     );
     assert!(
         agents
@@ -439,9 +447,9 @@ fn triage_mission_survives_stall_link_drop_agent_and_basestation_crashes() {
         let last = outbox.next_seq(Stream::Deltas) - 1;
         let acked = outbox.acked(Stream::Deltas);
         let unacked: Vec<u64> = outbox.unacked(Stream::Deltas).map(|(s, _)| s).collect();
-        let s = streams
-            .get(name)
-            .unwrap_or_else(|| panic!("no deltas from {name}"));
+        // A robot that adds nothing to the map (the UAV, which has no mapper) has no stream.
+        let none = Counted::default();
+        let s = streams.get(name).unwrap_or(&none);
         let mut sorted = s.applied.clone();
         sorted.sort();
         sorted.dedup();
