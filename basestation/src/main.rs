@@ -36,6 +36,9 @@ enum Llm {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Generate a secure zenoh deployment (CA, TLS certificates, passwords, router and agent
+    /// configs with access control; docs/security.md).
+    SecureConfig(security::SecureConfigArgs),
     /// Run the paper's mission suite in closed loop (in-process sim agents, no network) and
     /// report success, subtasks vs. the expert, optimal assignment and tokens (docs/suite.md).
     Suite(basestation::suite::SuiteArgs),
@@ -302,6 +305,12 @@ fn print_out(text: &str) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::SecureConfig(args) => security::run_command(&args)
+            .map(|text| {
+                print_out(&text);
+                ExitCode::SUCCESS
+            })
+            .map_err(anyhow::Error::from),
         Command::Suite(args) => basestation::suite::run_command(&args).map(|(text, _)| {
             print_out(&text);
             ExitCode::SUCCESS

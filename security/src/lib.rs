@@ -669,6 +669,61 @@ impl Deployment {
     }
 }
 
+/// The command line of `secure-config` and `basestation secure-config`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SecureConfigArgs {
+    /// Robot names, comma-separated (each gets a certificate, a password and a config).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub robots: Vec<String>,
+    /// Output folder (created; files in it are replaced).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Endpoints the basestation listens on.
+    #[arg(long, default_values_t = [DEFAULT_LISTEN.to_string()])]
+    pub listen: Vec<String>,
+    /// Endpoints the agents connect to (the basestation's address; its host goes into the
+    /// basestation certificate).
+    #[arg(long, default_values_t = [DEFAULT_CONNECT.to_string()])]
+    pub connect: Vec<String>,
+    /// More host names or IP addresses of the basestation for its certificate.
+    #[arg(long)]
+    pub host: Vec<String>,
+    /// Certificate validity, days.
+    #[arg(long, default_value_t = 365)]
+    pub days: u32,
+    /// Where the basestation/ folder will be installed (the config names its users.txt by
+    /// absolute path); default: where it is written.
+    #[arg(long)]
+    pub basestation_dir: Option<PathBuf>,
+}
+
+/// Runs `secure-config`: generates and writes the deployment; returns what to print.
+pub fn run_command(args: &SecureConfigArgs) -> Result<String, SecurityError> {
+    let spec = DeploymentSpec {
+        robots: args.robots.clone(),
+        listen: args.listen.clone(),
+        connect: args.connect.clone(),
+        hosts: args.host.clone(),
+        days: args.days,
+    };
+    let deployment = Deployment::generate(&spec)?;
+    let written = deployment.write(&args.out, args.basestation_dir.as_deref())?;
+    let mut out = format!(
+        "basestation: {} (users {})\n",
+        written.basestation_config.display(),
+        written.users_file.display()
+    );
+    for (robot, path) in &written.agent_configs {
+        out.push_str(&format!("agent {robot}: {}\n", path.display()));
+    }
+    out.push_str(&format!(
+        "CA: {} (keep {} offline)\n",
+        written.ca.0.display(),
+        written.ca.1.display()
+    ));
+    Ok(out)
+}
+
 fn write_file(path: &Path, text: &str, private: bool) -> Result<(), SecurityError> {
     use std::io::Write;
     let _ = std::fs::remove_file(path);
