@@ -87,6 +87,7 @@ fn explore_flight_adds_road_regions_and_the_barrel_from_overhead_frames() {
             .collect::<Vec<_>>()
     );
     assert!(agent.uav_footprints() >= 4);
+    assert_eq!(agent.stats().rejected_batches, 0);
     assert!(roads.len() >= 5, "{} road regions", roads.len());
     // Every UAV road region lies on or near a road of the world (main, north, east roads).
     let on_road = |x: f64, y: f64| {
@@ -118,6 +119,11 @@ fn explore_flight_adds_road_regions_and_the_barrel_from_overhead_frames() {
         .iter()
         .filter(|n| map.neighbors(&n.name).any(|m| !m.ends_with("_from_uav")))
         .count();
+    println!(
+        "{} of {} UAV road regions off the roads (±4 m), {linked} joined to ground regions",
+        off.len(),
+        roads.len()
+    );
     assert!(linked >= 1, "no UAV region connected to the map");
     assert!(
         objects.iter().any(|n| n.label == "chemical barrel"
@@ -131,6 +137,40 @@ fn explore_flight_adds_road_regions_and_the_barrel_from_overhead_frames() {
             n.name
         );
     }
+}
+
+#[test]
+fn uav_map_of_a_region_maps_the_roads_around_it() {
+    let (mut agent, mut robot, _dir) = uav_rig([0.0, 0.0, 0.0]);
+    let target = agent
+        .map()
+        .nearest_region(30.0, 53.0)
+        .unwrap()
+        .0
+        .name
+        .clone();
+    let o = run(
+        &mut agent,
+        &mut robot,
+        &format!("uav_map(region_node='{target}')"),
+        120.0,
+    );
+    let o = o.outcome();
+    println!("{}", o.render());
+    assert!(o.success, "{o:?}");
+    let roads = uav_nodes(agent.map(), NodeKind::Region);
+    println!(
+        "footprints {}, {} UAV road regions",
+        agent.uav_footprints(),
+        roads.len()
+    );
+    // The north road (y 50..56) under the region.
+    assert!(
+        roads
+            .iter()
+            .any(|n| (48.0..=58.0).contains(&n.position.y) && (20.0..=40.0).contains(&n.position.x)),
+        "no UAV region on the north road"
+    );
 }
 
 #[test]
