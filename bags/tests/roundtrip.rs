@@ -279,10 +279,17 @@ fn python_mcap_ros2_reads_what_we_write() {
             v["cloud"],
             serde_json::json!({"width": 3, "height": 2, "point_step": 20, "fields": ["x", "y", "z", "intensity", "ring"], "bytes": 120})
         );
-        assert_eq!(
-            v["odom_x"],
-            serde_json::json!([1_700_000_000.0, 1_700_000_000.1, 1_700_000_000.2])
-        );
+        // Compared within 1 µm: the written values are sums of f64 stamps, and JSON now
+        // round-trips floats exactly (serde_json float_roundtrip).
+        let odom_x: Vec<f64> = v["odom_x"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+            .unwrap_or_default();
+        let expected = [1_700_000_000.0, 1_700_000_000.1, 1_700_000_000.2];
+        assert_eq!(odom_x.len(), expected.len(), "{v}");
+        for (got, want) in odom_x.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-6, "odom_x {got} != {want}");
+        }
         assert_eq!(v["camera_k0"], 525.0);
         assert_eq!(v["fix"], serde_json::json!([39.95, -75.19, 12.5, 0, 1]));
         assert_eq!(v["marker_text"], "kitchen");
