@@ -52,6 +52,11 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
+    // `cargo test --all-targets` runs bench targets without `--bench`: skip the timed phases.
+    if !std::env::args().any(|a| a == "--bench") {
+        eprintln!("agent bench: skipped outside `cargo bench` (run bench/agent_bench.sh)");
+        return;
+    }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let bin: PathBuf = root.join("../target/release/agent");
     if !bin.exists() {
