@@ -28,39 +28,11 @@ use std::time::Duration;
 use mapping::{DeltaBatch, MapReplica, Receipt};
 use protocol::Stream;
 
-const MISSION: &str = "I got reports of a chemical barrel near people around (45, 100) and terrain 1. Establish comms in a central northern location, map the area, and report findings. Use the Spot to map UAV-discovered regions.";
-const TEAM: &str = "You have one Boston Dynamics Spot, one Clearpath Husky, one Clearpath Jackal, and one high-altitude UAV. The Jackal is equipped with a strong radio.";
+use integration_tests::{MISSION, TEAM, binaries, free_port, repo};
+
 /// Mission seconds per wall second.
 const SPEED: f64 = 10.0;
 const ROBOTS: [&str; 4] = ["spot_1", "husky_1", "jackal_1", "uav_1"];
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The `basestation` and `agent` binaries of this target folder, built first (a no-op when
-/// they are up to date).
-fn binaries() -> (PathBuf, PathBuf) {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
-    let cargo = option_env!("CARGO").unwrap_or("cargo");
-    let status = Command::new(cargo)
-        .args(["build", "-p", "basestation", "-p", "agent", "--bins"])
-        .current_dir(repo())
-        .status()
-        .expect("running cargo build");
-    assert!(status.success(), "building basestation and agent failed");
-    let bin = |name: &str| dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
-    (bin("basestation"), bin("agent"))
-}
 
 /// A TCP proxy on loopback that can cut every connection and refuse new ones.
 struct Proxy {
