@@ -149,6 +149,38 @@ pub trait RobotInterface {
     }
 }
 
+impl SimRobot {
+    /// The world object a map node stands for. The simulated VLM answers by world-object
+    /// name, but a discovered object carries the name a robot gave it
+    /// (`chemical_barrel_spot_1_2_4`, `uav_1_b1_person_0_from_uav`): such a name resolves to
+    /// the nearest world object (to this robot, whose camera looks at it) whose label appears
+    /// in the name as a whole `_`-separated part. Unknown names pass through unchanged.
+    fn world_object_for(&self, object: &str) -> String {
+        let spec = self.world.spec();
+        if spec.object(object).is_some() {
+            return object.to_string();
+        }
+        let Some(p) = self.pose() else {
+            return object.to_string();
+        };
+        let slug = |label: &str| -> String {
+            label
+                .chars()
+                .map(|c| if c.is_alphanumeric() { c } else { '_' })
+                .collect()
+        };
+        let wrapped = format!("_{object}_");
+        spec.objects
+            .iter()
+            .filter(|o| wrapped.contains(&format!("_{}_", slug(&o.label))))
+            .min_by(|a, b| {
+                let d = |o: &&sim::world::Object| (o.position[0] - p.x).hypot(o.position[1] - p.y);
+                d(a).total_cmp(&d(b))
+            })
+            .map_or_else(|| object.to_string(), |o| o.name.clone())
+    }
+}
+
 /// A robot in the simulator: its own copy of the world with this one robot, stepped in
 /// whole 10 ms ticks. Sensors are thinned for speed (LiDAR at 2 Hz, 4 channels; the camera
 /// is only read on demand).
@@ -392,9 +424,10 @@ impl RobotInterface for SimRobot {
     }
 
     fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError> {
+        let object = self.world_object_for(object);
         let answer = self
             .world
-            .vlm(self.id, object, query)
+            .vlm(self.id, &object, query)
             .map_err(|e| RobotError::Refused {
                 robot: self.name.clone(),
                 problem: e.to_string(),
