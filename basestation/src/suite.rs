@@ -387,76 +387,7 @@ pub fn target_matches(pattern: &str, name: Option<&str>) -> bool {
 struct Robot {
     member: TeamMember,
     agent: Agent,
-    sim: SuiteRobot,
-}
-
-/// The simulated robot the suite's agents drive: [`SimRobot`] with one adaptation. The
-/// simulator's VLM answers by world-object name, while an object a robot discovered has the
-/// agent's name for it (`chemical_barrel_spot_1_2_4`); such a name is resolved to the nearest
-/// world object whose label it starts with — the one the camera is looking at.
-pub struct SuiteRobot {
-    inner: SimRobot,
-}
-
-impl SuiteRobot {
-    fn resolve(&self, object: &str) -> String {
-        let spec = self.inner.world().spec();
-        if spec.object(object).is_some() {
-            return object.to_string();
-        }
-        let Some(p) = self.inner.pose() else {
-            return object.to_string();
-        };
-        let slug = |label: &str| -> String {
-            label
-                .chars()
-                .map(|c| if c.is_alphanumeric() { c } else { '_' })
-                .collect()
-        };
-        spec.objects
-            .iter()
-            .filter(|o| object.starts_with(&format!("{}_", slug(&o.label))))
-            .min_by(|a, b| {
-                let d = |o: &&sim::world::Object| (o.position[0] - p.x).hypot(o.position[1] - p.y);
-                d(a).total_cmp(&d(b))
-            })
-            .map_or_else(|| object.to_string(), |o| o.name.clone())
-    }
-}
-
-impl RobotInterface for SuiteRobot {
-    fn time(&self) -> f64 {
-        self.inner.time()
-    }
-    fn advance(&mut self, dt: f64) -> Vec<agent::robot::Scan> {
-        self.inner.advance(dt)
-    }
-    fn pose(&self) -> Option<protocol::to_basestation::Pose2> {
-        self.inner.pose()
-    }
-    fn motion(&self) -> agent::Motion {
-        self.inner.motion()
-    }
-    fn go_to(&mut self, x: f64, y: f64) -> Result<(), agent::robot::RobotError> {
-        self.inner.go_to(x, y)
-    }
-    fn set_velocity(&mut self, v: f64, w: f64) -> Result<(), agent::robot::RobotError> {
-        self.inner.set_velocity(v, w)
-    }
-    fn stop(&mut self) -> Result<(), agent::robot::RobotError> {
-        self.inner.stop()
-    }
-    fn detections(&mut self) -> Vec<agent::robot::Detection> {
-        self.inner.detections()
-    }
-    fn inspect(
-        &mut self,
-        object: &str,
-        query: &str,
-    ) -> Result<agent::robot::Observation, agent::robot::RobotError> {
-        let name = self.resolve(object);
-        self.inner.inspect(&name, query)
-    }
+    sim: SimRobot,
 }
 
 /// The agent profile of a team member (through the profile's JSON, so that fields added to
@@ -517,7 +448,7 @@ pub fn run_mission(
         robots.push(Robot {
             member: member.clone(),
             agent,
-            sim: SuiteRobot { inner: sim },
+            sim,
         });
     }
     let mut config = MissionConfig::new(&m.mission);
