@@ -155,7 +155,12 @@ fn robot_lines(r: &PlanRequest) -> Vec<String> {
                 .map(String::as_str)
                 .or_else(|| r.map.init_location())
                 .unwrap_or("unknown");
-            format!("{} ({}) at {at}", m.robot.name, m.robot.platform)
+            let failed = if r.unavailable.contains(&m.robot.name) {
+                " (presumed failed: silent since its last subtask; give it no work)"
+            } else {
+                ""
+            };
+            format!("{} ({}) at {at}{failed}", m.robot.name, m.robot.platform)
         })
         .collect()
 }

@@ -190,6 +190,9 @@ pub struct PlanRequest<'a> {
     /// Subtasks still pending or running (a planner should not declare the mission complete
     /// while some are).
     pub running: usize,
+    /// Robots presumed failed: their subtask failed for silence and nothing was heard from
+    /// them since (plan no new work for them).
+    pub unavailable: Vec<String>,
 }
 
 /// A subtask generator (the offline planner, or an LLM with validation).
@@ -207,6 +210,7 @@ impl Planner for crate::offline::OfflinePlanner {
             round: r.round,
             failed: r.failed.clone(),
             running: r.running,
+            unavailable: r.unavailable.clone(),
         };
         crate::offline::OfflinePlanner::plan(self, r.mission, r.team, r.map, &state)
     }
@@ -654,6 +658,7 @@ impl Mission {
                     .iter()
                     .filter(|s| !matches!(s.state, SubtaskState::Done(_)))
                     .count(),
+                unavailable: self.silent_robots.iter().cloned().collect(),
             };
             let output = planner.plan(&request);
             self.record(Event::Planned { at: now, output });

@@ -225,6 +225,19 @@ pub struct PlanningState {
     pub failed: Vec<String>,
     /// Subtasks still pending or running: the mission is not complete while there are any.
     pub running: usize,
+    /// Robots presumed failed (their subtask failed for silence and they have not been heard
+    /// from since): no new work is planned for them, and failed work is retried elsewhere.
+    pub unavailable: Vec<String>,
+}
+
+/// `true` for a region of rough terrain (described so, or named `terrain…` as in the
+/// paper's prior map): only robots with [`Capability::RoughTerrain`] get there.
+fn rough_region(map: &SemanticMap, name: &str) -> bool {
+    map.node(name).is_some_and(|n| {
+        n.kind == NodeKind::Region
+            && (n.description.as_deref().unwrap_or("").contains("rough")
+                || n.name.contains("terrain"))
+    })
 }
 
 /// Entity words the mission families care about.
@@ -513,7 +526,16 @@ impl OfflinePlanner {
             .collect();
         let uav = team.iter().find(|m| m.robot.platform == Platform::Uav);
         let locations = Default::default();
-        let feasible = |call: &BehaviorCall| !candidates(call, team, &locations, map).0.is_empty();
+        // New work goes only to robots not presumed failed.
+        let responsive: Vec<TeamMember> = team
+            .iter()
+            .filter(|m| !state.unavailable.contains(&m.robot.name))
+            .cloned()
+            .collect();
+        let feasible =
+            |call: &BehaviorCall| !candidates(call, &responsive, &locations, map).0.is_empty();
+        // Failed subtasks that no responsive robot can take over (listed in the answer).
+        let mut not_reassigned: Vec<String> = Vec::new();
 
         // Rounds after the first only refine (steps 7–8); the first round's grounding is
         // not recomputed on a changed map, so enabling tasks are never planned twice.
@@ -854,41 +876,106 @@ impl OfflinePlanner {
             }
         }
 
-        // 6b. Failed subtasks are retried once: a navigation (its path on the graph blocked)
-        //     as an exploration to the same region by the same robot, which finds its own way
-        //     around; the others, when they named a robot, with any capable robot.
+        // 6b. Failed subtasks are retried once on another variant: a navigation (its path on
+        //     the graph blocked) as an exploration to the same region by the same robot, which
+        //     finds its own way around; the others, when they named a robot, with any capable
+        //     robot. Work in rough terrain keeps needing a rugged robot: it goes to a rugged
+        //     robot that is still responsive (another one than the failed subtask named, when
+        //     there is one). Presumed-failed robots get nothing; a failed subtask no
+        //     responsive robot can take is reported as not reassigned.
         for failed in &state.failed {
-            if let Ok(call) = BehaviorCall::parse(failed) {
-                let retry = match call {
-                    BehaviorCall::UgvNavigate {
-                        region_node,
-                        ugv_type,
-                    } => Some(BehaviorCall::UgvExploreToNode {
-                        region_node,
-                        ugv_type,
-                    }),
-                    BehaviorCall::UgvMapRegion {
-                        region_node,
-                        ugv_type,
-                    } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvMapRegion {
-                        region_node,
-                        ugv_type: RobotSelector::Any,
-                    }),
-                    BehaviorCall::UgvInspect {
-                        object_node,
-                        query,
-                        ugv_type,
-                    } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvInspect {
-                        object_node,
-                        query,
-                        ugv_type: RobotSelector::Any,
-                    }),
-                    _ => None,
-                };
-                if let Some(retry) = retry.filter(&feasible) {
-                    grounding.push(format!("retrying `{failed}` with any robot"));
-                    push(&mut tasks, retry);
+            let Ok(call) = BehaviorCall::parse(failed) else {
+                continue;
+            };
+            let rough = match &call {
+                BehaviorCall::UgvNavigate { region_node, .. }
+                | BehaviorCall::UgvMapRegion { region_node, .. }
+                | BehaviorCall::UgvExploreToNode { region_node, .. } => {
+                    rough_region(map, region_node)
                 }
+                _ => false,
+            };
+            let original = call.selector();
+            let mut retry = match call {
+                BehaviorCall::UgvNavigate {
+                    region_node,
+                    ugv_type,
+                } => Some(BehaviorCall::UgvExploreToNode {
+                    region_node,
+                    ugv_type,
+                }),
+                BehaviorCall::UgvMapRegion {
+                    region_node,
+                    ugv_type,
+                } if ugv_type != RobotSelector::Any || rough => Some(BehaviorCall::UgvMapRegion {
+                    region_node,
+                    ugv_type: RobotSelector::Any,
+                }),
+                BehaviorCall::UgvInspect {
+                    object_node,
+                    query,
+                    ugv_type,
+                } if ugv_type != RobotSelector::Any => Some(BehaviorCall::UgvInspect {
+                    object_node,
+                    query,
+                    ugv_type: RobotSelector::Any,
+                }),
+                _ => None,
+            };
+            let Some(call) = retry.as_mut() else {
+                continue;
+            };
+            let same_robot = matches!(call, BehaviorCall::UgvExploreToNode { .. });
+            let admitted =
+                |m: &TeamMember| original != RobotSelector::Any && original.admits(&m.robot);
+            if rough {
+                let rugged: Vec<&TeamMember> = responsive
+                    .iter()
+                    .filter(|m| m.robot.has(&Capability::RoughTerrain))
+                    .collect();
+                // An exploration stays with its robot; other work prefers another robot.
+                let pick = rugged
+                    .iter()
+                    .find(|m| admitted(m) == same_robot)
+                    .or(rugged.first());
+                match pick {
+                    Some(m) => {
+                        if let Some(s) = task_selector(call) {
+                            *s = selector_for(m, team);
+                        }
+                    }
+                    None => {
+                        let silent: Vec<&str> = team
+                            .iter()
+                            .filter(|m| {
+                                m.robot.has(&Capability::RoughTerrain)
+                                    && state.unavailable.contains(&m.robot.name)
+                            })
+                            .map(|m| m.robot.name.as_str())
+                            .collect();
+                        not_reassigned.push(format!(
+                            "`{failed}`: no responsive robot can traverse the rough terrain of {}{}",
+                            call.target_node().unwrap_or("its target"),
+                            if silent.is_empty() {
+                                String::new()
+                            } else {
+                                format!(" ({} presumed failed)", silent.join(", "))
+                            }
+                        ));
+                        continue;
+                    }
+                }
+            } else if let Some(s) = task_selector(call)
+                && !responsive.iter().any(|m| s.admits(&m.robot))
+            {
+                // The named robot is presumed failed: any capable robot explores instead.
+                *s = RobotSelector::Any;
+            }
+            if feasible(call) {
+                grounding.push(format!("retrying `{failed}` as `{call}`"));
+                push(&mut tasks, call.clone());
+            } else {
+                not_reassigned.push(format!("`{failed}`: no responsive robot can run it"));
             }
         }
 
@@ -1143,6 +1230,12 @@ impl OfflinePlanner {
             };
             if !state.outcomes.is_empty() {
                 answer.push_str(&format!(" Outcomes: {}", state.outcomes.join("; ")));
+            }
+            if !not_reassigned.is_empty() {
+                answer.push_str(&format!(
+                    " Not done (cannot be reassigned): {}.",
+                    not_reassigned.join("; ")
+                ));
             }
             answer
         } else {

@@ -3,7 +3,8 @@
 //!
 //! 1. the Husky's subtask silently stalls (`agent --stall-after-s`: the robot stops and the
 //!    agent sends nothing more, the paper's real-world failure), and the basestation must
-//!    report it failed for silence and give the work to another robot;
+//!    report it failed for silence and give the work to another robot able to do it (the
+//!    drill team's Spot is rugged), which succeeds;
 //! 2. the Jackal's link (a TCP proxy between it and the basestation) drops for 60 s of
 //!    mission time;
 //! 3. the UAV's agent is killed with SIGKILL and restarted on its state folder;
@@ -30,6 +31,15 @@ use integration_tests::{MISSION, Proxy, TEAM, binaries, free_port, repo};
 
 /// Mission seconds per wall second.
 const SPEED: f64 = 10.0;
+
+/// The paper's triage team, with the Spot (a legged robot, of "superior mobility compared
+/// to wheeled platforms" in the paper's words) stated able to cross rough terrain: then the
+/// Husky is not the only robot that can map terrain_1, and its stalled subtask can be
+/// reassigned. (With the paper's team as written the Husky is the only rugged robot, and
+/// the planner reports the stalled work as not reassignable: `basestation/tests/reassign.rs`.)
+fn drill_team() -> String {
+    format!("{TEAM} The Spot is legged and can traverse rough terrain.")
+}
 const ROBOTS: [&str; 4] = ["spot_1", "husky_1", "jackal_1", "uav_1"];
 
 /// The agent processes, killed on drop.
@@ -53,6 +63,10 @@ impl Agents {
             std::fs::read_to_string(repo().join(format!("profiles/agents/{name}.json"))).unwrap();
         let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
         v["sim_start"] = serde_json::json!([start[0], start[1], std::f64::consts::FRAC_PI_2]);
+        if name == "spot_1" {
+            // The drill team's Spot is rugged (see `drill_team`), in the sim too.
+            v["capabilities"] = serde_json::json!(["drive", "camera", "rough_terrain"]);
+        }
         let profile = self.dir.join(format!("{name}.json"));
         std::fs::write(&profile, v.to_string()).unwrap();
         let log = std::fs::File::options()
@@ -177,15 +191,22 @@ fn spawn_basestation(
     json: bool,
 ) -> std::process::Child {
     let mut cmd = Command::new(bin);
-    cmd.args(["run", "--mission", MISSION, "--team", TEAM, "--prior"])
-        .arg(prior)
-        .args(["--listen", &format!("tcp/127.0.0.1:{port}")])
-        .args(["--time-scale", &SPEED.to_string()])
-        .args(["--max-wall", "240", "--no-mcap", "--silence", "100"])
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit());
+    cmd.args([
+        "run",
+        "--mission",
+        MISSION,
+        "--team",
+        &drill_team(),
+        "--prior",
+    ])
+    .arg(prior)
+    .args(["--listen", &format!("tcp/127.0.0.1:{port}")])
+    .args(["--time-scale", &SPEED.to_string()])
+    .args(["--max-wall", "240", "--no-mcap", "--silence", "100"])
+    .arg("--out")
+    .arg(out)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::inherit());
     if json {
         cmd.arg("--json");
     }
@@ -296,14 +317,25 @@ fn triage_mission_survives_stall_link_drop_agent_and_basestation_crashes() {
                 && s["robot"] != "husky_1"
         })
         .unwrap_or_else(|| panic!("`{call}` was not given to another robot: {report}"));
-    // The retry ran to an outcome of its own (in the triage park the Spot, which gets it,
-    // finds the way into the rough field blocked: a real outcome, not silence).
+    // The retry went to the other rugged robot, the Spot, and succeeded.
     let retry_reason = retry["reason"].as_str().unwrap_or_default();
-    assert!(
-        retry["state"] == "succeeded"
-            || (retry["state"] == "failed" && !retry_reason.contains("no heartbeat")),
-        "the retry did not run: {retry}"
+    assert_eq!(retry["robot"], "spot_1", "{retry}");
+    assert_eq!(
+        retry["state"], "succeeded",
+        "the reassigned subtask did not succeed: {retry}"
     );
+    // The answer reports both: the stall and the reassigned work's success.
+    let answer = report["answer"].as_str().unwrap();
+    let retry_call = retry["call"].as_str().unwrap();
+    assert!(
+        answer.contains(&format!("husky_1 {call}: failed (no heartbeat or outcome")),
+        "the answer does not report the stall: {answer}"
+    );
+    assert!(
+        answer.contains(&format!("spot_1 {retry_call}: succeeded")),
+        "the answer does not report the reassigned subtask: {answer}"
+    );
+    assert!(!answer.contains("Not done"), "{answer}");
     assert!(stdout.contains("failed"), "no failure status line");
     eprintln!(
         "drill 1: #{} `{call}` on husky_1 failed: {reason}; reassigned as #{} {} to {}: {} {}",
