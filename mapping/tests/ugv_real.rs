@@ -136,17 +136,25 @@ fn aces_whole_bag() {
         return;
     };
     let r = map_laser_bag(&bag, usize::MAX);
-    check_laser_run("aces", &r, 0.05);
-    assert!(
-        r.eval.path_breaks <= r.eval.path_breaks_across_occupied + 1,
-        "{:?}",
-        r.eval
-    );
+    check_laser_run("aces", &r, 0.0);
+    check_whole_bag(&r, 20);
+}
+
+/// Whole-bag checks: one component joined along the whole driven path, at most
+/// `regions / per_revisit_node` nodes placed while re-driving known ground, and the
+/// traversed layer (cells the robot's footprint covered are free) overriding few hits.
+fn check_whole_bag(r: &Run, per_revisit_node: usize) {
+    let e = &r.eval;
+    assert_eq!(e.path_breaks, 0, "{e:?}");
+    assert_eq!(e.components, 1, "{e:?}");
     // Growth with area, not time: few nodes are placed while re-driving known corridors.
     assert!(
-        r.eval.nodes_added_on_revisits * 20 <= r.eval.regions,
-        "{:?}",
-        r.eval
+        e.nodes_added_on_revisits * per_revisit_node <= e.regions,
+        "{e:?}"
+    );
+    assert!(
+        e.traversed_overriding_occupied * 20 <= e.traversed_cells,
+        "{e:?}"
     );
 }
 
@@ -157,19 +165,11 @@ fn fr079_whole_bag() {
         return;
     };
     let r = map_laser_bag(&bag, usize::MAX);
-    // Every break left is where drift drew a wall across the driven path (no edge may cross
-    // it); a few nodes are placed while re-driving (the odometry drifts, no loop closure).
-    check_laser_run("fr079", &r, 0.05);
-    assert!(
-        r.eval.path_breaks <= r.eval.path_breaks_across_occupied + 1,
-        "{:?}",
-        r.eval
-    );
-    assert!(
-        r.eval.nodes_added_on_revisits * 5 <= r.eval.regions,
-        "{:?}",
-        r.eval
-    );
+    // Drift draws copies of walls across doorways the robot drove through; the traversed
+    // layer keeps them free, so the path stays joined. A few nodes are placed while
+    // re-driving where joining two sides of a loop needs a node (no loop closure).
+    check_laser_run("fr079", &r, 0.0);
+    check_whole_bag(&r, 20);
 }
 
 /// Maps a 3D bag and checks every region against every cloud: no obstacle point (0.3 m to

@@ -527,6 +527,7 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         "nodes_placed": st.placed,
         "nodes_moved": st.moved,
         "nodes_removed": st.removed,
+        "islands_removed": st.islands_removed,
         "graph_updates": st.updates,
         "ground_fraction": if st.cloud_points > 0 { st.ground_points as f64 / st.cloud_points as f64 } else { 0.0 },
         "evaluation": ev,
@@ -566,6 +567,13 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         ev.edges_through_occupied,
         ev.nodes_added_on_revisits,
         ev.revisit_length_m
+    );
+    println!(
+        "  traversed layer: {} cells where the robot's footprint was, {} of them occupied by the hits alone (overridden: free); {} edges cross such a cell; {} island nodes removed",
+        ev.traversed_cells,
+        ev.traversed_overriding_occupied,
+        ev.edges_through_raw_occupied,
+        st.islands_removed
     );
     if !warnings.counts.is_empty() {
         println!("  warnings: {:?}", warnings.counts);

@@ -38,6 +38,14 @@ pub struct MapEvaluation {
     pub path_pairs: usize,
     /// Edges whose segment crosses an occupied cell of the final grid.
     pub edges_through_occupied: usize,
+    /// Edges whose segment crosses a cell that the log-odds alone call occupied, the
+    /// traversed layer ignored (such a cell lies where the robot's footprint was).
+    pub edges_through_raw_occupied: usize,
+    /// Cells the robot's footprint covered (the traversed layer, free whatever hits say).
+    pub traversed_cells: usize,
+    /// Of `traversed_cells`, those whose log-odds alone would make them occupied: the cells
+    /// the traversed layer overrides.
+    pub traversed_overriding_occupied: usize,
     /// Observed free area, m².
     pub free_area_m2: f64,
     /// Nodes placed while the robot was within 1 m of where it had been 60 s or more before
@@ -145,7 +153,16 @@ pub fn evaluate(
         ) {
             ev.edges_through_occupied += 1;
         }
+        if crosses(
+            grid,
+            (a.position.x, a.position.y),
+            (b.position.x, b.position.y),
+            true,
+        ) {
+            ev.edges_through_raw_occupied += 1;
+        }
     }
+    (ev.traversed_cells, ev.traversed_overriding_occupied) = grid.traversed_counts();
     ev.free_area_m2 = grid.counts().0 as f64 * c * c;
     // Revisits: path samples within 1 m of a sample at least 60 s older.
     let bucket = 1.0;
@@ -185,13 +202,25 @@ pub fn evaluate(
     ev
 }
 
-/// `true` when the segment a–b (sampled at a third of a cell) crosses an occupied cell.
+/// `true` when the segment a–b (sampled at a third of a cell) crosses an occupied cell
+/// (traversed cells are free).
 pub fn crosses_occupied(grid: &OccupancyGrid, a: (f64, f64), b: (f64, f64)) -> bool {
+    crosses(grid, a, b, false)
+}
+
+/// `crosses_occupied`, or with `raw` by the log-odds alone (the traversed layer ignored).
+fn crosses(grid: &OccupancyGrid, a: (f64, f64), b: (f64, f64), raw: bool) -> bool {
     let c = grid.cell_size();
     let len = (b.0 - a.0).hypot(b.1 - a.1);
     let steps = ((len / (c / 3.0)).ceil() as usize).max(1);
     (0..=steps).any(|k| {
         let t = k as f64 / steps as f64;
-        grid.state_at(a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)) == CellState::Occupied
+        let cell = grid.cell_of(a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+        let s = if raw {
+            grid.raw_state(cell)
+        } else {
+            grid.state(cell)
+        };
+        s == CellState::Occupied
     })
 }

@@ -2,6 +2,14 @@
 //! demand, at most `max_tiles` of them (the farthest from the robot are dropped first), so
 //! memory stays bounded on long runs. Obstacles come from hits, free space from ray casting,
 //! and unknown is everything never observed.
+//!
+//! A *traversed* layer (one bit a cell) marks the cells the robot's footprint covered at a
+//! pose it physically occupied: those cells are free whatever later hits say (the robot's
+//! body was there; Nav2's footprint clearing). Odometry drift between two passes otherwise
+//! draws a copy of a wall across a doorway the robot drove through. The log-odds are kept
+//! as they are ([`OccupancyGrid::value`]); only the state ([`OccupancyGrid::state`], the
+//! windows, the counts) applies the override, and [`OccupancyGrid::traversed_counts`] says
+//! how many occupied cells it overrides.
 
 use std::collections::HashMap;
 
@@ -42,6 +50,25 @@ pub fn state_of(v: i8) -> CellState {
 struct Tile {
     key: (i32, i32),
     cells: Vec<i8>,
+    /// Traversed bits, one per cell (`local / 64`, bit `local % 64`).
+    traversed: Vec<u64>,
+}
+
+impl Tile {
+    #[inline]
+    fn traversed(&self, local: usize) -> bool {
+        self.traversed[local >> 6] >> (local & 63) & 1 == 1
+    }
+
+    /// State of cell `local`, the traversed layer applied.
+    #[inline]
+    fn state(&self, local: usize) -> CellState {
+        if self.traversed(local) {
+            CellState::Free
+        } else {
+            state_of(self.cells[local])
+        }
+    }
 }
 
 /// A tiled log-odds occupancy grid.
@@ -90,9 +117,10 @@ impl OccupancyGrid {
         self.evicted
     }
 
-    /// Bytes held by the cells.
+    /// Bytes held by the cells (log-odds and traversed bits).
     pub fn memory_bytes(&self) -> usize {
-        self.tiles.len() * (1usize << (2 * self.shift))
+        let n = 1usize << (2 * self.shift);
+        self.tiles.len() * (n + n.div_ceil(64) * 8)
     }
 
     /// The cell holding point (x, y).
@@ -123,9 +151,11 @@ impl OccupancyGrid {
         if let Some(&i) = self.index.get(&key) {
             return i;
         }
+        let n = 1usize << (2 * self.shift);
         self.tiles.push(Tile {
             key,
-            cells: vec![0; 1 << (2 * self.shift)],
+            cells: vec![0; n],
+            traversed: vec![0; n.div_ceil(64)],
         });
         let i = self.tiles.len() - 1;
         self.index.insert(key, i);
@@ -140,8 +170,56 @@ impl OccupancyGrid {
             .map_or(0, |&i| self.tiles[i].cells[local])
     }
 
-    /// State of cell `c`.
+    /// State of cell `c`: free where the robot's footprint was (traversed), else from its
+    /// log-odds.
     pub fn state(&self, c: (i32, i32)) -> CellState {
+        let (key, local) = self.split(c);
+        self.index
+            .get(&key)
+            .map_or(CellState::Unknown, |&i| self.tiles[i].state(local))
+    }
+
+    /// `true` when the robot's footprint covered cell `c` at some pose.
+    pub fn is_traversed(&self, c: (i32, i32)) -> bool {
+        let (key, local) = self.split(c);
+        self.index
+            .get(&key)
+            .is_some_and(|&i| self.tiles[i].traversed(local))
+    }
+
+    /// Marks cell `c` traversed (the robot's body covered it): free from now on, whatever
+    /// later hits add to its log-odds.
+    pub fn mark_traversed(&mut self, c: (i32, i32)) {
+        let (key, local) = self.split(c);
+        let t = self.tile_mut(key);
+        self.tiles[t].traversed[local >> 6] |= 1 << (local & 63);
+    }
+
+    /// Counts of (traversed cells, traversed cells whose log-odds alone would make them
+    /// occupied) in memory: how many cells the traversed layer overrides.
+    pub fn traversed_counts(&self) -> (usize, usize) {
+        let mut all = 0;
+        let mut over = 0;
+        for t in &self.tiles {
+            for (w, &bits) in t.traversed.iter().enumerate() {
+                if bits == 0 {
+                    continue;
+                }
+                for b in 0..64 {
+                    if bits >> b & 1 == 1 {
+                        all += 1;
+                        if state_of(t.cells[w * 64 + b]) == CellState::Occupied {
+                            over += 1;
+                        }
+                    }
+                }
+            }
+        }
+        (all, over)
+    }
+
+    /// State of cell `c` from its log-odds alone (the traversed layer ignored).
+    pub fn raw_state(&self, c: (i32, i32)) -> CellState {
         state_of(self.value(c))
     }
 
@@ -247,8 +325,8 @@ impl OccupancyGrid {
         let mut f = 0;
         let mut o = 0;
         for t in &self.tiles {
-            for &v in &t.cells {
-                match state_of(v) {
+            for local in 0..t.cells.len() {
+                match t.state(local) {
                     CellState::Free => f += 1,
                     CellState::Occupied => o += 1,
                     CellState::Unknown => {}
@@ -317,7 +395,7 @@ impl OccupancyGrid {
                     last_key = key;
                 }
                 if let Some(t) = tile {
-                    state[j * w + i] = state_of(self.tiles[t].cells[local]);
+                    state[j * w + i] = self.tiles[t].state(local);
                 }
             }
         }

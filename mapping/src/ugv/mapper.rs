@@ -122,6 +122,9 @@ pub struct MapperStats {
     pub cloud_points: usize,
     /// Laser scans whose pose scan matching corrected.
     pub matched: usize,
+    /// Nodes the final pass removed because their component holds no node of the driven
+    /// path and could not be joined to one (unreachable islands).
+    pub islands_removed: usize,
 }
 
 /// A robot pose sample on the driven path.
@@ -154,6 +157,8 @@ pub struct UgvMapper {
     last_update: f64,
     last_publish: f64,
     path: Vec<PathSample>,
+    /// Path sample indices by 1 m bucket (for "was the robot here before?").
+    path_buckets: std::collections::HashMap<(i32, i32), Vec<u32>>,
     /// Path samples before this index were checked by `repair_path`.
     repaired: usize,
     stats: MapperStats,
@@ -173,6 +178,10 @@ struct Field {
 }
 
 const BINS: usize = 1440;
+/// A path sample at least this old (s) ...
+const REVISIT_AGE: f64 = 60.0;
+/// ... within this distance (m) of the robot means the robot re-drives known ground.
+const REVISIT_RADIUS: f64 = 1.0;
 
 impl UgvMapper {
     /// A mapper with `profile` (validated here).
@@ -199,6 +208,7 @@ impl UgvMapper {
             last_update: f64::NEG_INFINITY,
             last_publish: f64::NEG_INFINITY,
             path: Vec::new(),
+            path_buckets: std::collections::HashMap::new(),
             repaired: 0,
             stats: MapperStats::default(),
             bins: vec![(f32::INFINITY, 0.0); BINS],
@@ -335,7 +345,7 @@ impl UgvMapper {
         if !used {
             warnings.push(MapWarning::EmptyScan);
         }
-        // The robot's footprint is free whatever was drawn there.
+        // The robot's footprint is free whatever was drawn there, and stays free (traversed).
         self.clear_footprint(origin);
         self.robot = Some(origin);
         if self
@@ -343,6 +353,11 @@ impl UgvMapper {
             .last()
             .is_none_or(|s| (s.pos.0 - origin.0).hypot(s.pos.1 - origin.1) >= 0.1)
         {
+            let key = (origin.0.floor() as i32, origin.1.floor() as i32);
+            self.path_buckets
+                .entry(key)
+                .or_default()
+                .push(self.path.len() as u32);
             self.path.push(PathSample { stamp, pos: origin });
         }
         self.grid.evict_far_from(origin.0, origin.1);
@@ -371,6 +386,7 @@ impl UgvMapper {
                 let (x, y) = self.grid.center_of(cell);
                 if (x - at.0).hypot(y - at.1) <= r {
                     self.grid.force_free(cell, -20);
+                    self.grid.mark_traversed(cell);
                 }
             }
         }
@@ -638,7 +654,10 @@ impl UgvMapper {
         let n = (2.0 * half / c).ceil() as usize;
         let origin = self.grid.cell_of(robot.0 - half, robot.1 - half);
         let view = self.grid.view(origin, n, n);
-        let (mut st, node) = self.graph.update(&view, robot, stamp, self.robot_node, &p);
+        let revisit = self.revisiting(robot, stamp);
+        let (mut st, node) = self
+            .graph
+            .update(&view, robot, stamp, self.robot_node, revisit, &p);
         self.robot_node = node.or(self
             .robot_node
             .filter(|id| self.graph.nodes().contains_key(id)));
@@ -658,6 +677,25 @@ impl UgvMapper {
         self.stats.placed += st.added;
         self.stats.moved += st.moved;
         self.stats.removed += st.removed;
+    }
+
+    /// `true` when the robot at `at` re-drives ground it drove before: a path sample at
+    /// least `REVISIT_AGE` older lies within `REVISIT_RADIUS`.
+    fn revisiting(&self, at: (f64, f64), stamp: f64) -> bool {
+        let key = (at.0.floor() as i32, at.1.floor() as i32);
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                self.path_buckets
+                    .get(&(key.0 + dx, key.1 + dy))
+                    .is_some_and(|v| {
+                        v.iter().any(|&i| {
+                            let s = &self.path[i as usize];
+                            s.stamp <= stamp - REVISIT_AGE
+                                && (s.pos.0 - at.0).hypot(s.pos.1 - at.1) <= REVISIT_RADIUS
+                        })
+                    })
+            })
+        })
     }
 
     fn path_tuples(&self, from: usize) -> Vec<(f64, f64, f64)> {
@@ -691,6 +729,7 @@ impl UgvMapper {
         self.graph
             .repair_path(&view, &samples, usize::MAX, 0.0, &p, &mut st);
         self.graph.join_components(&view, &p, &mut st);
+        self.stats.islands_removed += self.graph.prune_islands(&mut st);
         self.graph.round_positions(100.0);
         let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
         self.graph.check(&view, &ids, &p, true, &mut st);

@@ -533,6 +533,10 @@ impl RegionGraph {
                 }
                 return None;
             }
+            // An edge between the two sides near here (a loop closed) needs no new node.
+            if r == half && self.join_sides(view, a, b, p, st) {
+                return None;
+            }
             for &v in via {
                 if view.state_at(v.0, v.1) == CellState::Occupied
                     || self.nearest(v, p.spacing / 4.0).is_some()
@@ -584,6 +588,60 @@ impl RegionGraph {
             }
         }
         None
+    }
+
+    /// Joins the side of `a` and the side of `b` (nodes within edge range of either that a
+    /// `LOCAL_SEARCH`-node search finds joined to `a`, resp. `b`) by the shortest edge that
+    /// keeps the edge clearance (+ half a cell) of occupied cells. `true` when one was added.
+    fn join_sides(
+        &mut self,
+        view: &LocalView,
+        a: u32,
+        b: u32,
+        p: &PlacementParams,
+        st: &mut UpdateStats,
+    ) -> bool {
+        let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
+        let mut near: Vec<u32> = self
+            .within(pa, p.edge_range())
+            .into_iter()
+            .chain(self.within(pb, p.edge_range()))
+            .map(|(id, _)| id)
+            .collect();
+        near.sort_unstable();
+        near.dedup();
+        let side_a: Vec<u32> = near
+            .iter()
+            .copied()
+            .filter(|&m| self.connected(a, m, LOCAL_SEARCH))
+            .collect();
+        let side_b: Vec<u32> = near
+            .iter()
+            .copied()
+            .filter(|&m| !side_a.contains(&m) && self.connected(b, m, LOCAL_SEARCH))
+            .collect();
+        let mut pairs: Vec<(f64, u32, u32)> = Vec::new();
+        for &x in &side_a {
+            for &y in &side_b {
+                let d = dist(self.nodes[&x].pos, self.nodes[&y].pos);
+                if d <= p.edge_range() {
+                    pairs.push((d, x, y));
+                }
+            }
+        }
+        pairs.sort_by(|u, v| u.0.total_cmp(&v.0).then((u.1, u.2).cmp(&(v.1, v.2))));
+        for (_, x, y) in pairs {
+            let (px, py) = (self.nodes[&x].pos, self.nodes[&y].pos);
+            if view.inside(px.0, px.1, p.radius)
+                && view.inside(py.0, py.1, p.radius)
+                && view.segment_clear(px, py, self.edge_radius(x, y, p) + 0.5 * view.cell, false)
+            {
+                self.link(x, y);
+                st.edges_added += 1;
+                return true;
+            }
+        }
+        false
     }
 
     /// The region a place on the driven path belongs to: the nearest node it sees within
@@ -753,14 +811,50 @@ impl RegionGraph {
         }
     }
 
+    /// Removes the components that hold no node of the driven path (ridge nodes seen across
+    /// a wall or through a window, that no clear segment joins to where the robot was: no
+    /// route reaches them). For the final pass, after `join_components`. Returns the
+    /// number of nodes removed.
+    pub fn prune_islands(&mut self, st: &mut UpdateStats) -> usize {
+        let mut seen: HashSet<u32> = HashSet::new();
+        let mut drop = Vec::new();
+        let ids: Vec<u32> = self.nodes.keys().copied().collect();
+        for start in ids {
+            if !seen.insert(start) {
+                continue;
+            }
+            let mut comp = vec![start];
+            let mut queue = VecDeque::from([start]);
+            while let Some(n) = queue.pop_front() {
+                for &m in self.adj.get(&n).into_iter().flatten() {
+                    if seen.insert(m) {
+                        comp.push(m);
+                        queue.push_back(m);
+                    }
+                }
+            }
+            if !comp.iter().any(|id| self.nodes[id].on_path) {
+                drop.extend(comp);
+            }
+        }
+        for &id in &drop {
+            st.edges_removed += self.remove(id);
+            st.removed += 1;
+        }
+        drop.len()
+    }
+
     /// One update around the robot at `robot` (odometry frame) with the grid window `view`.
-    /// Returns the change counts and the id of the robot's node.
+    /// `revisit`: the robot re-drives ground it drove before (what it sees now it saw then),
+    /// so no ridge node is placed and the robot's node may be any node it sees within
+    /// `EXPLORED_GAP` × spacing. Returns the change counts and the id of the robot's node.
     pub fn update(
         &mut self,
         view: &LocalView,
         robot: (f64, f64),
         stamp: f64,
         prev_robot_node: Option<u32>,
+        revisit: bool,
         p: &PlacementParams,
     ) -> (UpdateStats, Option<u32>) {
         let mut st = UpdateStats::default();
@@ -776,7 +870,7 @@ impl RegionGraph {
         // areas, an old node within `EXPLORED_GAP` × spacing), else a new one where it is.
         let mut robot_node = self.nearest_visible(view, robot, p.spacing).or_else(|| {
             self.nearest_visible(view, robot, EXPLORED_GAP * p.spacing)
-                .filter(|id| self.nodes[id].first_seen <= stamp - EXPLORED_AGE)
+                .filter(|id| revisit || self.nodes[id].first_seen <= stamp - EXPLORED_AGE)
         });
         if robot_node.is_none() && view.inside(robot.0, robot.1, margin) {
             robot_node = Some(self.insert(robot, stamp, true));
@@ -785,7 +879,7 @@ impl RegionGraph {
         // 4. Ridge cells of the clearance field near the robot, clearest first.
         let mut cands: Vec<(f32, usize)> = Vec::new();
         let r_cells = (p.place_range / view.cell).ceil() as i64;
-        if let Some(ci) = view.index_of(robot.0, robot.1) {
+        if let Some(ci) = view.index_of(robot.0, robot.1).filter(|_| !revisit) {
             let (cx, cy) = ((ci % view.w) as i64, (ci / view.w) as i64);
             for y in (cy - r_cells).max(1)..=(cy + r_cells).min(view.h as i64 - 2) {
                 for x in (cx - r_cells).max(1)..=(cx + r_cells).min(view.w as i64 - 2) {
