@@ -17,12 +17,12 @@
 //! event log (`STATE/mission.jsonl`) replays into the same mission.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
-use behaviors::BehaviorCall;
 use mapping::SemanticMap;
 use protocol::to_basestation::{self, AgentState};
 use protocol::{Topic, to_agent};
@@ -80,6 +80,12 @@ pub struct LiveOptions {
     pub status_every_s: f64,
     /// Record an MCAP of the run.
     pub record_mcap: bool,
+    /// Append one JSON line per applied delta batch here: robot, seq, the batch's robot-time
+    /// stamp, its creation and application wall clocks (Unix ns) and the lag, ms.
+    pub lag_log: Option<PathBuf>,
+    /// After the answer, keep receiving, applying and acknowledging until this mission
+    /// time (seconds) before writing the report (the map keeps being collected).
+    pub linger_s: Option<f64>,
 }
 
 impl LiveOptions {
@@ -107,6 +113,8 @@ impl LiveOptions {
             max_wall_s: None,
             status_every_s: 5.0,
             record_mcap: true,
+            lag_log: None,
+            linger_s: None,
         })
     }
 }
@@ -239,6 +247,70 @@ fn unix_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
+fn unix_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// `--lag-log`: one JSON line per applied delta batch, from creation (the agent's
+/// `created_unix_ns`, stamped before its outbox write) to application in the mission's
+/// replica (after the event-log append).
+struct LagLog {
+    path: PathBuf,
+    file: std::io::BufWriter<std::fs::File>,
+    /// (robot, seq) → (created Unix ns, batch stamp) of batches received, not yet applied.
+    pending: std::collections::HashMap<(String, u64), (u64, f64)>,
+    /// Last applied seq already looked at, per robot.
+    done: BTreeMap<String, u64>,
+}
+
+impl LagLog {
+    fn open(path: &Path) -> Result<LagLog> {
+        let file = std::fs::File::options()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("--lag-log {}", path.display()))?;
+        Ok(LagLog {
+            path: path.to_path_buf(),
+            file: std::io::BufWriter::new(file),
+            pending: Default::default(),
+            done: BTreeMap::new(),
+        })
+    }
+
+    /// Logs the batches of `robot` applied up to `up_to` that were received here.
+    fn applied(&mut self, robot: &str, up_to: u64, applied_ns: u64) -> Result<()> {
+        let done = self.done.entry(robot.to_string()).or_insert(0);
+        if up_to <= *done {
+            return Ok(());
+        }
+        for seq in *done + 1..=up_to {
+            if let Some((created, stamp)) = self.pending.remove(&(robot.to_string(), seq)) {
+                let line = serde_json::json!({
+                    "robot": robot,
+                    "seq": seq,
+                    "stamp": stamp,
+                    "created_unix_ns": created,
+                    "applied_unix_ns": applied_ns,
+                    "lag_ms": applied_ns.saturating_sub(created) as f64 / 1e6,
+                });
+                writeln!(self.file, "{line}")
+                    .with_context(|| format!("writing {}", self.path.display()))?;
+            }
+        }
+        *done = up_to;
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.file
+            .flush()
+            .with_context(|| format!("writing {}", self.path.display()))
+    }
+}
+
 /// The mission clock's origin (unix seconds), kept in `STATE/clock.json`.
 fn clock_origin(state: &Path) -> Result<f64> {
     let path = state.join("clock.json");
@@ -336,10 +408,16 @@ impl Live {
             o.state.display(),
             if resuming {
                 format!(
-                    " · resumed from the event log: round {}, {} subtasks, {} to re-send",
+                    " · resumed from the event log: round {}, {} subtasks, {} out on robots \
+                     (sent again only to a robot whose next heartbeat lacks one: same id to \
+                     the same boot, a new subtask after a restart)",
                     mission.round(),
                     mission.subtasks().len(),
-                    resend.len()
+                    mission
+                        .subtasks()
+                        .iter()
+                        .filter(|s| matches!(s.state, SubtaskState::Dispatched { .. }))
+                        .count()
                 )
             } else {
                 String::new()
@@ -372,11 +450,15 @@ impl Live {
         let mut last_status = Instant::now();
         let mut gap_since: BTreeMap<String, Instant> = BTreeMap::new();
         let mut snapshot_asked: BTreeMap<String, Instant> = BTreeMap::new();
-        let mut resent_at: BTreeMap<u64, Instant> = BTreeMap::new();
         let mut request_id: u64 = 0;
         let mut states: BTreeMap<u64, String> = BTreeMap::new();
         let mut planning = false;
         let mut warned_waiting: BTreeSet<u64> = BTreeSet::new();
+        let mut lag_log = match &o.lag_log {
+            Some(path) => Some(LagLog::open(path)?),
+            None => None,
+        };
+        let mut answered = false;
         let wait_until = started + Duration::from_secs_f64(o.wait_for_team_s.max(0.0));
         let ns = |t: Instant| -> u64 {
             let wall = SystemTime::now()
@@ -385,7 +467,8 @@ impl Live {
             wall.duration_since(UNIX_EPOCH)
                 .map_or(0, |d| d.as_nanos() as u64)
         };
-        // Subtasks the log says are out: sent again (agents ignore ids they have).
+        // Subtasks the log says are out are not sent at once: `Mission::step` sends them
+        // again once a fresh heartbeat shows the robot lacks them (none here by design).
         for (robot, message) in &resend {
             publish(robot, message)?;
         }
@@ -475,7 +558,24 @@ impl Live {
                 if first_contact {
                     say(format!("{robot}: reported in"));
                 }
-                for (to, reply) in mission.receive(now(), message) {
+                let before = mission.applied_seqs().get(&robot).copied().unwrap_or(0);
+                if let (Some(lags), to_basestation::Message::Deltas(d)) = (&mut lag_log, &message)
+                    && d.batch.seq > before
+                {
+                    lags.pending.insert(
+                        (robot.clone(), d.batch.seq),
+                        (d.created_unix_ns, d.batch.stamp),
+                    );
+                }
+                let replies = mission.receive(now(), message);
+                if let Some(lags) = &mut lag_log {
+                    // Everything newly applied (a batch and any it unblocked).
+                    let applied_ns = unix_ns();
+                    for (r, &up_to) in mission.applied_seqs() {
+                        lags.applied(r, up_to, applied_ns)?;
+                    }
+                }
+                for (to, reply) in replies {
                     publish(&to, &reply)?;
                 }
             }
@@ -538,14 +638,18 @@ impl Live {
                             // The agent drains subtasks before requests: let the map land first.
                             std::thread::sleep(Duration::from_millis(100));
                         }
-                        assignments.push(AssignmentReport {
-                            round: mission.round(),
-                            at_s: now(),
-                            subtask: s.id,
-                            robot: robot.clone(),
-                            call: s.call.clone(),
-                        });
-                        resent_at.insert(s.id, Instant::now());
+                        if assignments.iter().any(|a| a.subtask == s.id) {
+                            // Sent again, same id, to the boot that never got it.
+                            *warnings.entry("subtask_resent".into()).or_default() += 1;
+                        } else {
+                            assignments.push(AssignmentReport {
+                                round: mission.round(),
+                                at_s: now(),
+                                subtask: s.id,
+                                robot: robot.clone(),
+                                call: s.call.clone(),
+                            });
+                        }
                     }
                     publish(&robot, &message)?;
                 }
@@ -628,47 +732,25 @@ impl Live {
                 }
             }
             if let Some(answer) = mission.answer() {
-                say(format!("mission answer: {answer}"));
-                break;
-            }
-            // 5. Delivery: a dispatched subtask the robot's heartbeats do not show.
-            let dispatched: Vec<(u64, String, BehaviorCall)> = mission
-                .subtasks()
-                .iter()
-                .filter_map(|s| match &s.state {
-                    SubtaskState::Dispatched { robot, .. } => {
-                        Some((s.id, robot.clone(), s.call.clone()))
+                if !answered {
+                    say(format!("mission answer: {answer}"));
+                    answered = true;
+                }
+                match o.linger_s {
+                    Some(until) if now() < until => {
+                        if let Some(lags) = &mut lag_log {
+                            lags.flush()?;
+                        }
                     }
-                    _ => None,
-                })
-                .collect();
-            for (id, robot, call) in dispatched {
-                let Some(view) = robots.get(&robot) else {
-                    continue;
-                };
-                let sent = resent_at.get(&id).copied();
-                let shows = view.subtask == Some(id) || view.queued > 0;
-                let heard_after = match (view.heard_wall, sent) {
-                    (Some(h), Some(s)) => h > s + Duration::from_millis(1500),
-                    (Some(_), None) => true,
-                    _ => false,
-                };
-                if !shows && heard_after && view.state == Some(AgentState::Idle) {
-                    let message = to_agent::Message::Subtask(to_agent::Subtask {
-                        id,
-                        call: call.to_string(),
-                        deadline_s: Some(o.config.deadline_s),
-                        mode: to_agent::Mode::Queue,
-                    });
-                    publish(
-                        &robot,
-                        &to_agent::Message::Map(Box::new(mission.map_snapshot())),
-                    )?;
-                    publish(&robot, &message)?;
-                    resent_at.insert(id, Instant::now());
-                    *warnings.entry("subtask_resent".into()).or_default() += 1;
+                    Some(_) => {
+                        say("linger over".into());
+                        break;
+                    }
+                    None => break,
                 }
             }
+            // 5. Delivery (a dispatched subtask the robot's heartbeats do not show) is
+            //    `Mission::step`'s: sent again to the same boot, replaced after a restart.
             // 6. The common map to robots when it changed (at most every 2 s wall each).
             for (name, view) in robots.iter_mut() {
                 if view.heard_wall.is_none() || view.map_sent == Some(map_version) {

@@ -109,6 +109,14 @@ enum Command {
         /// Do not record the MCAP.
         #[arg(long)]
         no_mcap: bool,
+        /// Append one JSON line per applied delta batch to this file (robot, seq, stamp,
+        /// created/applied Unix ns, lag_ms): the creation-to-application lag.
+        #[arg(long)]
+        lag_log: Option<PathBuf>,
+        /// After the answer, keep receiving and applying map deltas until this mission time
+        /// (seconds), then write the report.
+        #[arg(long)]
+        linger: Option<f64>,
         /// Print the report as one JSON object instead of text.
         #[arg(long)]
         json: bool,
@@ -338,6 +346,8 @@ fn main() -> ExitCode {
             wait_for_team,
             max_wall,
             no_mcap,
+            lag_log,
+            linger,
             json,
         } => run(
             &mission,
@@ -357,6 +367,13 @@ fn main() -> ExitCode {
             options.wait_for_team_s = wait_for_team;
             options.max_wall_s = max_wall;
             options.record_mcap = !no_mcap;
+            options.lag_log = lag_log;
+            if let Some(s) = linger
+                && !(s.is_finite() && s >= 0.0)
+            {
+                anyhow::bail!("--linger {s} must be ≥ 0 mission seconds");
+            }
+            options.linger_s = linger;
             let report = Live::open(options)?.run()?;
             Ok(print_report(&report, json))
         }),

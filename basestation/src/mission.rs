@@ -20,6 +20,7 @@ use thiserror::Error;
 use crate::dispatch::assign_round;
 use crate::plan::{PlannerOutput, plan_from_output};
 use crate::team::TeamMember;
+use crate::validate::candidates;
 
 /// Everything the mission log records, in order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +48,35 @@ pub enum Event {
         subtask: u64,
         /// The robot.
         robot: String,
+        /// The robot's boot when it was sent (the latest heard; `None` if none was).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        boot: Option<u64>,
+    },
+    /// A dispatched subtask its robot no longer has: a heartbeat from another boot than
+    /// the one it was sent to, idle, not showing it, with every outcome acknowledged (so it
+    /// did not finish). The subtask ends as preempted and its call is queued again as the
+    /// new subtask `replacement` (a new id: the lost one may have started before the
+    /// restart, so it is never sent again).
+    Lost {
+        /// Mission time.
+        at: f64,
+        /// The lost subtask's id.
+        subtask: u64,
+        /// The boot that no longer has it.
+        boot: u64,
+        /// Id of the subtask that replaces it.
+        replacement: u64,
+    },
+    /// A ready subtask that no responsive robot is capable of (every robot its selector and
+    /// capabilities admit is presumed failed, or there is none): it fails, and the planner
+    /// refines.
+    Unassignable {
+        /// Mission time.
+        at: f64,
+        /// Subtask id.
+        subtask: u64,
+        /// Why (the robots and what rules each out).
+        reason: String,
     },
     /// What a robot's snapshot added to the common map (closing a gap in its delta stream
     /// that resend requests did not heal). Logged instead of the snapshot itself: a batch
@@ -256,18 +286,36 @@ pub struct MissionConfig {
     pub silence_s: f64,
     /// Planning rounds at most; the mission ends with a summary after them.
     pub max_rounds: usize,
+    /// Seconds after a subtask was sent (or sent again) before a heartbeat that does not
+    /// show it counts: the subtask is then sent again (same boot: the agent never got it)
+    /// or replaced by a new one (another boot: it was lost in a restart).
+    pub redeliver_after_s: f64,
 }
 
 impl MissionConfig {
-    /// Defaults: 15 min per subtask, 60 s of silence, 10 rounds.
+    /// Defaults: 15 min per subtask, 60 s of silence, 10 rounds, redelivery checked 10 s
+    /// after sending.
     pub fn new(mission: impl Into<String>) -> Self {
         MissionConfig {
             mission: mission.into(),
             deadline_s: 900.0,
             silence_s: 60.0,
             max_rounds: 10,
+            redeliver_after_s: 10.0,
         }
     }
+}
+
+/// What the latest heartbeat of a robot said about its work.
+#[derive(Debug, Clone, Copy)]
+struct Beat {
+    /// Mission time of receipt.
+    at: f64,
+    boot: u64,
+    idle: bool,
+    subtask: Option<u64>,
+    queued: u32,
+    unacked_outcomes: u64,
 }
 
 /// A running mission.
@@ -281,6 +329,17 @@ pub struct Mission {
     last_heard: BTreeMap<String, f64>,
     /// Robots whose subtask failed for silence and that have not been heard from since.
     silent_robots: std::collections::BTreeSet<String>,
+    /// Latest boot heard per robot.
+    boots: BTreeMap<String, u64>,
+    /// Latest heartbeat per robot received by this process (not from the log's replay).
+    beats: BTreeMap<String, Beat>,
+    /// When each dispatched subtask was last sent (this process).
+    sent_at: BTreeMap<u64, f64>,
+    /// The boot each dispatched subtask was sent to.
+    sent_to_boot: BTreeMap<u64, Option<u64>>,
+    /// Subtasks lost in a restart (and replaced): not failures for the planner.
+    lost: std::collections::BTreeSet<u64>,
+    redelivered: u64,
     locations: BTreeMap<String, String>,
     outcome_seqs: BTreeMap<String, u64>,
     updates: Vec<DeltaBatch>,
@@ -308,6 +367,12 @@ impl Mission {
             round: 0,
             last_heard: BTreeMap::new(),
             silent_robots: Default::default(),
+            boots: BTreeMap::new(),
+            beats: BTreeMap::new(),
+            sent_at: BTreeMap::new(),
+            sent_to_boot: BTreeMap::new(),
+            lost: Default::default(),
+            redelivered: 0,
             locations: BTreeMap::new(),
             outcome_seqs: BTreeMap::new(),
             updates: Vec::new(),
@@ -320,8 +385,11 @@ impl Mission {
     }
 
     /// Resumes from a log: replays its events (no messages are produced by the replay),
-    /// then keeps appending to it. Returns the mission and the subtask messages to resend
-    /// (agents ignore ids they already have, so nothing runs twice).
+    /// then keeps appending to it. Returns the mission and the subtask messages to send at
+    /// once, which is none: a subtask the log has out is sent again by [`Mission::step`]
+    /// only after a fresh heartbeat of its robot shows it does not have it — with the same
+    /// id to the boot it was sent to (which never got it), as a new subtask otherwise
+    /// (`Lost`). So no subtask id ever runs in two boots, or twice in one.
     pub fn resume(
         config: MissionConfig,
         team: Vec<TeamMember>,
@@ -334,17 +402,9 @@ impl Mission {
             mission.apply(event);
         }
         mission.log = Some(log);
-        let resend = mission
-            .subtasks
-            .iter()
-            .filter_map(|s| match &s.state {
-                SubtaskState::Dispatched { robot, .. } => {
-                    Some((robot.clone(), mission.subtask_message(s)))
-                }
-                _ => None,
-            })
-            .collect();
-        Ok((mission, resend))
+        // Heartbeats of the replay are stale: redelivery waits for fresh ones.
+        mission.beats.clear();
+        Ok((mission, Vec::new()))
     }
 
     fn record(&mut self, event: Event) -> Vec<(String, to_agent::Message)> {
@@ -365,13 +425,27 @@ impl Mission {
                 self.last_heard.insert(robot.clone(), *at);
                 self.silent_robots.remove(&robot);
                 match message {
-                    to_basestation::Message::Announce(_) => {}
+                    to_basestation::Message::Announce(a) => {
+                        self.boots.insert(robot.clone(), a.boot);
+                    }
                     // Snapshots are logged as `Adopted` (see `receive`).
                     to_basestation::Message::Snapshot(_) => {}
                     to_basestation::Message::Heartbeat(h) => {
                         if let Some(region) = &h.region {
                             self.locations.insert(robot.clone(), region.clone());
                         }
+                        self.boots.insert(robot.clone(), h.boot);
+                        self.beats.insert(
+                            robot.clone(),
+                            Beat {
+                                at: *at,
+                                boot: h.boot,
+                                idle: h.state == to_basestation::AgentState::Idle,
+                                subtask: h.subtask,
+                                queued: h.queued,
+                                unacked_outcomes: h.unacked[1],
+                            },
+                        );
                     }
                     to_basestation::Message::Deltas(envelope) => {
                         let batch = envelope.batch.clone();
@@ -481,12 +555,76 @@ impl Mission {
                     Err(e) => eprintln!("warning: snapshot of {robot} not adopted: {e}"),
                 }
             }
-            Event::Dispatched { at, subtask, robot } => {
+            Event::Dispatched {
+                at,
+                subtask,
+                robot,
+                boot,
+            } => {
                 if let Some(s) = self.subtasks.iter_mut().find(|s| s.id == *subtask) {
                     s.state = SubtaskState::Dispatched {
                         robot: robot.clone(),
                         at: *at,
                     };
+                    self.sent_to_boot.insert(*subtask, *boot);
+                }
+            }
+            Event::Lost {
+                subtask,
+                boot,
+                replacement,
+                ..
+            } => {
+                if let Some(i) = self.subtasks.iter().position(|s| s.id == *subtask)
+                    && let SubtaskState::Dispatched { robot, .. } = &self.subtasks[i].state
+                {
+                    let s = &self.subtasks[i];
+                    let outcome = Outcome::failure(
+                        s.id,
+                        robot,
+                        &s.call.to_string(),
+                        FailureReason::Other {
+                            message: format!(
+                                "lost when {robot} restarted (boot {boot}); replaced by #{replacement}"
+                            ),
+                        },
+                    );
+                    let replaced = Subtask {
+                        id: *replacement,
+                        call: s.call.clone(),
+                        after: s.after.clone(),
+                        state: SubtaskState::Pending,
+                    };
+                    self.outcomes.push(outcome.render());
+                    self.subtasks[i].state = SubtaskState::Done(outcome);
+                    self.lost.insert(*subtask);
+                    // What waited for the lost subtask waits for its replacement.
+                    for other in &mut self.subtasks {
+                        for p in &mut other.after {
+                            if *p == *subtask {
+                                *p = *replacement;
+                            }
+                        }
+                    }
+                    self.subtasks.push(replaced);
+                    self.next_id = self.next_id.max(replacement + 1);
+                }
+            }
+            Event::Unassignable {
+                subtask, reason, ..
+            } => {
+                if let Some(s) = self.subtasks.iter().find(|s| s.id == *subtask)
+                    && s.state == SubtaskState::Pending
+                {
+                    let outcome = Outcome::failure(
+                        *subtask,
+                        "",
+                        &s.call.to_string(),
+                        FailureReason::Other {
+                            message: reason.clone(),
+                        },
+                    );
+                    self.finish(*subtask, outcome);
                 }
             }
             Event::Silent { subtask, for_s, .. } => {
@@ -607,6 +745,105 @@ impl Mission {
                 for_s,
             });
         }
+        // Delivery: a dispatched subtask that a heartbeat received long enough after it was
+        // sent does not show (idle, nothing queued, every outcome acknowledged, so it did not
+        // finish either). The same boot never got it: send it again, same id (an agent
+        // ignores ids it has). Another boot may have started it before dying: replace it by
+        // a new subtask, so that no id runs twice.
+        let undelivered: Vec<(u64, String, Option<u64>, u64)> = self
+            .subtasks
+            .iter()
+            .filter_map(|s| match &s.state {
+                SubtaskState::Dispatched { robot, at } => {
+                    let beat = self.beats.get(robot)?;
+                    let sent = self.sent_at.get(&s.id).copied().unwrap_or(*at);
+                    let shows = beat.subtask == Some(s.id) || beat.queued > 0 || !beat.idle;
+                    (beat.at >= sent + self.config.redeliver_after_s
+                        && !shows
+                        && beat.unacked_outcomes == 0)
+                        .then(|| {
+                            let to = self.sent_to_boot.get(&s.id).copied().flatten();
+                            (s.id, robot.clone(), to, beat.boot)
+                        })
+                }
+                _ => None,
+            })
+            .collect();
+        for (id, robot, sent_to, boot) in undelivered {
+            if sent_to == Some(boot) {
+                if let Some(s) = self.subtasks.iter().find(|s| s.id == id) {
+                    out.push((robot, self.subtask_message(s)));
+                }
+                self.sent_at.insert(id, now);
+                self.redelivered += 1;
+            } else {
+                let replacement = self.next_id;
+                self.record(Event::Lost {
+                    at: now,
+                    subtask: id,
+                    boot,
+                    replacement,
+                });
+            }
+        }
+        // A ready subtask no responsive robot is capable of fails, so that the planner
+        // refines (instead of it waiting for a robot that is presumed failed).
+        let responsive: Vec<TeamMember> = self
+            .team
+            .iter()
+            .filter(|m| !self.silent_robots.contains(&m.robot.name))
+            .cloned()
+            .collect();
+        let unassignable: Vec<(u64, String)> = self
+            .subtasks
+            .iter()
+            .filter(|s| {
+                s.state == SubtaskState::Pending
+                    && s.after.iter().all(|p| {
+                        self.subtasks.iter().any(|d| {
+                            d.id == *p && matches!(&d.state, SubtaskState::Done(o) if o.success)
+                        })
+                    })
+            })
+            .filter_map(|s| {
+                let (able, reasons) =
+                    candidates(&s.call, &responsive, &self.locations, self.replica.map());
+                // A robot ruled out only by the map (no path yet) may still take it.
+                if !able.is_empty() || reasons.iter().any(|r| !r.capability) {
+                    return None;
+                }
+                let silent: Vec<&str> = self
+                    .team
+                    .iter()
+                    .filter(|m| self.silent_robots.contains(&m.robot.name))
+                    .map(|m| m.robot.name.as_str())
+                    .collect();
+                let why: Vec<String> = reasons.iter().map(|r| r.feedback.clone()).collect();
+                Some((
+                    s.id,
+                    format!(
+                        "no responsive robot can run it ({}{})",
+                        if silent.is_empty() {
+                            String::new()
+                        } else {
+                            format!("presumed failed: {}; ", silent.join(", "))
+                        },
+                        if why.is_empty() {
+                            "no other robot".to_string()
+                        } else {
+                            why.join("; ")
+                        }
+                    ),
+                ))
+            })
+            .collect();
+        for (subtask, reason) in unassignable {
+            self.record(Event::Unassignable {
+                at: now,
+                subtask,
+                reason,
+            });
+        }
         // Drop pending subtasks whose prerequisite failed.
         let failed: Vec<u64> = self
             .subtasks
@@ -647,10 +884,14 @@ impl Mission {
                 planned: self.subtasks.iter().map(|s| s.call.to_string()).collect(),
                 locations: &self.locations,
                 round: self.round,
+                // Lost subtasks are not failures: their replacement runs the same call.
                 failed: self
                     .subtasks
                     .iter()
-                    .filter(|s| matches!(&s.state, SubtaskState::Done(o) if !o.success))
+                    .filter(|s| {
+                        !self.lost.contains(&s.id)
+                            && matches!(&s.state, SubtaskState::Done(o) if !o.success)
+                    })
                     .map(|s| s.call.to_string())
                     .collect(),
                 running: self
@@ -712,11 +953,14 @@ impl Mission {
         };
         for d in round.dispatched {
             let id = self.subtasks[d.task].id;
+            let boot = self.boots.get(&d.robot).copied();
             self.record(Event::Dispatched {
                 at: now,
                 subtask: id,
                 robot: d.robot.clone(),
+                boot,
             });
+            self.sent_at.insert(id, now);
             out.push((d.robot, self.subtask_message(&self.subtasks[d.task])));
         }
         out
@@ -769,6 +1013,11 @@ impl Mission {
     /// The common map.
     pub fn map(&self) -> &SemanticMap {
         self.replica.map()
+    }
+
+    /// Times a dispatched subtask was sent again, same id, to the boot that never got it.
+    pub fn redelivered(&self) -> u64 {
+        self.redelivered
     }
 
     /// Outcome lines so far.

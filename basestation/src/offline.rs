@@ -998,6 +998,10 @@ impl OfflinePlanner {
             // Only what the mission asks to look at (not its report/block destinations), and
             // only close matches: a loose semantic one ("container" ~ "dock") is no reason.
             let looked_at = without_destinations(&lower);
+            // "Use the Spot to map UAV-discovered regions": what the UAV found is the Spot's.
+            let uav_platform = Platform::ALL
+                .into_iter()
+                .find(|p| lower.contains(&format!("use the {p} to map uav")));
             for object in map.objects().filter(|_| !relaying_only) {
                 let relevant = ENTITIES.iter().any(|e| {
                     mentions(&looked_at, e)
@@ -1012,20 +1016,22 @@ impl OfflinePlanner {
                         .unwrap_or_default()
                         .is_empty()
                 {
-                    let call = BehaviorCall::UgvInspect {
+                    let inspect = |ugv_type: RobotSelector| BehaviorCall::UgvInspect {
                         object_node: object.name.clone(),
                         query: inspection_query(mission),
-                        ugv_type: RobotSelector::Any,
+                        ugv_type,
                     };
+                    let call = uav_platform
+                        .filter(|_| object.name.contains("from_uav"))
+                        .map(|p| inspect(RobotSelector::Platform(p)))
+                        .filter(|c| feasible(c))
+                        .unwrap_or_else(|| inspect(RobotSelector::Any));
                     if feasible(&call) {
                         push(&mut tasks, call);
                     }
                 }
             }
-            if let Some(platform) = Platform::ALL
-                .into_iter()
-                .find(|p| lower.contains(&format!("use the {p} to map uav")))
-            {
+            if let Some(platform) = uav_platform {
                 for region in map
                     .regions()
                     .filter(|n| {
@@ -1224,7 +1230,11 @@ impl OfflinePlanner {
         let finished = state.round > 0 && fresh.is_empty() && state.running == 0;
         let mission_answer = if finished {
             let mut answer = if state.answers.is_empty() {
-                "Mission complete; no further findings.".to_string()
+                if not_reassigned.is_empty() {
+                    "Mission complete; no further findings.".to_string()
+                } else {
+                    "Mission ended without findings.".to_string()
+                }
             } else {
                 state.answers.join(" ")
             };
