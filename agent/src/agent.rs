@@ -260,7 +260,7 @@ impl Agent {
     }
 
     /// Runs the UAV road-graph mapper (`mapping::uav`, skeleton variant) on the robot's
-    /// overhead frames whenever it flies: road regions
+    /// overhead frames whenever it flies a subtask: road regions
     /// (`<robot>_b<boot>_road_<i>_from_uav`), their edges and the objects seen near them go
     /// out as delta batches, each new road region joined to the closest other region of the
     /// map within `link_m` metres.
@@ -658,8 +658,11 @@ impl Agent {
             Some(p) if self.robot.platform.is_ground() => self.track(p, now),
             _ => Vec::new(),
         };
+        // The UAV maps while it flies a subtask (the planner's first round sees the prior
+        // map only, as in the paper); frames taken while it waits are dropped.
         if self.uav_mapper.is_some()
             && let Some(frame) = robot.take_overhead()
+            && self.current.is_some()
         {
             self.map_overhead(&frame, now)?;
         }

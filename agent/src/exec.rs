@@ -3,14 +3,18 @@
 //! outcome. Navigation plans a path on the region graph and follows it leg by leg; a leg
 //! that the robot cannot drive (no path, blocked for long, a detour far longer than the
 //! edge, or far slower than expected) is a blocked edge: it is removed from the map
-//! (`remove_connections`) and the subtask fails with "path between A and B was blocked".
+//! (`remove_connections`) and the robot re-plans around it on the graph (up to
+//! [`MAX_REROUTES`] times). With no graph path left it drives straight for the target with
+//! its own local planner (the simulator's or Nav2's cost map), so the regions it passes
+//! are added to the map; only when that fails too does the subtask fail with "path between
+//! A and B was blocked" (the first blocked edge).
 
 use std::f64::consts::PI;
 
 use behaviors::catalog::spec;
 use behaviors::precondition::COORD_TOLERANCE_M;
 use behaviors::{BehaviorCall, FailureReason, Robot};
-use mapping::{Connection, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
+use mapping::{Connection, DeltaBatch, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
 
 use crate::robot::{Detection, Motion, RobotInterface};
 
@@ -25,6 +29,14 @@ pub const AT_REGION_M: f64 = 1.6;
 pub const FRONTIER_STEP_M: f64 = 8.0;
 /// Closed frontier points tried before exploration gives up.
 pub const FRONTIER_TRIES: usize = 6;
+
+/// Blocked edges a navigation re-plans around on the region graph before it tries the
+/// local planner alone.
+pub const MAX_REROUTES: usize = 4;
+
+/// An inspection may be made from a region this close to the object (the camera reaches
+/// about 10 m), besides the regions the map connects to the object, metres.
+pub const VIEW_RANGE_M: f64 = 7.0;
 
 /// The next intermediate goal of an exploration from `pos` toward `goal`: the goal itself
 /// when it is within one step; otherwise, among points one [`FRONTIER_STEP_M`] away at
@@ -134,6 +146,12 @@ enum Phase {
         leg_started: Option<f64>,
         driven: f64,
         blocked_since: Option<f64>,
+        /// The region the legs lead to.
+        target: String,
+        /// Edges found blocked on the way (removed from the map), first first.
+        removed: Vec<(String, String)>,
+        /// Driving straight for the target on the local planner (no graph path left).
+        direct: bool,
     },
     LookAround {
         region: String,
@@ -188,6 +206,22 @@ fn wrap(a: f64) -> f64 {
         a += 2.0 * PI;
     }
     a
+}
+
+/// `map` without the connections `edges` (`None` when they cannot be removed).
+fn without_edges(map: &SemanticMap, edges: &[(String, String)]) -> Option<SemanticMap> {
+    let mut avoid = map.clone();
+    let present: Vec<(String, String)> = edges
+        .iter()
+        .filter(|(a, b)| avoid.edge(a, b).is_some())
+        .cloned()
+        .collect();
+    if !present.is_empty() {
+        avoid
+            .apply(&DeltaBatch::new("navigation", 1, 0.0).with(DeltaOp::RemoveConnections(present)))
+            .ok()?;
+    }
+    Some(avoid)
 }
 
 /// The region the robot is at (nearest within [`AT_REGION_M`]), if any.
@@ -251,12 +285,7 @@ impl Execution {
     }
 
     /// Plans legs from the robot's position to `target` on the region graph.
-    fn plan(
-        &self,
-        map: &SemanticMap,
-        pos: [f64; 2],
-        target: &str,
-    ) -> Result<Vec<Leg>, FailureReason> {
+    fn plan(map: &SemanticMap, pos: [f64; 2], target: &str) -> Result<Vec<Leg>, FailureReason> {
         let unreachable = || FailureReason::Unreachable {
             target: target.to_string(),
         };
@@ -355,10 +384,8 @@ impl Execution {
             };
             return Err(Finished::fail(reason, Some(infeasible.feedback)));
         }
-        let legs_to = |this: &Self, target: &str, after: After| -> Result<Phase, Finished> {
-            let legs = this
-                .plan(map, pos, target)
-                .map_err(|r| Finished::fail(r, None))?;
+        let legs_to = |target: &str, after: After| -> Result<Phase, Finished> {
+            let legs = Self::plan(map, pos, target).map_err(|r| Finished::fail(r, None))?;
             Ok(Phase::Legs {
                 legs,
                 index: 0,
@@ -366,14 +393,14 @@ impl Execution {
                 leg_started: None,
                 driven: 0.0,
                 blocked_since: None,
+                target: target.to_string(),
+                removed: Vec::new(),
+                direct: false,
             })
         };
         self.phase = match &self.call {
-            BehaviorCall::UgvNavigate { region_node, .. } => {
-                legs_to(self, region_node, After::Nothing)?
-            }
+            BehaviorCall::UgvNavigate { region_node, .. } => legs_to(region_node, After::Nothing)?,
             BehaviorCall::UgvMapRegion { region_node, .. } => legs_to(
-                self,
                 region_node,
                 After::LookAround {
                     region: region_node.clone(),
@@ -382,16 +409,24 @@ impl Execution {
             BehaviorCall::UgvInspect {
                 object_node, query, ..
             } => {
-                // The closest connected region by path length.
-                let viewpoints: Vec<String> = map
+                // The closest region by path length among those the map connects to the
+                // object and those within view range of it.
+                let mut viewpoints: Vec<String> = map
                     .regions_seeing(object_node)
                     .unwrap_or_default()
                     .into_iter()
                     .map(|n| n.name.clone())
                     .collect();
+                if let Some(o) = map.node(object_node) {
+                    for (n, _) in map.regions_within(o.position.x, o.position.y, VIEW_RANGE_M) {
+                        if !viewpoints.contains(&n.name) {
+                            viewpoints.push(n.name.clone());
+                        }
+                    }
+                }
                 let mut best: Option<(f64, String)> = None;
                 for v in viewpoints {
-                    if let Ok(legs) = self.plan(map, pos, &v) {
+                    if let Ok(legs) = Self::plan(map, pos, &v) {
                         let len: f64 = legs.iter().map(|l| l.length).sum();
                         if best.as_ref().is_none_or(|(b, _)| len < *b) {
                             best = Some((len, v));
@@ -407,7 +442,6 @@ impl Execution {
                     ));
                 };
                 legs_to(
-                    self,
                     &viewpoint,
                     After::Inspect {
                         object: object_node.clone(),
@@ -500,6 +534,9 @@ impl Execution {
                 leg_started,
                 driven,
                 blocked_since,
+                target,
+                removed,
+                direct,
             } => {
                 let leg = legs[*index].clone();
                 if leg_started.is_none() {
@@ -559,36 +596,65 @@ impl Execution {
                     *blocked_since = None;
                 }
                 let expected = leg.length / ctx.nominal_speed.max(0.1);
+                // Straight for the target, the local planner may detour a good deal.
+                let (stretch, slack) = if *direct { (3.0, 15.0) } else { (2.0, 6.0) };
                 let blocked = motion == Motion::NoPath
                     || blocked_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
-                    || *driven > 2.0 * leg.length + 6.0
-                    || elapsed > 3.0 * expected + 20.0;
+                    || *driven > stretch * leg.length + slack
+                    || elapsed > (stretch + 1.0) * expected + 20.0 + slack;
                 if blocked {
                     let _ = robot.stop();
-                    self.phase = Phase::Done;
-                    match &leg.from {
-                        Some(from) => {
-                            step.ops.push(DeltaOp::RemoveConnections(vec![(
-                                from.clone(),
-                                leg.to.clone(),
-                            )]));
-                            step.finished = Some(Finished::fail(
-                                FailureReason::Blocked {
-                                    from: from.clone(),
-                                    to: leg.to.clone(),
-                                },
-                                None,
-                            ));
-                        }
-                        None => {
-                            step.finished = Some(Finished::fail(
-                                FailureReason::Unreachable {
-                                    target: leg.to.clone(),
-                                },
-                                None,
-                            ));
-                        }
+                    if let Some(from) = &leg.from {
+                        step.ops.push(DeltaOp::RemoveConnections(vec![(
+                            from.clone(),
+                            leg.to.clone(),
+                        )]));
+                        removed.push((from.clone(), leg.to.clone()));
                     }
+                    // Around it: on the graph without the blocked edges, else straight for
+                    // the target on the local planner.
+                    let reroute = if *direct {
+                        None
+                    } else if removed.len() <= MAX_REROUTES
+                        && let Some(avoid) = without_edges(map, removed)
+                        && let Ok(new) = Self::plan(&avoid, pos, target)
+                    {
+                        Some((new, false))
+                    } else {
+                        map.node(target).map(|n| {
+                            let goal = [n.position.x, n.position.y];
+                            let leg = Leg {
+                                from: None,
+                                to: target.clone(),
+                                goal,
+                                length: dist(pos, goal),
+                            };
+                            (vec![leg], true)
+                        })
+                    };
+                    if let Some((new, straight)) = reroute {
+                        *legs = new;
+                        *index = 0;
+                        *leg_started = None;
+                        *direct = straight;
+                        return step;
+                    }
+                    step.finished = Some(match removed.first() {
+                        Some((from, to)) => Finished::fail(
+                            FailureReason::Blocked {
+                                from: from.clone(),
+                                to: to.clone(),
+                            },
+                            None,
+                        ),
+                        None => Finished::fail(
+                            FailureReason::Unreachable {
+                                target: leg.to.clone(),
+                            },
+                            None,
+                        ),
+                    });
+                    self.phase = Phase::Done;
                 }
             }
             Phase::LookAround {

@@ -49,9 +49,13 @@ struct Args {
     /// Stop after this many robot seconds.
     #[arg(long)]
     duration: Option<f64>,
-    /// Do not run the LiDAR free-space mapper.
+    /// Do not run the on-board mappers (neither the LiDAR free-space mapper nor the UAV
+    /// road-graph mapper).
     #[arg(long)]
     no_mapper: bool,
+    /// Do not run the LiDAR free-space mapper (the UAV road-graph mapper still runs).
+    #[arg(long)]
+    no_lidar_mapper: bool,
     /// Heartbeat period, robot seconds.
     #[arg(long, default_value_t = 1.0)]
     heartbeat: f64,
@@ -162,7 +166,7 @@ fn run<R: RobotInterface>(
         .capabilities()
         .contains(&behaviors::Capability::OverheadCamera);
     let mut agent = Agent::new(profile, prior, &state, timing)?;
-    if lidar && !args.no_mapper {
+    if lidar && !args.no_mapper && !args.no_lidar_mapper {
         agent
             .enable_free_space_mapper(lidar_height)
             .map_err(|e| anyhow::anyhow!("free-space mapper: {e}"))?;

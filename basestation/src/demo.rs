@@ -201,7 +201,9 @@ pub fn run_demo(options: &DemoOptions) -> Result<MissionReport> {
             .stdout(Stdio::null())
             .stderr(log);
         if options.short {
-            cmd.arg("--no-mapper");
+            // The UAV road-graph mapper runs (the barrel is found from the air); the LiDAR
+            // free-space mapper is the slow one.
+            cmd.arg("--no-lidar-mapper");
         }
         let child = cmd
             .spawn()
