@@ -533,10 +533,6 @@ impl RegionGraph {
                 }
                 return None;
             }
-            // An edge between the two sides near here (a loop closed) needs no new node.
-            if r == half && self.join_sides(view, a, b, p, st) {
-                return None;
-            }
             for &v in via {
                 if view.state_at(v.0, v.1) == CellState::Occupied
                     || self.nearest(v, p.spacing / 4.0).is_some()
@@ -588,60 +584,6 @@ impl RegionGraph {
             }
         }
         None
-    }
-
-    /// Joins the side of `a` and the side of `b` (nodes within edge range of either that a
-    /// `LOCAL_SEARCH`-node search finds joined to `a`, resp. `b`) by the shortest edge that
-    /// keeps the edge clearance (+ half a cell) of occupied cells. `true` when one was added.
-    fn join_sides(
-        &mut self,
-        view: &LocalView,
-        a: u32,
-        b: u32,
-        p: &PlacementParams,
-        st: &mut UpdateStats,
-    ) -> bool {
-        let (pa, pb) = (self.nodes[&a].pos, self.nodes[&b].pos);
-        let mut near: Vec<u32> = self
-            .within(pa, p.edge_range())
-            .into_iter()
-            .chain(self.within(pb, p.edge_range()))
-            .map(|(id, _)| id)
-            .collect();
-        near.sort_unstable();
-        near.dedup();
-        let side_a: Vec<u32> = near
-            .iter()
-            .copied()
-            .filter(|&m| self.connected(a, m, LOCAL_SEARCH))
-            .collect();
-        let side_b: Vec<u32> = near
-            .iter()
-            .copied()
-            .filter(|&m| !side_a.contains(&m) && self.connected(b, m, LOCAL_SEARCH))
-            .collect();
-        let mut pairs: Vec<(f64, u32, u32)> = Vec::new();
-        for &x in &side_a {
-            for &y in &side_b {
-                let d = dist(self.nodes[&x].pos, self.nodes[&y].pos);
-                if d <= p.edge_range() {
-                    pairs.push((d, x, y));
-                }
-            }
-        }
-        pairs.sort_by(|u, v| u.0.total_cmp(&v.0).then((u.1, u.2).cmp(&(v.1, v.2))));
-        for (_, x, y) in pairs {
-            let (px, py) = (self.nodes[&x].pos, self.nodes[&y].pos);
-            if view.inside(px.0, px.1, p.radius)
-                && view.inside(py.0, py.1, p.radius)
-                && view.segment_clear(px, py, self.edge_radius(x, y, p) + 0.5 * view.cell, false)
-            {
-                self.link(x, y);
-                st.edges_added += 1;
-                return true;
-            }
-        }
-        false
     }
 
     /// The region a place on the driven path belongs to: the nearest node it sees within
