@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Load Must-show (issue I): 50 simulated agents (real agent::Agent + SimRobot + LiDAR mapper,
-# each its own zenoh session) stream deltas to one receiver applying them with
-# mapping::MapReplica, for 10 minutes of sim time; prints lag p50/p99 per sim minute.
+# each its own zenoh session, in one process) stream deltas to one real `basestation run`
+# process (release build) for 10 minutes of sim time; the basestation's --lag-log gives the
+# creation-to-application lag of every batch, printed as p50/p99 per sim minute.
 # Usage: bench/load.sh [open|secure]   (env LOAD_AGENTS, LOAD_SIM_SECONDS, LOAD_RATIO,
 #        LOAD_THREADS, LOAD_JSON override the defaults 50, 600, 2, 2, -)
 set -euo pipefail

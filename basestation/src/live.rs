@@ -579,6 +579,9 @@ impl Live {
                     publish(&to, &reply)?;
                 }
             }
+            if let Some(lags) = &mut lag_log {
+                lags.flush()?;
+            }
             // 2. Map version (changes of the common map).
             // Every applied batch (or adopted snapshot) raises a robot's applied seq.
             map_version = mission.applied_seqs().values().sum();
@@ -624,20 +627,30 @@ impl Live {
                         }
                     ));
                 }
+                // The robot plans on the common map: it goes first to each robot that gets a
+                // subtask and lacks this version (one snapshot for all), then, after one pause
+                // for the maps to land (an agent drains subtasks before requests), the
+                // subtasks. (One pause per robot stalled this loop 5 s for 50 robots.)
+                let mut snapshot: Option<to_agent::Message> = None;
+                for (robot, message) in &sent {
+                    if !matches!(message, to_agent::Message::Subtask(_)) {
+                        continue;
+                    }
+                    let view = robots.entry(robot.clone()).or_default();
+                    if view.map_sent != Some(map_version) {
+                        let map = snapshot.get_or_insert_with(|| {
+                            to_agent::Message::Map(Box::new(mission.map_snapshot()))
+                        });
+                        publish(robot, map)?;
+                        view.map_sent = Some(map_version);
+                        view.map_sent_wall = Some(Instant::now());
+                    }
+                }
+                if snapshot.is_some() {
+                    std::thread::sleep(Duration::from_millis(100));
+                }
                 for (robot, message) in sent {
                     if let to_agent::Message::Subtask(s) = &message {
-                        // The robot plans on the common map: send it first when changed.
-                        let view = robots.entry(robot.clone()).or_default();
-                        if view.map_sent != Some(map_version) {
-                            publish(
-                                &robot,
-                                &to_agent::Message::Map(Box::new(mission.map_snapshot())),
-                            )?;
-                            view.map_sent = Some(map_version);
-                            view.map_sent_wall = Some(Instant::now());
-                            // The agent drains subtasks before requests: let the map land first.
-                            std::thread::sleep(Duration::from_millis(100));
-                        }
                         if assignments.iter().any(|a| a.subtask == s.id) {
                             // Sent again, same id, to the boot that never got it.
                             *warnings.entry("subtask_resent".into()).or_default() += 1;
@@ -737,11 +750,7 @@ impl Live {
                     answered = true;
                 }
                 match o.linger_s {
-                    Some(until) if now() < until => {
-                        if let Some(lags) = &mut lag_log {
-                            lags.flush()?;
-                        }
-                    }
+                    Some(until) if now() < until => {}
                     Some(_) => {
                         say("linger over".into());
                         break;
@@ -752,6 +761,8 @@ impl Live {
             // 5. Delivery (a dispatched subtask the robot's heartbeats do not show) is
             //    `Mission::step`'s: sent again to the same boot, replaced after a restart.
             // 6. The common map to robots when it changed (at most every 2 s wall each).
+            //    One snapshot for all the robots it goes to in this pass.
+            let mut snapshot: Option<to_agent::Message> = None;
             for (name, view) in robots.iter_mut() {
                 if view.heard_wall.is_none() || view.map_sent == Some(map_version) {
                     continue;
@@ -760,10 +771,10 @@ impl Live {
                     .map_sent_wall
                     .is_none_or(|t| t.elapsed() >= Duration::from_secs(2))
                 {
-                    publish(
-                        name,
-                        &to_agent::Message::Map(Box::new(mission.map_snapshot())),
-                    )?;
+                    let map = snapshot.get_or_insert_with(|| {
+                        to_agent::Message::Map(Box::new(mission.map_snapshot()))
+                    });
+                    publish(name, map)?;
                     view.map_sent = Some(map_version);
                     view.map_sent_wall = Some(Instant::now());
                 }

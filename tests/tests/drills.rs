@@ -7,7 +7,8 @@
 //!    drill team's Spot is rugged), which succeeds;
 //! 2. the Jackal's link (a TCP proxy between it and the basestation) drops for 60 s of
 //!    mission time;
-//! 3. the UAV's agent is killed with SIGKILL and restarted on its state folder;
+//! 3. the UAV's agent is killed with SIGKILL and restarted on its state folder (its lost
+//!    subtask comes back as a new subtask, with a new id, which succeeds);
 //! 4. the basestation is killed with SIGKILL after its first dispatch and restarted on its
 //!    state folder.
 //!
@@ -347,6 +348,40 @@ fn triage_mission_survives_stall_link_drop_agent_and_basestation_crashes() {
             .contains("fault drill: subtask stalled")
     );
 
+    // Drill 3: the UAV's agent booted twice; its subtask, lost with the killed agent, was
+    // replaced by a new subtask (a new id: the old one may have started) that succeeded.
+    let lost = subtasks
+        .iter()
+        .find(|s| {
+            s["robot"] == "uav_1"
+                && s["reason"]
+                    .as_str()
+                    .is_some_and(|r| r.contains("lost when uav_1 restarted"))
+        })
+        .unwrap_or_else(|| {
+            panic!("the UAV's subtask was not replaced after its restart: {report}")
+        });
+    let replacement: u64 = lost["reason"]
+        .as_str()
+        .unwrap()
+        .rsplit('#')
+        .next()
+        .and_then(|n| {
+            n.trim_end_matches(|c: char| !c.is_ascii_digit())
+                .parse()
+                .ok()
+        })
+        .unwrap();
+    let replaced = subtasks
+        .iter()
+        .find(|s| s["id"] == replacement)
+        .unwrap_or_else(|| panic!("no subtask #{replacement}: {report}"));
+    assert_eq!(replaced["call"], lost["call"], "{replaced}");
+    assert_eq!(replaced["state"], "succeeded", "{replaced}");
+    eprintln!(
+        "drill 3: #{} {} lost in the restart ({}), replaced by #{replacement} on {}: {}",
+        lost["id"], lost["call"], lost["reason"], replaced["robot"], replaced["state"]
+    );
     // Drill 3: the UAV's agent booted twice and its work succeeded.
     let uav = agents.log("uav_1");
     assert!(
