@@ -971,7 +971,11 @@ impl OfflinePlanner {
                 // The named robot is presumed failed: any capable robot explores instead.
                 *s = RobotSelector::Any;
             }
-            if feasible(call) {
+            let text = call.to_string();
+            if &text != failed && state.failed.contains(&text) {
+                // Its retry was planned before and failed too.
+                not_reassigned.push(format!("`{failed}`: its retry `{text}` failed as well"));
+            } else if feasible(call) {
                 grounding.push(format!("retrying `{failed}` as `{call}`"));
                 push(&mut tasks, call.clone());
             } else {

@@ -41,6 +41,8 @@ struct Bot {
     drop_next: bool,
     /// Its outcome publications are lost until it restarts (they stay in its outbox).
     mute_outcomes: bool,
+    /// Subtasks whose call contains this fail (blocked).
+    fails_on: Option<&'static str>,
 }
 
 struct Team {
@@ -115,7 +117,18 @@ impl Team {
             if let Some(&(id, ref call, due)) = bot.queue.first()
                 && now >= due
             {
-                let mut outcome = Outcome::success(id, robot, call);
+                let mut outcome = match bot.fails_on {
+                    Some(f) if call.contains(f) => Outcome::failure(
+                        id,
+                        robot,
+                        call,
+                        behaviors::FailureReason::Blocked {
+                            from: "ground_1".into(),
+                            to: f.into(),
+                        },
+                    ),
+                    _ => Outcome::success(id, robot, call),
+                };
                 if call.starts_with("ugv_inspect") || call.starts_with("ugv_map_region") {
                     outcome.answer = Some(format!("{call} looked fine"));
                 }
@@ -433,4 +446,42 @@ fn a_subtask_the_agent_never_got_is_sent_again_with_the_same_id() {
         .unwrap();
     assert!(matches!(&nav.state, SubtaskState::Done(o) if o.success));
     assert!(bots.started.contains(&("jackal_1".into(), 1, nav.id)));
+}
+
+#[test]
+fn a_reassigned_subtask_that_fails_too_is_reported_not_done() {
+    // The Spot is rugged here, so the stalled Husky's terrain_1 work goes to it; it fails.
+    let team = parse_team(&format!(
+        "{TEAM} The Spot is legged and can traverse rough terrain."
+    ))
+    .unwrap();
+    let prior = parse_prior_map(PRIOR).unwrap();
+    let mut mission = Mission::new(config(), team, prior, None);
+    let mut bots = Team::new();
+    bots.bots.get_mut("husky_1").unwrap().stalls = true;
+    bots.bots.get_mut("spot_1").unwrap().fails_on = Some("terrain_1");
+    let mut planner = OfflinePlanner::default();
+    run(&mut mission, &mut planner, &mut bots, 2000.0, |_, _, _| {});
+    let answer = mission.answer().expect("the mission ends").to_string();
+    eprintln!("answer: {answer}");
+    let on_terrain: Vec<String> = mission
+        .subtasks()
+        .iter()
+        .filter(|s| s.call.target_node() == Some("terrain_1"))
+        .map(|s| s.call.to_string())
+        .collect();
+    assert_eq!(
+        on_terrain,
+        [
+            "ugv_map_region(region_node='terrain_1', ugv_type='husky')",
+            "ugv_map_region(region_node='terrain_1', ugv_type='spot')"
+        ]
+    );
+    assert!(
+        answer.contains(
+            "`ugv_map_region(region_node='terrain_1', ugv_type='husky')`: its retry `ugv_map_region(region_node='terrain_1', ugv_type='spot')` failed as well"
+        ),
+        "{answer}"
+    );
+    bots.assert_no_id_started_twice();
 }
