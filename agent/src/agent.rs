@@ -545,6 +545,11 @@ impl Agent {
         batches: Vec<u64>,
         now: f64,
     ) -> Result<(), AgentError> {
+        // A behavior ended: the free-space mapper's whole-path repair against its whole grid
+        // (tens of ms on a 1400 s indoor run); its changes go out with the next batch.
+        if let Some(m) = &mut self.mapper {
+            m.check_everywhere();
+        }
         let seq = self.outbox.next_seq(Stream::Outcomes);
         let outcome = Outcome {
             subtask: subtask.id,
