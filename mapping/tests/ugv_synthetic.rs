@@ -413,6 +413,29 @@ fn grid_casts_rays_and_bounds_memory() {
 }
 
 #[test]
+fn traversed_cells_stay_free_and_are_counted() {
+    let mut g = OccupancyGrid::new(0.1, 16, 8);
+    let wall = g.cell_of(2.05, 0.05);
+    for _ in 0..3 {
+        g.cast((0.05, 0.05), (2.05, 0.05), true);
+    }
+    assert_eq!(g.state(wall), CellState::Occupied);
+    // The robot's body covered the cell: free, whatever hits say now or later.
+    g.mark_traversed(wall);
+    assert!(g.is_traversed(wall));
+    for _ in 0..5 {
+        g.cast((0.05, 0.05), (2.05, 0.05), true);
+    }
+    assert_eq!(g.state(wall), CellState::Free);
+    assert_eq!(g.raw_state(wall), CellState::Occupied);
+    assert_eq!(g.traversed_counts(), (1, 1));
+    let view = g.view(g.cell_of(1.55, -0.45), 10, 10);
+    assert_eq!(view.state_at(2.05, 0.05), CellState::Free);
+    assert!(view.clearance_at(2.05, 0.05).is_infinite());
+    assert_eq!(g.counts().1, 0);
+}
+
+#[test]
 fn distance_transform_matches_brute_force() {
     let (w, h) = (37, 23);
     let mut state = vec![CellState::Free; w * h];
