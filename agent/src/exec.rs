@@ -218,7 +218,10 @@ fn without_edges(map: &SemanticMap, edges: &[(String, String)]) -> Option<Semant
         .collect();
     if !present.is_empty() {
         avoid
-            .apply(&DeltaBatch::new("navigation", 1, 0.0).with(DeltaOp::RemoveConnections(present)))
+            // Stamped after any write, so the removal wins the map's merge rule.
+            .apply(
+                &DeltaBatch::new("navigation", 1, 1e12).with(DeltaOp::RemoveConnections(present)),
+            )
             .ok()?;
     }
     Some(avoid)
@@ -598,7 +601,10 @@ impl Execution {
                 let expected = leg.length / ctx.nominal_speed.max(0.1);
                 // Straight for the target, the local planner may detour a good deal.
                 let (stretch, slack) = if *direct { (3.0, 15.0) } else { (2.0, 6.0) };
+                // The local planner gave up short of the goal (it went to the nearest free
+                // place: the goal is inside an obstacle) or found no path.
                 let blocked = motion == Motion::NoPath
+                    || motion == Motion::Arrived
                     || blocked_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
                     || *driven > stretch * leg.length + slack
                     || elapsed > (stretch + 1.0) * expected + 20.0 + slack;
@@ -611,11 +617,12 @@ impl Execution {
                         )]));
                         removed.push((from.clone(), leg.to.clone()));
                     }
-                    // Around it: on the graph without the blocked edges, else straight for
-                    // the target on the local planner.
+                    // Around it: on the graph without the blocked edges (an edge leg), else
+                    // straight for the target on the local planner (once).
                     let reroute = if *direct {
                         None
-                    } else if removed.len() <= MAX_REROUTES
+                    } else if leg.from.is_some()
+                        && removed.len() <= MAX_REROUTES
                         && let Some(avoid) = without_edges(map, removed)
                         && let Ok(new) = Self::plan(&avoid, pos, target)
                     {

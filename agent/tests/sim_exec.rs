@@ -280,3 +280,63 @@ fn cancel_preempt_and_deadline() {
     assert_eq!(out[0].subtask, 5);
     assert!(out[0].outcome().render().contains("cannot parse"));
 }
+
+/// A rig on the triage park with `regions` and `edges` as the map, the Jackal at `start`.
+fn park_rig(regions: &[(&str, f64, f64)], edges: &[(&str, &str)], start: [f64; 3]) -> Rig {
+    let spec = sim::WorldSpec::load("triage_park").unwrap();
+    let mut prior = SemanticMap::new();
+    let batch = DeltaBatch::new("prior", 1, 0.0)
+        .with(DeltaOp::AddNodes(
+            regions
+                .iter()
+                .map(|(n, x, y)| mapping::Node::region(*n, *x, *y))
+                .collect(),
+        ))
+        .with(DeltaOp::AddConnections(
+            edges
+                .iter()
+                .map(|(a, b)| mapping::Connection::new(*a, *b))
+                .collect(),
+        ));
+    prior.apply(&batch).unwrap();
+    let p = profile("jackal_1");
+    let robot = SimRobot::new(sim::World::new(spec, 7), &p, start).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let agent = Agent::new(p, prior, dir.path(), Timing::default()).unwrap();
+    Rig {
+        seen: Default::default(),
+        agent,
+        robot,
+        _dir: dir,
+    }
+}
+
+/// A region the graph routes through lies in the triage park's pond: the leg into it ends
+/// on the shore, short of it, so that edge leaves the map and the robot re-plans over the
+/// graph's other way round, and the navigation succeeds.
+#[test]
+fn a_blocked_edge_is_removed_and_the_robot_goes_around_it() {
+    let regions = [
+        ("north", -22.0, -20.0),
+        ("pond", -22.0, -33.5),
+        ("south", -22.0, -46.0),
+        ("west", -36.0, -33.5),
+    ];
+    let edges = [
+        ("north", "pond"),
+        ("pond", "south"),
+        ("north", "west"),
+        ("west", "south"),
+    ];
+    let mut r = park_rig(&regions, &edges, [-22.0, -20.0, -1.57]);
+    r.send(1, "ugv_navigate(region_node='south')", Mode::Queue);
+    let out = r.run(150.0);
+    assert_eq!(out.len(), 1, "{out:?}");
+    let o = out[0].outcome();
+    assert!(o.success, "{}", o.render());
+    let pose = r.robot.pose().unwrap();
+    assert!((pose.x + 22.0).hypot(pose.y + 46.0) < 2.5, "{pose:?}");
+    let map = r.agent.map();
+    assert!(map.edge("north", "pond").is_none(), "blocked edge left");
+    assert!(map.edge("pond", "south").is_some() && map.edge("west", "south").is_some());
+}

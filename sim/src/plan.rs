@@ -9,6 +9,9 @@ use crate::geom::{self, P2};
 use crate::platform::Profile;
 use crate::world::WorldSpec;
 
+/// How far [`CostMap::plan`] moves an end the hazards' margin blocks, metres.
+pub const SNAP_M: f64 = 1.5;
+
 /// Seconds to cross one cell of each raster cell for one platform (`INFINITY`: blocked).
 #[derive(Debug, Clone)]
 pub struct CostMap {
@@ -118,7 +121,9 @@ impl CostMap {
     }
 
     /// The fastest path from `a` to `b` (both must be free), avoiding `extra` blocked
-    /// polygons inflated by `inflate` metres; waypoints after shortcutting, `b` last.
+    /// polygons inflated by `inflate` metres; waypoints after shortcutting, `b` last. An end
+    /// that only the inflated `extra` polygons block moves to the nearest passable cell
+    /// within [`SNAP_M`] (then the path ends there, not at `b`).
     pub fn plan(&self, a: P2, b: P2, extra: &[&[P2]], inflate: f64) -> Option<Vec<P2>> {
         let (sa, sb) = (self.cell_of(a)?, self.cell_of(b)?);
         let idx = |c: (usize, usize)| c.1 * self.w + c.0;
@@ -148,9 +153,36 @@ impl CostMap {
         }
         let passable =
             |k: usize| self.cost[k].is_finite() && (extra_blocked.is_empty() || !extra_blocked[k]);
-        if !passable(idx(sa)) || !passable(idx(sb)) {
-            return None;
-        }
+        // A robot (or goal) that a hazard's margin came to cover — a tree that fell next to
+        // it — starts (ends) at the nearest passable cell within `SNAP_M`.
+        let snap = |c: (usize, usize)| -> Option<(usize, usize)> {
+            if passable(idx(c)) {
+                return Some(c);
+            }
+            let r = (SNAP_M / self.cell).ceil() as i64;
+            let mut best: Option<(i64, (usize, usize))> = None;
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let (x, y) = (c.0 as i64 + dx, c.1 as i64 + dy);
+                    if x < 0 || y < 0 || x >= self.w as i64 || y >= self.h as i64 {
+                        continue;
+                    }
+                    let d2 = dx * dx + dy * dy;
+                    let cand = (x as usize, y as usize);
+                    if d2 <= r * r && passable(idx(cand)) && best.is_none_or(|(b, _)| d2 < b) {
+                        best = Some((d2, cand));
+                    }
+                }
+            }
+            best.map(|(_, c)| c)
+        };
+        let (start_cell, goal_cell) = (sa, sb);
+        let (sa, sb) = (snap(sa)?, snap(sb)?);
+        let end = if sb == goal_cell {
+            b
+        } else {
+            self.center(sb.0, sb.1)
+        };
         let min_cost = self
             .cost
             .iter()
@@ -260,9 +292,13 @@ impl CostMap {
             i = j;
         }
         if let Some(last) = out.last_mut() {
-            *last = b;
+            *last = end;
         } else {
-            out.push(b);
+            out.push(end);
+        }
+        if sa != start_cell {
+            // Out of the margin first.
+            out.insert(0, self.center(sa.0, sa.1));
         }
         Some(out)
     }

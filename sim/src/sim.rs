@@ -486,7 +486,11 @@ impl World {
                 .and_then(|g| cm.plan(start, g, &hazards, radius + 0.2));
             let r = &mut self.robots[i];
             match path {
-                Some(p) => {
+                Some(mut p) => {
+                    if start != from && p.first() != Some(&start) {
+                        // Off the obstacle's margin first (the robot stands in it).
+                        p.insert(0, start);
+                    }
                     r.path = p;
                     r.path_index = 0;
                     r.status = MotionStatus::Moving;
@@ -518,12 +522,23 @@ impl World {
                 let flies = r.profile.flies();
                 let tol = if flies { 2.0 } else { 0.6 };
                 let look = if flies { 6.0 } else { 1.5 };
-                // Advance past reached waypoints.
+                // Advance past reached waypoints: from `look` ahead where the path runs on
+                // nearly straight, but a ground robot reaches a corner (a turn of more than
+                // 25°) before it turns, so it does not cut the corner into what the path
+                // went around.
                 while r.path_index < r.path.len() {
                     let p = r.path[r.path_index];
                     let d = (p[0] - r.pose.x).hypot(p[1] - r.pose.y);
                     let last = r.path_index + 1 == r.path.len();
-                    if d < if last { tol } else { look } {
+                    let before = match r.path_index {
+                        0 => [r.pose.x, r.pose.y],
+                        i => r.path[i - 1],
+                    };
+                    let corner = !flies
+                        && !last
+                        && turn(before, p, r.path[r.path_index + 1]) > 25f64.to_radians();
+                    let reach = if last || corner { tol } else { look };
+                    if d < reach {
                         r.path_index += 1;
                     } else {
                         break;
@@ -911,6 +926,13 @@ fn odometry(stamp: u64, frame: &str, p: [f64; 3], yaw: f64, v: f64, w: f64) -> O
         },
         twist_covariance: tc,
     }
+}
+
+/// The turn at `b` of the path `a`, `b`, `c`, radians (0: straight on).
+fn turn(a: P2, b: P2, c: P2) -> f64 {
+    let h1 = (b[1] - a[1]).atan2(b[0] - a[0]);
+    let h2 = (c[1] - b[1]).atan2(c[0] - b[0]);
+    wrap(h2 - h1).abs()
 }
 
 /// Wraps an angle to `(-π, π]`.

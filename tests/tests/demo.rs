@@ -1,7 +1,11 @@
 //! The demo end to end (issue I's Must-show: "the demo command, in a short variant, runs in
 //! CI from a fresh clone and completes the triage mission"): the real `basestation demo
 //! --short` starts four `agent` processes in the simulated triage park, talks zenoh on
-//! loopback and ends with the mission answer, a map PNG and an MCAP of the run.
+//! loopback and ends with the mission answer, a map PNG and an MCAP of the run. The paper's
+//! mission end to end: the UAV's road-graph mapper finds the chemical barrel and the people
+//! around (45, 100), the Spot inspects them in round 2 (around the fallen tree that blocks
+//! the north road), the Husky maps terrain 1, the Jackal relays from ground_3, and the
+//! answer reports the barrel.
 //!
 //! And the basestation kill/restart (issue H's Must-show): `basestation run` with four
 //! agents, the basestation killed with SIGKILL mid-mission and started again on the same
@@ -109,9 +113,50 @@ fn short_demo_completes_the_triage_mission() {
             .iter()
             .any(|s| s["robot"] == robot && s["state"] == "succeeded")
     };
-    for robot in ["jackal_1", "husky_1", "uav_1"] {
+    for robot in ["jackal_1", "husky_1", "uav_1", "spot_1"] {
         assert!(succeeded(robot), "{robot} finished no subtask: {report}");
     }
+    // The UAV found the chemical barrel from the air (its road-graph mapper) ...
+    let map = mapping::read_prior_map_file(&out.join("map.json")).unwrap();
+    let barrel = map
+        .nodes()
+        .find(|n| {
+            n.kind == mapping::NodeKind::Object
+                && n.label == "chemical barrel"
+                && n.robot.as_deref() == Some("uav_1")
+        })
+        .unwrap_or_else(|| panic!("the UAV found no chemical barrel: {}", report["map"]))
+        .name
+        .clone();
+    // ... and the Spot inspected (or mapped) it in round 2, as the mission asks ("Use the
+    // Spot to map UAV-discovered regions").
+    let round_of = |id: u64| {
+        report["assignments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|a| a["subtask"] == id)
+            .and_then(|a| a["round"].as_u64())
+    };
+    let spot_on_barrel = report["subtasks"].as_array().unwrap().iter().find(|s| {
+        let call = s["call"].as_str().unwrap();
+        (call.starts_with("ugv_inspect(") || call.starts_with("ugv_map_region("))
+            && call.contains(&format!("'{barrel}'"))
+            && s["robot"] == "spot_1"
+            && s["state"] == "succeeded"
+    });
+    let spot_on_barrel =
+        spot_on_barrel.unwrap_or_else(|| panic!("no Spot subtask on {barrel} succeeded: {report}"));
+    assert_eq!(
+        round_of(spot_on_barrel["id"].as_u64().unwrap()),
+        Some(2),
+        "{spot_on_barrel}"
+    );
+    // The answer reports the barrel.
+    assert!(
+        answer.to_lowercase().contains("chemical barrel"),
+        "the answer does not mention the barrel: {answer}"
+    );
     // Every robot reported in and the common map grew beyond the prior's 5 regions.
     for robot in ["spot_1", "husky_1", "jackal_1", "uav_1"] {
         assert!(
@@ -134,7 +179,6 @@ fn short_demo_completes_the_triage_mission() {
     ] {
         assert!(text.contains(topic), "MCAP has no {topic}");
     }
-    let map = mapping::read_prior_map_file(&out.join("map.json")).unwrap();
     assert!(map.contains("ground_3") && map.contains("terrain_1"));
     assert_eq!(map.robot_location("jackal_1"), Some("ground_3"));
 }
