@@ -31,28 +31,51 @@ impl GroundLabels {
     }
 }
 
-/// The elevation-grid segmenter; keeps its buffers between clouds.
+/// The elevation-grid segmenter; keeps its buffers between clouds (no allocation per cloud
+/// once they have grown to the largest cloud seen).
 #[derive(Debug, Clone)]
 pub struct GroundSegmenter {
     params: GroundParams,
     n: usize,
+    /// Lowest return per cell; one extra cell at the end collects the rejected points.
     min_z: Vec<f32>,
     ground: Vec<f32>,
     age: Vec<u16>,
+    /// Per cell `i = iy·n + ix` the ground of the four cells `i, i+1, i+n, i+n+1` (the
+    /// corners of the interpolation square), so a point reads them with one load, and 1
+    /// where they differ by more than half a step (else 0).
+    quad: Vec<[f32; 5]>,
+    /// Neighbour weights 1/age² by age (ages are at most 60).
+    weight: [f32; 64],
+    /// The CPU has AVX2: the point passes run their 8-wide builds.
+    avx2: bool,
 }
 
 const EMPTY: f32 = f32::INFINITY;
+/// Copies of the cell minima while binning (see [`bin_block`]).
+const LANES: usize = 4;
+const MAX_AGE: u16 = 60;
 
 impl GroundSegmenter {
     /// A segmenter with `params` (validated by the profile).
     pub fn new(params: GroundParams) -> Self {
         let n = (2.0 * params.range / params.cell_size).ceil().max(3.0) as usize | 1;
+        let mut weight = [0f32; 64];
+        for (a, w) in weight.iter_mut().enumerate().skip(1) {
+            *w = 1.0 / (a * a) as f32;
+        }
         GroundSegmenter {
             params,
             n,
-            min_z: vec![EMPTY; n * n],
+            min_z: vec![EMPTY; (n * n + 1) * LANES],
             ground: vec![0.0; n * n],
             age: vec![0; n * n],
+            quad: vec![[0.0; 5]; n * n],
+            weight,
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx2: false,
         }
     }
 
@@ -71,43 +94,47 @@ impl GroundSegmenter {
         sensor_height: Option<f64>,
         out: &mut GroundLabels,
     ) {
-        out.ground.clear();
-        out.height.clear();
-        out.non_finite = 0;
-        out.ground.resize(points.len(), false);
-        out.height.resize(points.len(), f32::NAN);
-        self.min_z.fill(EMPTY);
-        let p = &self.params;
-        let min_r2 = (p.min_range * p.min_range) as f32;
-        let half = (self.n / 2) as f32 + 0.5;
-        let inv = 1.0 / p.cell_size as f32;
-        let nf = self.n as f32;
-        let n = self.n;
-        let min_z = &mut self.min_z[..];
-        let mut non_finite = 0usize;
-        for q in points {
-            let (x, y, z) = (q[0], q[1], q[2]);
-            if !(x.is_finite() && y.is_finite() && z.is_finite()) {
-                non_finite += 1;
-                continue;
-            }
-            let cx = x * inv + half;
-            let cy = y * inv + half;
-            // The range test also rejects points outside the grid (and is false for NaN).
-            if x * x + y * y >= min_r2 && cx >= 0.0 && cy >= 0.0 && cx < nf && cy < nf {
-                // Truncation is floor for these non-negative values (and needs no libm call).
-                if let Some(m) = min_z.get_mut(cy as usize * n + cx as usize) {
-                    *m = m.min(z);
-                }
-            }
-        }
-        out.non_finite = non_finite;
+        out.non_finite = self.bin_points(points);
         let seed = match sensor_height.filter(|h| h.is_finite()) {
             Some(h) => -h as f32,
             None => self.estimate_seed(),
         };
         self.propagate(seed);
+        self.fill_quads();
         self.classify(points, out);
+    }
+
+    /// The first pass: the lowest return per cell. Returns the number of non-finite points.
+    fn bin_points(&mut self, points: &[[f32; 3]]) -> usize {
+        let p = &self.params;
+        let k = BinConsts {
+            min_r2: (p.min_range * p.min_range) as f32,
+            half: (self.n / 2) as f32 + 0.5,
+            inv: 1.0 / p.cell_size as f32,
+            nf: self.n as f32,
+            n: self.n as u32,
+        };
+        self.min_z.fill(EMPTY);
+        let non_finite = match self.avx2 {
+            // SAFETY: the CPU has AVX2 (`new` checked), the only requirement of a function
+            // compiled for it.
+            #[cfg(target_arch = "x86_64")]
+            true => unsafe { bin_avx2(&k, points, &mut self.min_z) },
+            _ => bin_block(&k, points, &mut self.min_z),
+        };
+        self.merge_lanes();
+        non_finite
+    }
+
+    /// Folds the LANES copies of the cell minima into the first.
+    fn merge_lanes(&mut self) {
+        let stride = self.n * self.n + 1;
+        let (first, rest) = self.min_z.split_at_mut(stride);
+        for lane in rest.chunks_exact(stride) {
+            for (m, v) in first.iter_mut().zip(lane) {
+                *m = if *v < *m { *v } else { *m };
+            }
+        }
     }
 
     /// Ground under the sensor from the 20th percentile of the cell minima within 12 m.
@@ -137,124 +164,279 @@ impl GroundSegmenter {
     /// Ring by ring from the sensor cell: each cell's ground is its lowest return when that
     /// is within slope and step of the ground predicted from the inner ring, else the
     /// prediction (with its age, which widens the tolerance for the next ring).
+    ///
+    /// A cell of ring r (Chebyshev distance r from the centre) has its inner neighbours on
+    /// the next row or column inwards only: for the top row `y = c - r` they are the cells
+    /// `x-1..=x+1` of row `c - r + 1` clipped to ring r-1's span `c-r+1..=c+r-1`, and
+    /// likewise for the other three sides, so no neighbour needs a test.
     fn propagate(&mut self, seed: f32) {
-        let n = self.n as isize;
+        let n = self.n;
         let c = n / 2;
         let p = &self.params;
         let slope_step = (p.max_slope * p.cell_size) as f32;
         let step = p.max_step as f32;
-        // Neighbour weights 1/age² by age (ages are at most 60).
-        let mut weight = [0f32; 64];
-        for (a, w) in weight.iter_mut().enumerate().skip(1) {
-            *w = 1.0 / (a * a) as f32;
-        }
-        let ci = (c * n + c) as usize;
-        self.ground[ci] = seed;
-        self.age[ci] = 1;
-        for r in 1..=c {
-            // Cells of ring r (Chebyshev distance r from the centre).
-            let mut visit = |x: isize, y: isize| {
-                let i = (y * n + x) as usize;
-                let mut sum = 0.0f32;
-                let mut wsum = 0.0f32;
-                let mut min_age = u16::MAX;
-                for (dx, dy) in [
-                    (-1, -1),
-                    (0, -1),
-                    (1, -1),
-                    (-1, 0),
-                    (1, 0),
-                    (-1, 1),
-                    (0, 1),
-                    (1, 1),
-                ] {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if (nx - c).abs().max((ny - c).abs()) >= r
-                        || nx < 0
-                        || ny < 0
-                        || nx >= n
-                        || ny >= n
-                    {
-                        continue;
-                    }
-                    let j = (ny * n + nx) as usize;
-                    let a = self.age[j];
-                    let w = weight[(a as usize).min(63)];
-                    sum += w * self.ground[j];
-                    wsum += w;
-                    min_age = min_age.min(a);
-                }
-                let pred = if wsum > 0.0 { sum / wsum } else { seed };
-                let tol = step + slope_step * min_age as f32;
-                let m = self.min_z[i];
-                if m.is_finite() && m <= pred + tol && m >= pred - tol - slope_step {
-                    self.ground[i] = m;
-                    self.age[i] = 1;
-                } else {
-                    self.ground[i] = pred;
-                    self.age[i] = min_age.saturating_add(1).min(60);
-                }
-            };
-            for x in (c - r)..=(c + r) {
-                visit(x, c - r);
-                visit(x, c + r);
+        let weight = &self.weight;
+        let ground = &mut self.ground[..];
+        let age = &mut self.age[..];
+        let min_z = &self.min_z[..n * n];
+        let ci = c * n + c;
+        ground[ci] = seed;
+        age[ci] = 1;
+        // Cell `i` from its inner neighbours `first, first + stride, …` (`count` of them).
+        let mut visit = |i: usize, first: usize, stride: usize, count: usize| {
+            let mut sum = 0.0f32;
+            let mut wsum = 0.0f32;
+            let mut min_age = u16::MAX;
+            for k in 0..count {
+                let j = first + k * stride;
+                let a = age[j];
+                let w = weight[(a as usize).min(63)];
+                sum += w * ground[j];
+                wsum += w;
+                min_age = min_age.min(a);
             }
-            for y in (c - r + 1)..(c + r) {
-                visit(c - r, y);
-                visit(c + r, y);
+            let pred = if wsum > 0.0 { sum / wsum } else { seed };
+            let tol = step + slope_step * min_age as f32;
+            let m = min_z[i];
+            if m.is_finite() && m <= pred + tol && m >= pred - tol - slope_step {
+                ground[i] = m;
+                age[i] = 1;
+            } else {
+                ground[i] = pred;
+                age[i] = min_age.saturating_add(1).min(MAX_AGE);
+            }
+        };
+        for r in 1..=c {
+            let (lo, hi) = (c - r, c + r);
+            // Ring r-1 spans lo+1..=hi-1 on both axes.
+            let (ilo, ihi) = (lo + 1, hi - 1);
+            for x in lo..=hi {
+                let a = x.saturating_sub(1).max(ilo);
+                let b = (x + 1).min(ihi);
+                let count = b + 1 - a;
+                visit(lo * n + x, ilo * n + a, 1, count);
+                visit(hi * n + x, ihi * n + a, 1, count);
+            }
+            for y in ilo..=ihi {
+                let a = (y - 1).max(ilo);
+                let b = (y + 1).min(ihi);
+                let count = b + 1 - a;
+                visit(y * n + lo, a * n + ilo, n, count);
+                visit(y * n + hi, a * n + ihi, n, count);
             }
         }
     }
 
-    fn classify(&self, points: &[[f32; 3]], out: &mut GroundLabels) {
+    /// The interpolation squares of the propagated ground.
+    fn fill_quads(&mut self) {
         let n = self.n;
-        let half = (n / 2) as f32;
-        let inv = 1.0 / self.params.cell_size as f32;
-        let th = self.params.point_threshold as f32;
         let step = 0.5 * self.params.max_step as f32;
-        let min_r2 = (self.params.min_range * self.params.min_range) as f32;
-        let lim = (n - 1) as f32;
         let g = &self.ground[..];
-        for ((q, height), ground) in points
-            .iter()
-            .zip(out.height.iter_mut())
-            .zip(out.ground.iter_mut())
-        {
-            if !(q[0].is_finite() && q[1].is_finite() && q[2].is_finite()) {
-                continue;
+        for iy in 0..n - 1 {
+            let row = &g[iy * n..(iy + 2) * n];
+            let quads = &mut self.quad[iy * n..iy * n + n - 1];
+            for (ix, q) in quads.iter_mut().enumerate() {
+                let (a, b, c, d) = (row[ix], row[ix + 1], row[n + ix], row[n + ix + 1]);
+                let lo = a.min(b).min(c.min(d));
+                let hi = a.max(b).max(c.max(d));
+                *q = [a, b, c, d, f32::from(u8::from(hi - lo > step))];
             }
-            // Bilinear interpolation between the four surrounding cell centres.
-            let fx = q[0] * inv + half;
-            let fy = q[1] * inv + half;
-            if !(fx >= 0.0 && fy >= 0.0 && fx < lim && fy < lim) {
-                continue;
-            }
-            let (ix, iy) = (fx as usize, fy as usize);
-            let (tx, ty) = (fx - ix as f32, fy - iy as f32);
-            let i = iy * n + ix;
-            let (Some(&[a, b]), Some(&[c, d])) = (
-                g.get(i..i + 2).map(|s| [s[0], s[1]]).as_ref(),
-                g.get(i + n..i + n + 2).map(|s| [s[0], s[1]]).as_ref(),
-            ) else {
-                continue;
-            };
-            let lo = a.min(b).min(c.min(d));
-            let hi = a.max(b).max(c.max(d));
-            let gz = if hi - lo > step {
-                // A step (curb) between the cells: no smoothing across it, the point is
-                // measured against the ground of its own cell.
-                match (tx >= 0.5, ty >= 0.5) {
-                    (false, false) => a,
-                    (true, false) => b,
-                    (false, true) => c,
-                    (true, true) => d,
+        }
+    }
+
+    /// The second pass: each point against the bilinearly interpolated ground.
+    fn classify(&self, points: &[[f32; 3]], out: &mut GroundLabels) {
+        let k = ClassifyConsts {
+            n: self.n as u32,
+            half: (self.n / 2) as f32,
+            inv: 1.0 / self.params.cell_size as f32,
+            th: self.params.point_threshold as f32,
+            min_r2: (self.params.min_range * self.params.min_range) as f32,
+            lim: (self.n - 1) as f32,
+        };
+        out.ground.clear();
+        out.height.clear();
+        out.ground.resize(points.len(), false);
+        out.height.resize(points.len(), f32::NAN);
+        let (height, ground) = (&mut out.height[..], &mut out.ground[..]);
+        match self.avx2 {
+            // SAFETY: the CPU has AVX2 (`new` checked), the only requirement of a function
+            // compiled for it.
+            #[cfg(target_arch = "x86_64")]
+            true => unsafe { classify_avx2(&k, points, &self.quad, height, ground) },
+            _ => classify_points(&k, points, &self.quad, height, ground),
+        }
+    }
+}
+
+/// `⌊v⌋` for `v` clamped to `0..=lim` (NaN to 0), `lim < 2²³` (the grid's side), as an
+/// integer and as a float, without a float-to-int cast (Rust's saturating casts do not
+/// vectorise): adding 2²³ rounds to an integer, which the low mantissa bits then hold.
+#[inline(always)]
+fn floor_index(v: f32, lim: f32) -> (u32, f32) {
+    const BIG: f32 = 8_388_608.0;
+    let v = v.max(0.0).min(lim);
+    let r = (v + BIG) - BIG;
+    let f = if r > v { r - 1.0 } else { r };
+    ((f + BIG).to_bits() - BIG.to_bits(), f)
+}
+
+/// What [`bin_block`] needs of the segmenter.
+struct BinConsts {
+    min_r2: f32,
+    half: f32,
+    inv: f32,
+    nf: f32,
+    n: u32,
+}
+
+/// [`bin_block`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn bin_avx2(k: &BinConsts, points: &[[f32; 3]], min_z: &mut [f32]) -> usize {
+    bin_block(k, points, min_z)
+}
+
+/// The lowest return per cell into `min_z` (`n·n` cells and one for the rejected points),
+/// a block of points at a time: their cells (branch-free, so that it vectorises), then the
+/// minima. Returns the number of non-finite points.
+#[inline(always)]
+fn bin_block(k: &BinConsts, points: &[[f32; 3]], min_z: &mut [f32]) -> usize {
+    let reject = k.n * k.n;
+    let stride = reject as usize + 1;
+    let mut cell = [0u32; BLOCK];
+    let mut non_finite = 0usize;
+    for pts in points.chunks(BLOCK) {
+        let mut bad = 0u32;
+        for (q, cell) in pts.iter().zip(cell.iter_mut()) {
+            let (x, y, z) = (q[0], q[1], q[2]);
+            bad += u32::from(!(x.is_finite() & y.is_finite() & z.is_finite()));
+            let cx = x * k.inv + k.half;
+            let cy = y * k.inv + k.half;
+            // The comparisons are false for NaN (and for an infinite x or y).
+            let inside = z.is_finite()
+                & (x * x + y * y >= k.min_r2)
+                & (cx >= 0.0)
+                & (cy >= 0.0)
+                & (cx < k.nf)
+                & (cy < k.nf);
+            let ((ix, _), (iy, _)) = (floor_index(cx, k.nf), floor_index(cy, k.nf));
+            let i = iy.wrapping_mul(k.n).wrapping_add(ix);
+            *cell = if inside { i } else { reject };
+        }
+        non_finite += bad as usize;
+        // Consecutive points mostly fall in the same cell: LANES copies of the grid, point j
+        // into copy j % LANES, so that the load-min-store chains through memory interleave.
+        for (cells, zs) in cell.chunks_exact(LANES).zip(pts.chunks_exact(LANES)) {
+            for (l, (i, q)) in cells.iter().zip(zs).enumerate() {
+                if let Some(m) = min_z.get_mut(l * stride + *i as usize) {
+                    let (z, v) = (q[2], *m);
+                    *m = if z < v { z } else { v };
                 }
+            }
+        }
+        let tail = pts.len() / LANES * LANES;
+        for (i, q) in cell[tail..pts.len()].iter().zip(&pts[tail..]) {
+            if let Some(m) = min_z.get_mut(*i as usize) {
+                let (z, v) = (q[2], *m);
+                *m = if z < v { z } else { v };
+            }
+        }
+    }
+    non_finite
+}
+
+/// What [`classify_points`] needs of the segmenter.
+struct ClassifyConsts {
+    n: u32,
+    half: f32,
+    inv: f32,
+    th: f32,
+    min_r2: f32,
+    lim: f32,
+}
+
+/// [`classify_points`] compiled for AVX2 (8 points at a time).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn classify_avx2(
+    k: &ClassifyConsts,
+    points: &[[f32; 3]],
+    quad: &[[f32; 5]],
+    height: &mut [f32],
+    ground: &mut [bool],
+) {
+    classify_points(k, points, quad, height, ground)
+}
+
+/// Points per block of [`bin_block`] and [`classify_points`] (their scratch arrays stay in
+/// L1).
+const BLOCK: usize = 64;
+
+/// Each point against the bilinear interpolation of its square `quad`, a block of points at
+/// a time in three branch-free loops (so that the first and the last vectorise): cell and
+/// position in it; the squares' corners; the interpolation and the threshold.
+#[inline(always)]
+fn classify_points(
+    k: &ClassifyConsts,
+    points: &[[f32; 3]],
+    quad: &[[f32; 5]],
+    height: &mut [f32],
+    ground: &mut [bool],
+) {
+    let mut cell = [0u32; BLOCK];
+    let (mut tx, mut ty) = ([0f32; BLOCK], [0f32; BLOCK]);
+    let (mut ok, mut near) = ([false; BLOCK], [false; BLOCK]);
+    let mut corner = [[0f32; BLOCK]; 5];
+    for ((pts, height), ground) in points
+        .chunks(BLOCK)
+        .zip(height.chunks_mut(BLOCK))
+        .zip(ground.chunks_mut(BLOCK))
+    {
+        let m = pts.len();
+        for (j, q) in pts.iter().enumerate() {
+            let (x, y, z) = (q[0], q[1], q[2]);
+            // Bilinear interpolation between the four surrounding cell centres.
+            let fx = x * k.inv + k.half;
+            let fy = y * k.inv + k.half;
+            // False for NaN; an infinite z would give a non-finite height.
+            let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < k.lim) & (fy < k.lim) & z.is_finite();
+            let ((ix, x0), (iy, y0)) = (floor_index(fx, k.lim), floor_index(fy, k.lim));
+            cell[j] = if inside {
+                iy.wrapping_mul(k.n).wrapping_add(ix)
             } else {
-                (a * (1.0 - tx) + b * tx) * (1.0 - ty) + (c * (1.0 - tx) + d * tx) * ty
+                0
             };
+            tx[j] = fx - x0;
+            ty[j] = fy - y0;
+            ok[j] = inside;
+            near[j] = x * x + y * y < k.min_r2;
+        }
+        for (j, i) in cell[..m].iter().enumerate() {
+            let q = quad.get(*i as usize).copied().unwrap_or_default();
+            for (c, v) in corner.iter_mut().zip(q) {
+                c[j] = v;
+            }
+        }
+        let [ca, cb, cc, cd, cs] = &corner;
+        for (j, (q, (height, ground))) in pts
+            .iter()
+            .zip(height.iter_mut().zip(ground.iter_mut()))
+            .enumerate()
+        {
+            let (a, b, c, d) = (ca[j], cb[j], cc[j], cd[j]);
+            // A step (curb) between the cells: no smoothing across it, the point is measured
+            // against the ground of its own cell, i.e. the corner its half-cell quadrant is
+            // nearest to (the formula below with tx, ty rounded to 0 or 1 gives exactly that
+            // corner).
+            let step = cs[j] != 0.0;
+            let round = |t: f32| if t >= 0.5 { 1.0 } else { 0.0 };
+            let tx = if step { round(tx[j]) } else { tx[j] };
+            let ty = if step { round(ty[j]) } else { ty[j] };
+            let gz = (a * (1.0 - tx) + b * tx) * (1.0 - ty) + (c * (1.0 - tx) + d * tx) * ty;
             let h = q[2] - gz;
-            *height = h;
-            *ground = h < th && q[0] * q[0] + q[1] * q[1] >= min_r2;
+            *height = if ok[j] { h } else { f32::NAN };
+            *ground = ok[j] & (h < k.th) & !near[j];
         }
     }
 }
