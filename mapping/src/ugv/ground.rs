@@ -440,3 +440,160 @@ fn classify_points(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The straightforward version (one grid, eight tested neighbours, per-point
+    /// branches): the reference the fast passes must match bit for bit.
+    fn reference(p: &GroundParams, points: &[[f32; 3]], seed: f32) -> (Vec<bool>, Vec<f32>) {
+        let n = (2.0 * p.range / p.cell_size).ceil().max(3.0) as usize | 1;
+        let (c, inv) = (n / 2, 1.0 / p.cell_size as f32);
+        let min_r2 = (p.min_range * p.min_range) as f32;
+        let mut min_z = vec![EMPTY; n * n];
+        for q in points {
+            if !q.iter().all(|v| v.is_finite()) || q[0] * q[0] + q[1] * q[1] < min_r2 {
+                continue;
+            }
+            let (cx, cy) = (q[0] * inv + c as f32 + 0.5, q[1] * inv + c as f32 + 0.5);
+            if cx >= 0.0 && cy >= 0.0 && cx < n as f32 && cy < n as f32 {
+                let m = &mut min_z[cy as usize * n + cx as usize];
+                *m = m.min(q[2]);
+            }
+        }
+        let (slope_step, step) = ((p.max_slope * p.cell_size) as f32, p.max_step as f32);
+        let (mut ground, mut age) = (vec![0f32; n * n], vec![0u16; n * n]);
+        ground[c * n + c] = seed;
+        age[c * n + c] = 1;
+        let c = c as isize;
+        for r in 1..=c {
+            let mut ring = Vec::new();
+            for x in (c - r)..=(c + r) {
+                ring.extend([(x, c - r), (x, c + r)]);
+            }
+            for y in (c - r + 1)..(c + r) {
+                ring.extend([(c - r, y), (c + r, y)]);
+            }
+            for (x, y) in ring {
+                let (mut sum, mut wsum, mut min_age) = (0f32, 0f32, u16::MAX);
+                for (dx, dy) in [
+                    (-1, -1),
+                    (0, -1),
+                    (1, -1),
+                    (-1, 0),
+                    (1, 0),
+                    (-1, 1),
+                    (0, 1),
+                    (1, 1),
+                ] {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if (nx - c).abs().max((ny - c).abs()) >= r {
+                        continue;
+                    }
+                    let j = (ny * n as isize + nx) as usize;
+                    let w = 1.0 / (age[j] as usize * age[j] as usize) as f32;
+                    sum += w * ground[j];
+                    wsum += w;
+                    min_age = min_age.min(age[j]);
+                }
+                let i = (y * n as isize + x) as usize;
+                let pred = sum / wsum;
+                let tol = step + slope_step * min_age as f32;
+                let m = min_z[i];
+                if m.is_finite() && m <= pred + tol && m >= pred - tol - slope_step {
+                    (ground[i], age[i]) = (m, 1);
+                } else {
+                    (ground[i], age[i]) = (pred, (min_age + 1).min(MAX_AGE));
+                }
+            }
+        }
+        let half_step = 0.5 * step;
+        let mut labels = (vec![false; points.len()], vec![f32::NAN; points.len()]);
+        for (k, q) in points.iter().enumerate() {
+            let (fx, fy) = (q[0] * inv + c as f32, q[1] * inv + c as f32);
+            let lim = (n - 1) as f32;
+            if !(q[2].is_finite() && fx >= 0.0 && fy >= 0.0 && fx < lim && fy < lim) {
+                continue;
+            }
+            let (ix, iy) = (fx as usize, fy as usize);
+            let (tx, ty) = (fx - ix as f32, fy - iy as f32);
+            let i = iy * n + ix;
+            let (a, b, cc, d) = (ground[i], ground[i + 1], ground[i + n], ground[i + n + 1]);
+            let (lo, hi) = (a.min(b).min(cc.min(d)), a.max(b).max(cc.max(d)));
+            let gz = if hi - lo > half_step {
+                match (tx >= 0.5, ty >= 0.5) {
+                    (false, false) => a,
+                    (true, false) => b,
+                    (false, true) => cc,
+                    (true, true) => d,
+                }
+            } else {
+                (a * (1.0 - tx) + b * tx) * (1.0 - ty) + (cc * (1.0 - tx) + d * tx) * ty
+            };
+            labels.1[k] = q[2] - gz;
+            labels.0[k] =
+                q[2] - gz < p.point_threshold as f32 && q[0] * q[0] + q[1] * q[1] >= min_r2;
+        }
+        labels
+    }
+
+    /// A bumpy, sloped scene with cars, walls, far, near and non-finite points.
+    fn cloud() -> Vec<[f32; 3]> {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut pts = Vec::new();
+        for k in 0..40_000 {
+            let (a, d) = (rnd() * std::f32::consts::TAU, 0.5 + 95.0 * rnd() * rnd());
+            let (x, y) = (d * a.cos(), d * a.sin());
+            let ground =
+                -1.7 + 0.04 * x + 0.3 * (0.2 * y).sin() + if x > 20.0 { 0.12 } else { 0.0 };
+            let z = match k % 7 {
+                0 => ground + 2.5 * rnd(),
+                1 => ground + 0.05 * rnd() + if (y - 8.0).abs() < 1.0 { 1.5 } else { 0.0 },
+                _ => ground + 0.08 * (rnd() - 0.5),
+            };
+            pts.push([x, y, z]);
+        }
+        pts.extend([
+            [f32::NAN, 1.0, 0.0],
+            [3.0, f32::INFINITY, 0.0],
+            [5.0, 5.0, f32::NEG_INFINITY],
+            [1e30, 0.0, -1.7],
+            [79.7, -79.9, -1.0],
+        ]);
+        pts
+    }
+
+    #[test]
+    fn ugv_ground_fast_passes_match_the_reference_bit_for_bit() {
+        let pts = cloud();
+        for params in [
+            GroundParams::default(),
+            GroundParams {
+                cell_size: 0.5,
+                range: 30.0,
+                ..GroundParams::default()
+            },
+        ] {
+            let (ground, height) = reference(&params, &pts, -1.7);
+            let mut seg = GroundSegmenter::new(params);
+            let mut out = GroundLabels::default();
+            let avx2 = seg.avx2;
+            for simd in [false, avx2] {
+                seg.avx2 = simd;
+                seg.segment(&pts, Some(1.7), &mut out);
+                assert_eq!(out.non_finite, 3);
+                assert_eq!(out.ground, ground, "avx2 {simd}");
+                let bits = |h: &[f32]| h.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&out.height), bits(&height), "avx2 {simd}");
+            }
+            assert!(ground.iter().filter(|g| **g).count() > pts.len() / 3);
+        }
+    }
+}
