@@ -510,14 +510,14 @@ pub fn distance_transform(state: &[CellState], w: usize, h: usize, cell: f64) ->
         for y in 0..h {
             line[y] = f[y * w + x];
         }
-        dt1(&line[..h], &mut d[..h], &mut v, &mut z);
+        dt1(&line[..h], &mut d[..h], &mut v, &mut z, INF);
         for y in 0..h {
             f[y * w + x] = d[y];
         }
     }
     for y in 0..h {
         line[..w].copy_from_slice(&f[y * w..(y + 1) * w]);
-        dt1(&line[..w], &mut d[..w], &mut v, &mut z);
+        dt1(&line[..w], &mut d[..w], &mut v, &mut z, INF);
         f[y * w..(y + 1) * w].copy_from_slice(&d[..w]);
     }
     let c = cell as f32;
@@ -532,20 +532,27 @@ pub fn distance_transform(state: &[CellState], w: usize, h: usize, cell: f64) ->
         .collect()
 }
 
-fn dt1(f: &[f32], d: &mut [f32], v: &mut [usize], z: &mut [f32]) {
+/// One line of the squared distance transform: `d[q] = min_p (q - p)² + f[p]` over the
+/// finite sources `p` (`f[p] < inf / 2`; the others can never be nearest); all `inf` when the
+/// line has none.
+fn dt1(f: &[f32], d: &mut [f32], v: &mut [usize], z: &mut [f32], inf: f32) {
     let n = f.len();
-    if n == 0 {
-        return;
-    }
-    let mut k = 0usize;
-    v[0] = 0;
-    z[0] = f32::NEG_INFINITY;
-    z[1] = f32::INFINITY;
-    for q in 1..n {
+    let mut k = usize::MAX;
+    for q in 0..n {
+        if f[q] >= inf / 2.0 {
+            continue;
+        }
+        if k == usize::MAX {
+            k = 0;
+            v[0] = q;
+            z[0] = f32::NEG_INFINITY;
+            z[1] = f32::INFINITY;
+            continue;
+        }
+        let fq = f[q] + (q * q) as f32;
         loop {
             let p = v[k];
-            let s =
-                ((f[q] + (q * q) as f32) - (f[p] + (p * p) as f32)) / (2.0 * (q as f32 - p as f32));
+            let s = (fq - (f[p] + (p * p) as f32)) / (2.0 * (q as f32 - p as f32));
             if s <= z[k] && k > 0 {
                 k -= 1;
                 continue;
@@ -563,6 +570,10 @@ fn dt1(f: &[f32], d: &mut [f32], v: &mut [usize], z: &mut [f32]) {
             z[k + 1] = f32::INFINITY;
             break;
         }
+    }
+    if k == usize::MAX {
+        d[..n].fill(inf);
+        return;
     }
     k = 0;
     for (q, dq) in d.iter_mut().enumerate().take(n) {
