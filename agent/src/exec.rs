@@ -35,8 +35,16 @@ pub const FRONTIER_TRIES: usize = 6;
 pub const MAX_REROUTES: usize = 4;
 
 /// An inspection may be made from a region this close to the object (the camera reaches
-/// about 10 m), besides the regions the map connects to the object, metres.
+/// about 10 m), besides the regions the map connects to the object; such regions are
+/// preferred, metres.
 pub const VIEW_RANGE_M: f64 = 7.0;
+
+/// At a viewpoint farther than this from the object, the robot first drives closer on its
+/// local planner (to [`INSPECT_STANDOFF_M`] from it), metres.
+pub const INSPECT_RANGE_M: f64 = 6.0;
+
+/// How far from the object an approach stops, metres.
+pub const INSPECT_STANDOFF_M: f64 = 3.5;
 
 /// The next intermediate goal of an exploration from `pos` toward `goal`: the goal itself
 /// when it is within one step; otherwise, among points one [`FRONTIER_STEP_M`] away at
@@ -158,6 +166,15 @@ enum Phase {
         until: f64,
         next_look: f64,
         seen: Vec<Detection>,
+    },
+    Approach {
+        object: String,
+        query: String,
+        target: [f64; 2],
+        goal: [f64; 2],
+        started: bool,
+        stuck_since: Option<f64>,
+        until: f64,
     },
     Face {
         object: String,
@@ -427,12 +444,21 @@ impl Execution {
                         }
                     }
                 }
-                let mut best: Option<(f64, String)> = None;
+                let object_at = map.node(object_node).map(|o| [o.position.x, o.position.y]);
+                // (out of view range, path length): in range first, then the shortest path.
+                let mut best: Option<((bool, f64), String)> = None;
                 for v in viewpoints {
                     if let Ok(legs) = Self::plan(map, pos, &v) {
                         let len: f64 = legs.iter().map(|l| l.length).sum();
-                        if best.as_ref().is_none_or(|(b, _)| len < *b) {
-                            best = Some((len, v));
+                        let far = match (object_at, map.node(&v)) {
+                            (Some(o), Some(n)) => {
+                                dist(o, [n.position.x, n.position.y]) > VIEW_RANGE_M
+                            }
+                            _ => true,
+                        };
+                        let key = (far, len);
+                        if best.as_ref().is_none_or(|(b, _)| key < *b) {
+                            best = Some((key, v));
                         }
                     }
                 }
@@ -582,11 +608,29 @@ impl Execution {
                                 let target = map
                                     .node(&object)
                                     .map_or(pos, |n| [n.position.x, n.position.y]);
-                                Phase::Face {
-                                    object,
-                                    query,
-                                    target,
-                                    until: now + 15.0,
+                                let d = dist(pos, target);
+                                if d > INSPECT_RANGE_M {
+                                    let k = (d - INSPECT_STANDOFF_M) / d;
+                                    let goal = [
+                                        pos[0] + k * (target[0] - pos[0]),
+                                        pos[1] + k * (target[1] - pos[1]),
+                                    ];
+                                    Phase::Approach {
+                                        object,
+                                        query,
+                                        target,
+                                        goal,
+                                        started: false,
+                                        stuck_since: None,
+                                        until: now + 10.0 + 3.0 * d / ctx.nominal_speed.max(0.1),
+                                    }
+                                } else {
+                                    Phase::Face {
+                                        object,
+                                        query,
+                                        target,
+                                        until: now + 15.0,
+                                    }
                                 }
                             }
                         };
@@ -686,6 +730,45 @@ impl Execution {
                     step.ops = ops;
                     step.finished = Some(Finished::ok(Some(answer)));
                     self.phase = Phase::Done;
+                }
+            }
+            Phase::Approach {
+                object,
+                query,
+                target,
+                goal,
+                started,
+                stuck_since,
+                until,
+            } => {
+                // Closer to the object on the local planner; whatever stops it, look from
+                // where it got to.
+                if !*started {
+                    *started = true;
+                    if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
+                        step.finished = Some(f);
+                        self.phase = Phase::Done;
+                    }
+                    return step;
+                }
+                let motion = robot.motion();
+                if matches!(motion, Motion::Blocked { .. }) {
+                    stuck_since.get_or_insert(now);
+                } else {
+                    *stuck_since = None;
+                }
+                let done = dist(pos, *target) <= INSPECT_RANGE_M - 1.0
+                    || matches!(motion, Motion::Arrived | Motion::Idle | Motion::NoPath)
+                    || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
+                    || now >= *until;
+                if done {
+                    let _ = robot.stop();
+                    self.phase = Phase::Face {
+                        object: object.clone(),
+                        query: query.clone(),
+                        target: *target,
+                        until: now + 15.0,
+                    };
                 }
             }
             Phase::Face {

@@ -211,3 +211,18 @@ fn missing_and_bad_overhead_frames_are_skipped_without_a_panic() {
     assert_eq!(agent.stats().uav_batches, 0);
     assert_eq!(agent.uav_footprints(), 1);
 }
+
+#[test]
+fn an_idle_uav_maps_nothing() {
+    // Frames taken while no subtask runs are dropped: the planner's first round sees the
+    // prior map only (the UAV is not flying a mission yet).
+    let (mut agent, mut robot, _dir) = uav_rig([0.0, 0.0, 0.0]);
+    let before = agent.map().len();
+    while robot.time() < 5.0 {
+        robot.advance(0.1);
+        agent.tick(&mut robot).unwrap();
+    }
+    assert_eq!(agent.uav_footprints(), 0);
+    assert_eq!(agent.stats().uav_batches, 0);
+    assert_eq!(agent.map().len(), before);
+}

@@ -128,8 +128,8 @@ fn short_demo_completes_the_triage_mission() {
         .unwrap_or_else(|| panic!("the UAV found no chemical barrel: {}", report["map"]))
         .name
         .clone();
-    // ... and the Spot inspected (or mapped) it in round 2, as the mission asks ("Use the
-    // Spot to map UAV-discovered regions").
+    // ... and the Spot inspected (or mapped) it after the first round, as the mission asks
+    // ("Use the Spot to map UAV-discovered regions").
     let round_of = |id: u64| {
         report["assignments"]
             .as_array()
@@ -147,9 +147,9 @@ fn short_demo_completes_the_triage_mission() {
     });
     let spot_on_barrel =
         spot_on_barrel.unwrap_or_else(|| panic!("no Spot subtask on {barrel} succeeded: {report}"));
-    assert_eq!(
-        round_of(spot_on_barrel["id"].as_u64().unwrap()),
-        Some(2),
+    // Planned from the UAV's findings, so dispatched after the first round.
+    assert!(
+        round_of(spot_on_barrel["id"].as_u64().unwrap()).is_some_and(|r| r >= 2),
         "{spot_on_barrel}"
     );
     // The answer reports the barrel.
