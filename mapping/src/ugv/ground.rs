@@ -39,14 +39,16 @@ pub struct GroundSegmenter {
     n: usize,
     /// Lowest return per cell; one extra cell at the end collects the rejected points.
     min_z: Vec<f32>,
-    ground: Vec<f32>,
-    age: Vec<u16>,
+    /// The propagated ground (row-major), with ages and weights.
+    rows: Layer,
+    /// The same, transposed, for the left and right columns of the rings.
+    cols: Layer,
+    /// A column's lowest returns.
+    col_z: Vec<f32>,
     /// Per cell `i = iy·n + ix` the ground of the four cells `i, i+1, i+n, i+n+1` (the
     /// corners of the interpolation square), so a point reads them with one load, and 1
     /// where they differ by more than half a step (else 0).
     quad: Vec<[f32; 5]>,
-    /// Neighbour weights 1/age² by age (ages are at most 60).
-    weight: [f32; 64],
     /// The CPU has AVX2: the point passes run their 8-wide builds.
     avx2: bool,
 }
@@ -60,18 +62,14 @@ impl GroundSegmenter {
     /// A segmenter with `params` (validated by the profile).
     pub fn new(params: GroundParams) -> Self {
         let n = (2.0 * params.range / params.cell_size).ceil().max(3.0) as usize | 1;
-        let mut weight = [0f32; 64];
-        for (a, w) in weight.iter_mut().enumerate().skip(1) {
-            *w = 1.0 / (a * a) as f32;
-        }
         GroundSegmenter {
             params,
             n,
             min_z: vec![EMPTY; (n * n + 1) * LANES],
-            ground: vec![0.0; n * n],
-            age: vec![0; n * n],
+            rows: Layer::new(n * n),
+            cols: Layer::new(n * n),
+            col_z: vec![EMPTY; n],
             quad: vec![[0.0; 5]; n * n],
-            weight,
             #[cfg(target_arch = "x86_64")]
             avx2: std::is_x86_feature_detected!("avx2"),
             #[cfg(not(target_arch = "x86_64"))]
@@ -168,61 +166,48 @@ impl GroundSegmenter {
     /// A cell of ring r (Chebyshev distance r from the centre) has its inner neighbours on
     /// the next row or column inwards only: for the top row `y = c - r` they are the cells
     /// `x-1..=x+1` of row `c - r + 1` clipped to ring r-1's span `c-r+1..=c+r-1`, and
-    /// likewise for the other three sides, so no neighbour needs a test.
+    /// likewise for the other three sides, so no neighbour needs a test. The top and bottom
+    /// rows (corners included) read only the rows inwards; the left and right columns read
+    /// the columns inwards and their corners, which a transposed copy holds as rows: so every
+    /// side is a row of one of the two layouts, and its cells with three inner neighbours are
+    /// one loop over slices that vectorises.
     fn propagate(&mut self, seed: f32) {
         let n = self.n;
         let c = n / 2;
         let p = &self.params;
-        let slope_step = (p.max_slope * p.cell_size) as f32;
-        let step = p.max_step as f32;
-        let weight = &self.weight;
-        let ground = &mut self.ground[..];
-        let age = &mut self.age[..];
-        let min_z = &self.min_z[..n * n];
-        let ci = c * n + c;
-        ground[ci] = seed;
-        age[ci] = 1;
-        // Cell `i` from its inner neighbours `first, first + stride, …` (`count` of them).
-        let mut visit = |i: usize, first: usize, stride: usize, count: usize| {
-            let mut sum = 0.0f32;
-            let mut wsum = 0.0f32;
-            let mut min_age = u16::MAX;
-            for k in 0..count {
-                let j = first + k * stride;
-                let a = age[j];
-                let w = weight[(a as usize).min(63)];
-                sum += w * ground[j];
-                wsum += w;
-                min_age = min_age.min(a);
-            }
-            let pred = if wsum > 0.0 { sum / wsum } else { seed };
-            let tol = step + slope_step * min_age as f32;
-            let m = min_z[i];
-            if m.is_finite() && m <= pred + tol && m >= pred - tol - slope_step {
-                ground[i] = m;
-                age[i] = 1;
-            } else {
-                ground[i] = pred;
-                age[i] = min_age.saturating_add(1).min(MAX_AGE);
-            }
+        let rule = Rule {
+            slope_step: (p.max_slope * p.cell_size) as f32,
+            step: p.max_step as f32,
         };
+        let rows = &mut self.rows;
+        let cols = &mut self.cols;
+        let min_z = &self.min_z[..n * n];
+        let col_z = &mut self.col_z[..];
+        let ci = c * n + c;
+        for l in [&mut *rows, &mut *cols] {
+            (l.ground[ci], l.age[ci], l.weight[ci]) = (seed, 1, 1.0);
+        }
         for r in 1..=c {
             let (lo, hi) = (c - r, c + r);
             // Ring r-1 spans lo+1..=hi-1 on both axes.
             let (ilo, ihi) = (lo + 1, hi - 1);
-            for x in lo..=hi {
-                let a = x.saturating_sub(1).max(ilo);
-                let b = (x + 1).min(ihi);
-                let count = b + 1 - a;
-                visit(lo * n + x, ilo * n + a, 1, count);
-                visit(hi * n + x, ihi * n + a, 1, count);
+            for (y, iy) in [(lo, ilo), (hi, ihi)] {
+                let z = &min_z[y * n..(y + 1) * n];
+                rows.side(&rule, n, y, iy, lo..=hi, ilo, ihi, z);
+                for x in [lo, hi] {
+                    cols.ground[x * n + y] = rows.ground[y * n + x];
+                    cols.age[x * n + y] = rows.age[y * n + x];
+                    cols.weight[x * n + y] = rows.weight[y * n + x];
+                }
             }
-            for y in ilo..=ihi {
-                let a = (y - 1).max(ilo);
-                let b = (y + 1).min(ihi);
-                let count = b + 1 - a;
-                visit(y * n + lo, a * n + ilo, n, count);
-                visit(y * n + hi, a * n + ihi, n, count);
+            for (x, ix) in [(lo, ilo), (hi, ihi)] {
+                for (y, z) in col_z.iter_mut().enumerate().take(hi).skip(ilo) {
+                    *z = min_z[y * n + x];
+                }
+                cols.side(&rule, n, x, ix, ilo..=ihi, ilo, ihi, col_z);
+                for y in ilo..=ihi {
+                    rows.ground[y * n + x] = cols.ground[x * n + y];
+                }
             }
         }
     }
@@ -231,7 +216,7 @@ impl GroundSegmenter {
     fn fill_quads(&mut self) {
         let n = self.n;
         let step = 0.5 * self.params.max_step as f32;
-        let g = &self.ground[..];
+        let g = &self.rows.ground[..];
         for iy in 0..n - 1 {
             let row = &g[iy * n..(iy + 2) * n];
             let quads = &mut self.quad[iy * n..iy * n + n - 1];
@@ -265,6 +250,113 @@ impl GroundSegmenter {
             #[cfg(target_arch = "x86_64")]
             true => unsafe { classify_avx2(&k, points, &self.quad, height, ground) },
             _ => classify_points(&k, points, &self.quad, height, ground),
+        }
+    }
+}
+
+/// The propagation's acceptance rule.
+struct Rule {
+    slope_step: f32,
+    step: f32,
+}
+
+impl Rule {
+    /// A cell from the weighted sum of its inner neighbours' ground, their total weight and
+    /// youngest age, and its lowest return `m`: (ground, age, weight 1/age²).
+    #[inline(always)]
+    fn apply(&self, sum: f32, wsum: f32, min_age: u16, m: f32) -> (f32, u16, f32) {
+        // Every cell has an inner neighbour of age ≥ 1, so wsum > 0.
+        let pred = sum / wsum;
+        let tol = self.step + self.slope_step * min_age as f32;
+        let a = min_age.saturating_add(1).min(MAX_AGE);
+        if m.is_finite() & (m <= pred + tol) & (m >= pred - tol - self.slope_step) {
+            (m, 1, 1.0)
+        } else {
+            (pred, a, 1.0 / (u32::from(a) * u32::from(a)) as f32)
+        }
+    }
+}
+
+/// Ground, age and neighbour weight (1/age²) per cell, in one layout (row-major, or
+/// transposed for the columns).
+#[derive(Debug, Clone)]
+struct Layer {
+    ground: Vec<f32>,
+    age: Vec<u16>,
+    weight: Vec<f32>,
+}
+
+/// Line `out` as `&mut` and line `inp` (≠ `out`) as `&` of a row-major `n`-wide grid.
+fn two_lines<T>(v: &mut [T], n: usize, out: usize, inp: usize) -> (&mut [T], &[T]) {
+    if out < inp {
+        let (a, b) = v.split_at_mut(inp * n);
+        (&mut a[out * n..(out + 1) * n], &b[..n])
+    } else {
+        let (a, b) = v.split_at_mut(out * n);
+        (&mut b[..n], &a[inp * n..(inp + 1) * n])
+    }
+}
+
+impl Layer {
+    fn new(cells: usize) -> Self {
+        Layer {
+            ground: vec![0.0; cells],
+            age: vec![0; cells],
+            weight: vec![0.0; cells],
+        }
+    }
+
+    /// Cells `span` of line `out` from line `inp`, their neighbours clipped to
+    /// `ilo..=ihi`; `z` holds the lowest returns of line `out`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn side(
+        &mut self,
+        rule: &Rule,
+        n: usize,
+        out: usize,
+        inp: usize,
+        span: std::ops::RangeInclusive<usize>,
+        ilo: usize,
+        ihi: usize,
+        z: &[f32],
+    ) {
+        let (og, ig) = two_lines(&mut self.ground, n, out, inp);
+        let (oa, ia) = two_lines(&mut self.age, n, out, inp);
+        let (ow, iw) = two_lines(&mut self.weight, n, out, inp);
+        // Cells with fewer than three inner neighbours, one by one.
+        let mut one = |x: usize| {
+            let (a, b) = (x.saturating_sub(1).max(ilo), (x + 1).min(ihi));
+            let (mut sum, mut wsum, mut min_age) = (0f32, 0f32, u16::MAX);
+            for j in a..=b {
+                sum += iw[j] * ig[j];
+                wsum += iw[j];
+                min_age = min_age.min(ia[j]);
+            }
+            (og[x], oa[x], ow[x]) = rule.apply(sum, wsum, min_age, z[x]);
+        };
+        let (s, e) = (*span.start(), *span.end());
+        if ihi < ilo + 2 {
+            (s..=e).for_each(&mut one);
+            return;
+        }
+        (s..=ilo).chain(ihi..=e).for_each(&mut one);
+        // The others: x in ilo+1..ihi, neighbours x-1, x, x+1 (in this order, as above).
+        let m = ihi - ilo - 1;
+        let (og, oa, ow, z) = (
+            &mut og[ilo + 1..ihi],
+            &mut oa[ilo + 1..ihi],
+            &mut ow[ilo + 1..ihi],
+            &z[ilo + 1..ihi],
+        );
+        let (g0, g1, g2) = (&ig[ilo..ihi - 1], &ig[ilo + 1..ihi], &ig[ilo + 2..=ihi]);
+        let (a0, a1, a2) = (&ia[ilo..ihi - 1], &ia[ilo + 1..ihi], &ia[ilo + 2..=ihi]);
+        let (w0, w1, w2) = (&iw[ilo..ihi - 1], &iw[ilo + 1..ihi], &iw[ilo + 2..=ihi]);
+        for j in 0..m {
+            let sum = 0.0 + w0[j] * g0[j] + w1[j] * g1[j] + w2[j] * g2[j];
+            let wsum = 0.0 + w0[j] + w1[j] + w2[j];
+            let min_age = a0[j].min(a1[j]).min(a2[j]);
+            (og[j], oa[j], ow[j]) = rule.apply(sum, wsum, min_age, z[j]);
         }
     }
 }
