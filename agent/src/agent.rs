@@ -546,9 +546,16 @@ impl Agent {
         now: f64,
     ) -> Result<(), AgentError> {
         // A behavior ended: the free-space mapper's whole-path repair against its whole grid
-        // (tens of ms on a 1400 s indoor run); its changes go out with the next batch.
+        // (tens of ms on a 1400 s indoor run); its changes go out with the next batch. Only
+        // while the grid's bounding box stays under 4 M cells (the pass holds ~13 bytes a
+        // cell for its window); past that, the map keeps its online repair.
         if let Some(m) = &mut self.mapper {
-            m.check_everywhere();
+            let cells = m.grid().bounds().map_or(0, |(lo, hi)| {
+                (hi.0 - lo.0 + 1) as i64 * (hi.1 - lo.1 + 1) as i64
+            });
+            if cells <= 4 << 20 {
+                m.check_everywhere();
+            }
         }
         let seq = self.outbox.next_seq(Stream::Outcomes);
         let outcome = Outcome {
