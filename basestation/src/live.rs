@@ -86,6 +86,9 @@ pub struct LiveOptions {
     /// After the answer, keep receiving, applying and acknowledging until this mission
     /// time (seconds) before writing the report (the map keeps being collected).
     pub linger_s: Option<f64>,
+    /// Wall seconds between pushes of the changed common map to a robot (besides the push
+    /// that goes with each new subtask).
+    pub map_every_s: f64,
 }
 
 impl LiveOptions {
@@ -115,6 +118,7 @@ impl LiveOptions {
             record_mcap: true,
             lag_log: None,
             linger_s: None,
+            map_every_s: 2.0,
         })
     }
 }
@@ -760,7 +764,8 @@ impl Live {
             }
             // 5. Delivery (a dispatched subtask the robot's heartbeats do not show) is
             //    `Mission::step`'s: sent again to the same boot, replaced after a restart.
-            // 6. The common map to robots when it changed (at most every 2 s wall each).
+            // 6. The common map to robots when it changed (at most every `map_every_s` wall
+            //    seconds each).
             //    One snapshot for all the robots it goes to in this pass.
             let mut snapshot: Option<to_agent::Message> = None;
             for (name, view) in robots.iter_mut() {
@@ -769,7 +774,7 @@ impl Live {
                 }
                 if view
                     .map_sent_wall
-                    .is_none_or(|t| t.elapsed() >= Duration::from_secs(2))
+                    .is_none_or(|t| t.elapsed().as_secs_f64() >= o.map_every_s)
                 {
                     let map = snapshot.get_or_insert_with(|| {
                         to_agent::Message::Map(Box::new(mission.map_snapshot()))

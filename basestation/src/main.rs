@@ -117,6 +117,10 @@ enum Command {
         /// (seconds), then write the report.
         #[arg(long)]
         linger: Option<f64>,
+        /// Wall seconds between pushes of the changed common map to each robot (it also goes
+        /// with every new subtask).
+        #[arg(long, default_value_t = 2.0)]
+        map_every: f64,
         /// Print the report as one JSON object instead of text.
         #[arg(long)]
         json: bool,
@@ -348,6 +352,7 @@ fn main() -> ExitCode {
             no_mcap,
             lag_log,
             linger,
+            map_every,
             json,
         } => run(
             &mission,
@@ -374,6 +379,10 @@ fn main() -> ExitCode {
                 anyhow::bail!("--linger {s} must be ≥ 0 mission seconds");
             }
             options.linger_s = linger;
+            if !(map_every.is_finite() && map_every >= 0.0) {
+                anyhow::bail!("--map-every {map_every} must be ≥ 0 wall seconds");
+            }
+            options.map_every_s = map_every;
             let report = Live::open(options)?.run()?;
             Ok(print_report(&report, json))
         }),

@@ -104,7 +104,7 @@ fn roster(text: &str) -> Vec<(Platform, Option<String>)> {
                 }
                 i = j;
             }
-            for k in 0..count.min(16) {
+            for k in 0..count.min(MAX_PER_PLATFORM) {
                 out.push((platform, names.get(k).cloned()));
             }
         }
@@ -112,6 +112,10 @@ fn roster(text: &str) -> Vec<(Platform, Option<String>)> {
     }
     out
 }
+
+/// Robots of one platform at most in one mention ("Jackal (x50)"); more are dropped (a
+/// guard against absurd counts; the load bench runs 17 of a platform).
+const MAX_PER_PLATFORM: usize = 100;
 
 /// Parses a team specification into members named `platform_N` (1-based per platform) unless
 /// the text names them.

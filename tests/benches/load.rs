@@ -163,6 +163,8 @@ fn main() {
     let threads: usize = env("LOAD_THREADS", 2).max(1);
     let secure: bool = env("LOAD_SECURE", 0u8) == 1;
     let json_out: Option<PathBuf> = std::env::var("LOAD_JSON").ok().map(PathBuf::from);
+    // Wall seconds between the basestation's pushes of the common map to each robot.
+    let map_every: f64 = env("LOAD_MAP_EVERY", 2.0);
     let dt = 0.05;
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let world_name = root.join("sim/worlds/triage_park.json");
@@ -241,6 +243,7 @@ fn main() {
         .args(["--time-scale", &ratio.to_string()])
         .args(["--silence", "120", "--wait-for-team", "120", "--no-mcap"])
         .args(["--linger", "1000000000"])
+        .args(["--map-every", &map_every.to_string()])
         .arg("--out")
         .arg(dir.path().join("bs"))
         .arg("--lag-log")
@@ -282,7 +285,7 @@ fn main() {
     );
 
     eprintln!(
-        "load: {agents} agents ({}) → basestation run (pid {bs_pid}), {sim_seconds} s of sim time at {ratio}× target, {threads} driver threads",
+        "load: {agents} agents ({}) → basestation run (pid {bs_pid}, map pushed every {map_every} s), {sim_seconds} s of sim time at {ratio}× target, {threads} driver threads",
         if secure {
             "secure: TLS + mTLS + usrpwd + ACL"
         } else {
@@ -481,7 +484,7 @@ fn main() {
             "agents": agents, "sim_seconds": sim_seconds, "wall_seconds": wall,
             "ratio": sim_seconds / wall, "target_ratio": ratio, "secure": secure,
             "created": expected, "applied": lags.len(), "applied_twice": twice,
-            "unacked": unacked, "resent": resent,
+            "unacked": unacked, "resent": resent, "map_every_s": map_every,
             "basestation_cpu_seconds": bs_cpu, "basestation_peak_rss_mib": bs_rss,
             "agents_cpu_seconds": cpu, "per_minute": rows, "robots": robots,
         });
