@@ -39,9 +39,10 @@ pub const MAX_REROUTES: usize = 4;
 /// preferred, metres.
 pub const VIEW_RANGE_M: f64 = 7.0;
 
-/// At a viewpoint farther than this from the object, the robot first drives closer on its
-/// local planner (to [`INSPECT_STANDOFF_M`] from it), metres.
-pub const INSPECT_RANGE_M: f64 = 6.0;
+/// At a viewpoint farther than this from the object (the simulated camera reaches 10 m), the
+/// robot first drives closer on its local planner (to [`INSPECT_STANDOFF_M`] from it),
+/// metres.
+pub const INSPECT_RANGE_M: f64 = 10.0;
 
 /// How far from the object an approach stops, metres.
 pub const INSPECT_STANDOFF_M: f64 = 3.5;
@@ -175,6 +176,7 @@ enum Phase {
         started: bool,
         stuck_since: Option<f64>,
         until: f64,
+        from_m: f64,
     },
     Face {
         object: String,
@@ -623,6 +625,7 @@ impl Execution {
                                         started: false,
                                         stuck_since: None,
                                         until: now + 10.0 + 3.0 * d / ctx.nominal_speed.max(0.1),
+                                        from_m: d,
                                     }
                                 } else {
                                     Phase::Face {
@@ -740,9 +743,10 @@ impl Execution {
                 started,
                 stuck_since,
                 until,
+                from_m,
             } => {
-                // Closer to the object on the local planner; whatever stops it, look from
-                // where it got to.
+                // Closer to the object on the local planner; whatever stops it (or a detour
+                // that leads away from it), look from where it got to.
                 if !*started {
                     *started = true;
                     if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
@@ -757,7 +761,9 @@ impl Execution {
                 } else {
                     *stuck_since = None;
                 }
-                let done = dist(pos, *target) <= INSPECT_RANGE_M - 1.0
+                let d = dist(pos, *target);
+                let done = d <= INSPECT_RANGE_M - 1.0
+                    || d > *from_m + 1.0
                     || matches!(motion, Motion::Arrived | Motion::Idle | Motion::NoPath)
                     || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
                     || now >= *until;
