@@ -37,7 +37,8 @@ impl GroundLabels {
 pub struct GroundSegmenter {
     params: GroundParams,
     n: usize,
-    /// Lowest return per cell; one extra cell at the end collects the rejected points.
+    /// Lowest return per cell, in LANES copies of `n·n + 1` cells (the last collects the
+    /// rejected points) while binning, then merged into the first.
     min_z: Vec<f32>,
     /// The propagated ground (row-major), with ages and weights.
     rows: Layer,
