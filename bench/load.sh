@@ -4,7 +4,7 @@
 # process (release build) for 10 minutes of sim time; the basestation's --lag-log gives the
 # creation-to-application lag of every batch, printed as p50/p99 per sim minute.
 # Usage: bench/load.sh [open|secure]   (env LOAD_AGENTS, LOAD_SIM_SECONDS, LOAD_RATIO,
-#        LOAD_THREADS, LOAD_JSON, LOAD_MAP_EVERY override the defaults 50, 600, 2, 2, -, 2)
+#        LOAD_THREADS, LOAD_JSON, LOAD_MAP_EVERY override the defaults 50, 600, 2, 2, -, 30)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 case "${1:-open}" in

@@ -164,7 +164,7 @@ fn main() {
     let secure: bool = env("LOAD_SECURE", 0u8) == 1;
     let json_out: Option<PathBuf> = std::env::var("LOAD_JSON").ok().map(PathBuf::from);
     // Wall seconds between the basestation's pushes of the common map to each robot.
-    let map_every: f64 = env("LOAD_MAP_EVERY", 2.0);
+    let map_every: f64 = env("LOAD_MAP_EVERY", 30.0);
     let dt = 0.05;
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let world_name = root.join("sim/worlds/triage_park.json");
