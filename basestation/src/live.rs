@@ -562,7 +562,7 @@ impl Live {
                 if first_contact {
                     say(format!("{robot}: reported in"));
                 }
-                let before = mission.applied_seqs().get(&robot).copied().unwrap_or(0);
+                let before = mission.applied_seq(&robot);
                 if let (Some(lags), to_basestation::Message::Deltas(d)) = (&mut lag_log, &message)
                     && d.batch.seq > before
                 {

@@ -468,12 +468,7 @@ impl Mission {
                         if let Some(location) = self.replica.map().robot_location(&robot) {
                             self.locations.insert(robot.clone(), location.to_string());
                         }
-                        let up_to = self
-                            .replica
-                            .applied_seqs()
-                            .get(&robot)
-                            .copied()
-                            .unwrap_or(0);
+                        let up_to = self.replica.applied_seq(&robot);
                         out.push((
                             robot,
                             to_agent::Message::Ack(Ack {
@@ -650,7 +645,7 @@ impl Mission {
     /// snapshot covers more of its delta stream than the replica has applied.
     fn snapshot_batch(&self, robot: &str, snapshot: &mapping::MapSnapshot) -> Option<DeltaBatch> {
         let theirs = snapshot.seqs.get(robot).copied()?;
-        let ours = self.replica.applied_seqs().get(robot).copied().unwrap_or(0);
+        let ours = self.replica.applied_seq(robot);
         if theirs <= ours {
             return None;
         }
@@ -983,6 +978,11 @@ impl Mission {
     /// Last applied delta sequence number per robot.
     pub fn applied_seqs(&self) -> &BTreeMap<String, u64> {
         self.replica.applied_seqs()
+    }
+
+    /// Last applied delta sequence number of `robot` (0 before its first batch).
+    pub fn applied_seq(&self, robot: &str) -> u64 {
+        self.replica.applied_seq(robot)
     }
 
     /// Robot → region, as last reported.

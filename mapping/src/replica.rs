@@ -70,6 +70,11 @@ impl MapReplica {
         &self.applied
     }
 
+    /// Last applied sequence number of `robot` (0 before its first batch).
+    pub fn applied_seq(&self, robot: &str) -> u64 {
+        self.applied.get(robot).copied().unwrap_or(0)
+    }
+
     /// Robots with held or deferred batches, and the first seq each is waiting for.
     pub fn waiting_for(&self) -> BTreeMap<&str, u64> {
         self.pending

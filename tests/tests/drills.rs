@@ -28,7 +28,7 @@ use std::time::Duration;
 use mapping::{DeltaBatch, MapReplica, Receipt};
 use protocol::Stream;
 
-use integration_tests::{MISSION, Proxy, TEAM, binaries, free_port, repo};
+use integration_tests::{MISSION, Proxy, TEAM, binaries, free_port, last_json, repo};
 
 /// Mission seconds per wall second.
 const SPEED: f64 = 10.0;
@@ -121,15 +121,6 @@ impl Drop for Agents {
             let _ = c.wait();
         }
     }
-}
-
-fn last_json(stdout: &str) -> serde_json::Value {
-    let line = stdout
-        .lines()
-        .rev()
-        .find(|l| l.trim_start().starts_with('{'))
-        .unwrap_or_else(|| panic!("no JSON report in the output:\n{stdout}"));
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("report is not JSON ({e}): {line}"))
 }
 
 /// Per robot, what the basestation's event log shows of its delta stream.

@@ -198,12 +198,7 @@ impl Client {
                         Ok(Receipt::Gap { .. }) | Ok(Receipt::Deferred(_)) => {}
                         Err(e) => panic!("batch {robot}/{seq} rejected: {e}"),
                     }
-                    let up_to = self
-                        .replica
-                        .applied_seqs()
-                        .get(&robot)
-                        .copied()
-                        .unwrap_or(0);
+                    let up_to = self.replica.applied_seq(&robot);
                     self.send(
                         &robot,
                         &to_agent::Message::Ack(Ack {
@@ -398,12 +393,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     let cut_for = client.wall_for("husky_1", 60.0);
     husky_proxy.cut();
     let cut_at = Instant::now();
-    let husky_seq_at_cut = client
-        .replica
-        .applied_seqs()
-        .get("husky_1")
-        .copied()
-        .unwrap_or(0);
+    let husky_seq_at_cut = client.replica.applied_seq("husky_1");
     // Meanwhile the spot's link is cut and the spot killed (SIGKILL) while it drives.
     client.wait_for(&agents, "spot driving", Duration::from_secs(120), |c| {
         c.busy_seen.contains(&("spot_1".to_string(), 4))
@@ -411,12 +401,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     spot_proxy.cut();
     let spot_cut = client.wall_for("spot_1", 10.0);
     client.pump_for(spot_cut);
-    let spot_seq_heard = client
-        .replica
-        .applied_seqs()
-        .get("spot_1")
-        .copied()
-        .unwrap_or(0);
+    let spot_seq_heard = client.replica.applied_seq("spot_1");
     agents.kill("spot_1");
     spot_proxy.restore();
     agents.spawn("spot_1", spot_proxy.port, &prior_path);
@@ -438,12 +423,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
         "ugv_inspect(object_node='barrel_1', query='is it leaking?')",
     );
     client.pump_for(cut_for.saturating_sub(cut_at.elapsed()));
-    let husky_seq_during_cut = client
-        .replica
-        .applied_seqs()
-        .get("husky_1")
-        .copied()
-        .unwrap_or(0);
+    let husky_seq_during_cut = client.replica.applied_seq("husky_1");
     husky_proxy.restore();
 
     // Everything finishes and every outbox drains.
@@ -462,8 +442,7 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     client.wait_for(&agents, "outboxes drained", Duration::from_secs(60), |c| {
         ["jackal_1", "husky_1", "spot_1"].iter().all(|r| {
             c.heartbeats.get(*r).is_some_and(|h| {
-                h.unacked == [0, 0]
-                    && c.replica.applied_seqs().get(*r).copied().unwrap_or(0) == h.last_delta_seq
+                h.unacked == [0, 0] && c.replica.applied_seq(r) == h.last_delta_seq
             })
         })
     });
