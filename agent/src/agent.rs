@@ -8,13 +8,13 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use behaviors::{BehaviorCall, FailureReason, Outcome, Robot};
 use mapping::ugv::{RobotProfile, ScanData, UgvMapper};
-use mapping::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, NodeKind, SemanticMap};
 use nalgebra::{Isometry3, Vector3};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{
     self, AgentState, Announce, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2, SnapshotReply,
 };
 use protocol::{Stream, Topic};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, NodeKind, SemanticMap};
 use thiserror::Error;
 
 use crate::exec::{AT_REGION_M, Context, Execution, Finished, region_at};

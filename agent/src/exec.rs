@@ -14,7 +14,7 @@ use std::f64::consts::PI;
 use behaviors::catalog::spec;
 use behaviors::precondition::COORD_TOLERANCE_M;
 use behaviors::{BehaviorCall, FailureReason, Robot};
-use mapping::{Connection, DeltaBatch, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
 
 use crate::robot::{Detection, Motion, RobotInterface};
 

@@ -11,7 +11,7 @@ use agent::link::{DEFAULT_CONNECT, ZenohLink, default_config, load_config};
 use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use mapping::SemanticMap;
+use semantic_map::SemanticMap;
 
 #[derive(Parser, Debug)]
 #[command(about = "The per-robot SPINE-HT agent")]
@@ -86,7 +86,7 @@ fn main() -> Result<()> {
         None => default_config(&args.connect, &args.listen)?,
     };
     let read_map = |path: &PathBuf| -> Result<SemanticMap> {
-        mapping::read_prior_map_file(path).with_context(|| format!("--map {}", path.display()))
+        semantic_map::read_prior_map_file(path).with_context(|| format!("--map {}", path.display()))
     };
     match &args.sim {
         Some(world_name) => {

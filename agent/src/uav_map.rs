@@ -4,13 +4,13 @@
 //! delta operations with the nodes renamed into the robot's namespace
 //! (`<robot>_b<boot>_road_<i>_from_uav`, `<robot>_b<boot>_<label>_<k>_from_uav`).
 
-use mapping::diff::diff;
 use mapping::uav::BinaryMask;
 use mapping::uav::geo::{CameraPose, Georegistration, Intrinsics};
 use mapping::uav::objects::{add_objects, object_sightings};
 use mapping::uav::skeleton::{SkeletonGraph, SkeletonParams};
-use mapping::{Connection, DeltaOp, SemanticMap};
 use nalgebra::Vector3;
+use semantic_map::diff::diff;
+use semantic_map::{Connection, DeltaOp, SemanticMap};
 
 use crate::robot::OverheadFrame;
 

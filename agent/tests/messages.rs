@@ -122,7 +122,7 @@ fn acks_restart_resend_snapshot_and_map() {
     assert_eq!(seqs, (2..=created).collect::<Vec<_>>());
     assert_eq!(agent.outbox().next_seq(Stream::Deltas), created + 1);
     // A replacement map from the basestation that has only batch 1: own batches 2.. stay.
-    let snapshot = mapping::MapSnapshot {
+    let snapshot = semantic_map::MapSnapshot {
         seqs: [("spot_1".to_string(), 1)].into(),
         map: sim::truth_map(robot.world().spec()).unwrap(),
     };

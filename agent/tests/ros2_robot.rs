@@ -16,7 +16,6 @@ use agent::ros2::msgs::{
     Odometry, Pose, PoseStamped, PoseWithCovariance, Quaternion, Time, Twist,
 };
 use agent::{Agent, AgentProfile, Motion, RobotInterface, Timing};
-use mapping::{Connection, DeltaBatch, DeltaOp, Node, SemanticMap};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation;
 use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, SendGoalResponse};
@@ -28,6 +27,7 @@ use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::dds::{Context, ServiceMapping};
 use ros2_client::qos::{Durability, History, QosProfile};
 use ros2_client::{ActionTypeName, MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, SemanticMap};
 
 fn context(domain: u16) -> Context {
     let dp = DomainParticipantBuilder::new(domain)

@@ -3,9 +3,9 @@
 
 use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
 use behaviors::FailureReason;
-use mapping::{DeltaBatch, DeltaOp, SemanticMap};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{self, OutcomeReport};
+use semantic_map::{DeltaBatch, DeltaOp, SemanticMap};
 
 fn world_path() -> String {
     format!("{}/worlds/outpost.json", env!("CARGO_MANIFEST_DIR"))
@@ -289,13 +289,13 @@ fn park_rig(regions: &[(&str, f64, f64)], edges: &[(&str, &str)], start: [f64; 3
         .with(DeltaOp::AddNodes(
             regions
                 .iter()
-                .map(|(n, x, y)| mapping::Node::region(*n, *x, *y))
+                .map(|(n, x, y)| semantic_map::Node::region(*n, *x, *y))
                 .collect(),
         ))
         .with(DeltaOp::AddConnections(
             edges
                 .iter()
-                .map(|(a, b)| mapping::Connection::new(*a, *b))
+                .map(|(a, b)| semantic_map::Connection::new(*a, *b))
                 .collect(),
         ));
     prior.apply(&batch).unwrap();

@@ -5,9 +5,9 @@
 use agent::{
     Agent, AgentProfile, OverheadFrame, RobotInterface, SimRobot, Timing, UavMapperConfig,
 };
-use mapping::{NodeKind, SemanticMap};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{self, OutcomeReport};
+use semantic_map::{NodeKind, SemanticMap};
 
 fn profile(name: &str) -> AgentProfile {
     let path = format!(
@@ -49,7 +49,7 @@ fn run(agent: &mut Agent, robot: &mut SimRobot, call: &str, max_s: f64) -> Outco
     panic!("no outcome for {call} within {max_s} s");
 }
 
-fn uav_nodes(map: &SemanticMap, kind: NodeKind) -> Vec<&mapping::Node> {
+fn uav_nodes(map: &SemanticMap, kind: NodeKind) -> Vec<&semantic_map::Node> {
     map.nodes()
         .filter(|n| n.kind == kind && n.name.ends_with("_from_uav"))
         .collect()

@@ -135,7 +135,7 @@ pub fn run_demo(options: &DemoOptions) -> Result<MissionReport> {
     }
     let prior_path = out.join("triage_prior.json");
     write(&prior_path, TRIAGE_PRIOR)?;
-    let prior = mapping::parse_prior_map(TRIAGE_PRIOR).context("the built-in triage prior")?;
+    let prior = semantic_map::parse_prior_map(TRIAGE_PRIOR).context("the built-in triage prior")?;
     let mission = match &options.mission {
         Some(m) => crate::live::text_or_file(m)?,
         None => TRIAGE_MISSION.to_string(),

@@ -8,10 +8,10 @@
 use std::collections::BTreeMap;
 
 use behaviors::{BehaviorCall, check};
-use mapping::SemanticMap;
+use semantic_map::SemanticMap;
 
-use crate::assignment::{AssignmentError, solve};
 use crate::team::TeamMember;
+use mapping::assignment::{AssignmentError, solve};
 
 /// One subtask → robot decision of a round.
 #[derive(Debug, Clone, PartialEq)]

@@ -2,7 +2,6 @@
 //! refinement (the paper's three stages). It runs no perception: only the common map and the
 //! planner.
 
-pub mod assignment;
 pub mod demo;
 pub mod dispatch;
 pub mod live;

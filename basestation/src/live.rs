@@ -23,9 +23,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
-use mapping::SemanticMap;
 use protocol::to_basestation::{self, AgentState};
 use protocol::{Topic, to_agent};
+use semantic_map::SemanticMap;
 use zenoh::Wait;
 
 use crate::llm::{OpenAiChat, OpenAiConfig, generate};
@@ -945,7 +945,7 @@ impl Live {
             .with_context(|| format!("writing {}", png.display()))?;
         report.files.insert("png".into(), png.display().to_string());
         let map_json = o.out.join("map.json");
-        std::fs::write(&map_json, mapping::write_prior_map(mission.map()))
+        std::fs::write(&map_json, semantic_map::write_prior_map(mission.map()))
             .with_context(|| format!("writing {}", map_json.display()))?;
         report
             .files

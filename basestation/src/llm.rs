@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use mapping::SemanticMap;
+use semantic_map::SemanticMap;
 use serde_json::{Value, json};
 use thiserror::Error;
 

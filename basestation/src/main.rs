@@ -190,7 +190,7 @@ fn run(
 ) -> Result<LiveOptions> {
     let mission = text_or_file(mission)?;
     let team = text_or_file(team)?;
-    let prior_map = mapping::read_prior_map_file(prior)?;
+    let prior_map = semantic_map::read_prior_map_file(prior)?;
     let state = state.unwrap_or_else(|| out.join("state"));
     let mut options = LiveOptions::new(mission, team, prior_map, out, state)?;
     options.zenoh = match zenoh_config {
@@ -213,7 +213,7 @@ fn text_or_file(value: &str) -> Result<String> {
 fn plan(mission: &str, team: &str, prior: &Path, llm: Llm, as_json: bool) -> Result<ExitCode> {
     let mission = text_or_file(mission)?;
     let team_text = text_or_file(team)?;
-    let map = mapping::read_prior_map_file(prior)?;
+    let map = semantic_map::read_prior_map_file(prior)?;
     let team = parse_team(&team_text)?;
     let start = map.init_location().map(str::to_string);
     let robots: Vec<String> = team

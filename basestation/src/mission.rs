@@ -11,9 +11,9 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use behaviors::{BehaviorCall, FailureReason, Outcome};
-use mapping::{DeltaBatch, MapReplica, Receipt, SemanticMap};
 use protocol::to_agent::{self, Ack, Mode};
 use protocol::{Stream, to_basestation};
+use semantic_map::{DeltaBatch, MapReplica, Receipt, SemanticMap};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -643,16 +643,23 @@ impl Mission {
     /// What a robot's snapshot adds over the common map (its nodes, edges, attributes and
     /// own location; nothing is removed, so other robots' newer edits stay), when the
     /// snapshot covers more of its delta stream than the replica has applied.
-    fn snapshot_batch(&self, robot: &str, snapshot: &mapping::MapSnapshot) -> Option<DeltaBatch> {
+    fn snapshot_batch(
+        &self,
+        robot: &str,
+        snapshot: &semantic_map::MapSnapshot,
+    ) -> Option<DeltaBatch> {
         let theirs = snapshot.seqs.get(robot).copied()?;
         let ours = self.replica.applied_seq(robot);
         if theirs <= ours {
             return None;
         }
-        let mut batch = mapping::diff::diff(self.replica.map(), &snapshot.map, robot, theirs, 0.0);
+        let mut batch =
+            semantic_map::diff::diff(self.replica.map(), &snapshot.map, robot, theirs, 0.0);
         batch.ops.retain(|op| match op {
-            mapping::DeltaOp::RemoveNodes(_) | mapping::DeltaOp::RemoveConnections(_) => false,
-            mapping::DeltaOp::UpdateRobotLocation { robot: Some(r), .. } => r == robot,
+            semantic_map::DeltaOp::RemoveNodes(_) | semantic_map::DeltaOp::RemoveConnections(_) => {
+                false
+            }
+            semantic_map::DeltaOp::UpdateRobotLocation { robot: Some(r), .. } => r == robot,
             _ => true,
         });
         Some(batch)
@@ -872,7 +879,7 @@ impl Mission {
                 updates: self
                     .updates
                     .iter()
-                    .map(mapping::render::render_batch)
+                    .map(semantic_map::render::render_batch)
                     .collect(),
                 outcomes: self.outcomes.clone(),
                 answers: self.answers.clone(),
@@ -971,7 +978,7 @@ impl Mission {
     }
 
     /// The common map with the applied sequence numbers (what agents plan on).
-    pub fn map_snapshot(&self) -> mapping::MapSnapshot {
+    pub fn map_snapshot(&self) -> semantic_map::MapSnapshot {
         self.replica.snapshot()
     }
 

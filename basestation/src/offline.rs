@@ -7,7 +7,7 @@
 use std::collections::BTreeSet;
 
 use behaviors::{BehaviorCall, Capability, Platform, RobotSelector};
-use mapping::{NodeKind, SemanticMap};
+use semantic_map::{NodeKind, SemanticMap};
 
 use crate::plan::PlannerOutput;
 use crate::team::TeamMember;
@@ -348,7 +348,7 @@ fn selector_for(member: &TeamMember, team: &[TeamMember]) -> RobotSelector {
 /// A "central northern" region: among regions in the north third of the map that lie in its
 /// middle third east–west, the northernmost (else the one closest to the centre line).
 fn central_north(map: &SemanticMap) -> Option<String> {
-    let regions: Vec<&mapping::Node> = map.regions().collect();
+    let regions: Vec<&semantic_map::Node> = map.regions().collect();
     if regions.is_empty() {
         return None;
     }
@@ -365,7 +365,7 @@ fn central_north(map: &SemanticMap) -> Option<String> {
             (lo.min(n.position.x), hi.max(n.position.x))
         });
     let band = (max_x - min_x) / 3.0;
-    let north: Vec<&&mapping::Node> = regions.iter().filter(|n| n.position.y >= cut).collect();
+    let north: Vec<&&semantic_map::Node> = regions.iter().filter(|n| n.position.y >= cut).collect();
     north
         .iter()
         .filter(|n| (n.position.x - mid_x).abs() <= band)
@@ -565,7 +565,7 @@ impl OfflinePlanner {
                     .or(ugvs.first().copied());
                 // "between the factory and HQ": the region nearest the places' centroid;
                 // otherwise a central northern region (the paper's triage wording).
-                let places: Vec<mapping::Position> = ENTITIES
+                let places: Vec<semantic_map::Position> = ENTITIES
                     .iter()
                     .filter(|e| mentions(mission, e))
                     .filter_map(|e| {
@@ -1389,7 +1389,7 @@ const LOOK_WORDS: [&str; 8] = [
 ];
 
 /// A region in rough terrain (its description says so, or its name is `terrain_*`).
-fn is_rough(n: &mapping::Node) -> bool {
+fn is_rough(n: &semantic_map::Node) -> bool {
     n.description.as_deref().unwrap_or("").contains("rough") || n.name.starts_with("terrain")
 }
 
@@ -1467,7 +1467,8 @@ fn number_in(lower: &str) -> Option<usize> {
 /// `count` regions spread over the map: farthest-first traversal from the start (or, for
 /// "north", starting from the northernmost region).
 fn spread_regions(map: &SemanticMap, count: usize, north: bool, rough_ok: bool) -> Vec<String> {
-    let regions: Vec<&mapping::Node> = map.regions().filter(|n| rough_ok || !is_rough(n)).collect();
+    let regions: Vec<&semantic_map::Node> =
+        map.regions().filter(|n| rough_ok || !is_rough(n)).collect();
     if regions.is_empty() {
         return Vec::new();
     }
@@ -1476,13 +1477,13 @@ fn spread_regions(map: &SemanticMap, count: usize, north: bool, rough_ok: bool) 
         .and_then(|s| map.node(s))
         .map(|n| n.position)
         .unwrap_or(regions[0].position);
-    let mut chosen: Vec<&mapping::Node> = Vec::new();
+    let mut chosen: Vec<&semantic_map::Node> = Vec::new();
     while chosen.len() < count.min(regions.len()) {
         let next = regions
             .iter()
             .filter(|r| !chosen.iter().any(|c| c.name == r.name))
             .max_by(|a, b| {
-                let score = |n: &mapping::Node| {
+                let score = |n: &semantic_map::Node| {
                     if north && chosen.is_empty() {
                         return n.position.y;
                     }

@@ -3,8 +3,8 @@
 //! the in-context updates and feedback of refinement rounds. Token counts use tiktoken's
 //! `o200k_base` encoding (what current OpenAI-compatible models use) when a server reports none.
 
-use mapping::SemanticMap;
-use mapping::render::format_coord;
+use semantic_map::SemanticMap;
+use semantic_map::render::format_coord;
 
 /// Everything one generation call says.
 #[derive(Debug, Clone, Default)]
@@ -47,7 +47,7 @@ const OUTPUT: &str = r#"Answer with exactly one JSON object with these fields, i
 /// then the edges. About a third of the tokens of the paper's JSON.
 pub fn compact_map(map: &SemanticMap) -> String {
     let mut out = String::new();
-    let node_line = |n: &mapping::Node| {
+    let node_line = |n: &semantic_map::Node| {
         let mut line = format!(
             "{} ({}, {})",
             n.name,

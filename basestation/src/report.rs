@@ -13,7 +13,7 @@ use bags::{
 };
 use image::{Rgb, RgbImage};
 use mapping::viz::{MAP_MARKERS_TOPIC, VizStyle, map_markers};
-use mapping::{NodeKind, SemanticMap};
+use semantic_map::{NodeKind, SemanticMap};
 use serde::Serialize;
 
 /// The frame every recorded message is in.

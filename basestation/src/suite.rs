@@ -421,7 +421,7 @@ pub fn run_mission(
     };
     let wall = Instant::now();
     let spec = sim::WorldSpec::load(&m.world).map_err(|e| setup(e.to_string()))?;
-    let prior = mapping::read_prior_map_file(&opts.root.join(&m.prior))
+    let prior = semantic_map::read_prior_map_file(&opts.root.join(&m.prior))
         .map_err(|e| setup(e.to_string()))?;
     let team = parse_team(&m.team).map_err(|e| setup(e.to_string()))?;
     let state_root =

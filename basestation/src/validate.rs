@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use behaviors::{BehaviorCall, Infeasible, check};
-use mapping::SemanticMap;
+use semantic_map::SemanticMap;
 
 use crate::plan::Plan;
 use crate::team::TeamMember;

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use basestation::dispatch::{RadioConstraint, assign_round};
 use basestation::team::parse_team;
 use behaviors::BehaviorCall;
-use mapping::parse_prior_map;
+use semantic_map::parse_prior_map;
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
 const TEAM: &str = "You have one Boston Dynamics Spot, one Clearpath Husky, one Clearpath Jackal, and one high-altitude UAV. The Jackal is equipped with a strong radio.";
@@ -53,14 +53,12 @@ fn paper_first_round_goes_to_the_named_robots_and_spot_idles() {
 fn capability_and_travel_time_decide() {
     let mut map = parse_prior_map(PRIOR).unwrap();
     map.apply(
-        &mapping::DeltaBatch::new("jackal_1", 1, 1.0)
-            .with(mapping::DeltaOp::AddNodes(vec![mapping::Node::object(
-                "discovered_person_0",
-                -3.2,
-                24.2,
-            )]))
-            .with(mapping::DeltaOp::AddConnections(vec![
-                mapping::Connection::new("discovered_person_0", "ground_2"),
+        &semantic_map::DeltaBatch::new("jackal_1", 1, 1.0)
+            .with(semantic_map::DeltaOp::AddNodes(vec![
+                semantic_map::Node::object("discovered_person_0", -3.2, 24.2),
+            ]))
+            .with(semantic_map::DeltaOp::AddConnections(vec![
+                semantic_map::Connection::new("discovered_person_0", "ground_2"),
             ])),
     )
     .unwrap();

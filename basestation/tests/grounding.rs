@@ -11,7 +11,7 @@ use basestation::offline::{
 use basestation::plan::plan_from_output;
 use basestation::team::parse_team;
 use basestation::validate::validate;
-use mapping::NodeKind;
+use semantic_map::NodeKind;
 
 fn minilm() -> Option<EmbeddingSimilarity> {
     let dir = EmbeddingSimilarity::default_dir();
@@ -24,12 +24,12 @@ fn minilm() -> Option<EmbeddingSimilarity> {
     }
 }
 
-fn prior(path: &str) -> mapping::SemanticMap {
+fn prior(path: &str) -> semantic_map::SemanticMap {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    mapping::read_prior_map_file(&root.join(path)).unwrap()
+    semantic_map::read_prior_map_file(&root.join(path)).unwrap()
 }
 
-fn top(phrase: &str, map: &mapping::SemanticMap, s: &dyn Similarity) -> Option<String> {
+fn top(phrase: &str, map: &semantic_map::SemanticMap, s: &dyn Similarity) -> Option<String> {
     ground(phrase, map, s, Some(NodeKind::Object))
         .into_iter()
         .next()
@@ -143,7 +143,8 @@ fn the_paper_missions_stay_valid_with_minilm() {
     let mut misses = Vec::new();
     for m in suite["missions"].as_array().unwrap() {
         let name = m["name"].as_str().unwrap();
-        let map = mapping::read_prior_map_file(&root.join(m["prior"].as_str().unwrap())).unwrap();
+        let map =
+            semantic_map::read_prior_map_file(&root.join(m["prior"].as_str().unwrap())).unwrap();
         let team = parse_team(m["team"].as_str().unwrap()).unwrap();
         let out = planner.plan(
             m["mission"].as_str().unwrap(),

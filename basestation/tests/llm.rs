@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 use basestation::llm::{ChatBackend, OpenAiChat, OpenAiConfig, generate};
 use basestation::prompt::PromptInput;
 use basestation::team::parse_team;
-use mapping::parse_prior_map;
+use semantic_map::parse_prior_map;
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
 

@@ -9,9 +9,9 @@ use basestation::mission::{Mission, MissionConfig, SubtaskState};
 use basestation::offline::OfflinePlanner;
 use basestation::team::parse_team;
 use behaviors::Outcome;
-use mapping::{Connection, DeltaBatch, DeltaOp, Node, parse_prior_map};
 use protocol::to_agent;
 use protocol::to_basestation::{self, AgentState, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, parse_prior_map};
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
 const MISSION: &str = "I got reports of a chemical barrel near people around (45, 100) and terrain 1. Establish comms in a central northern location, map the area, and report findings. Use the Spot to map UAV-discovered regions.";

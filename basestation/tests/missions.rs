@@ -20,7 +20,8 @@ fn offline_planner_on_the_paper_missions() {
     assert_eq!(missions.len(), 34);
     for m in missions {
         let name = m["name"].as_str().unwrap();
-        let map = mapping::read_prior_map_file(&root.join(m["prior"].as_str().unwrap())).unwrap();
+        let map =
+            semantic_map::read_prior_map_file(&root.join(m["prior"].as_str().unwrap())).unwrap();
         let team =
             parse_team(m["team"].as_str().unwrap()).unwrap_or_else(|e| panic!("{name}: {e}"));
         let output = planner.plan(

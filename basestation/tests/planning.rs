@@ -7,7 +7,7 @@ use basestation::plan::{PlannerOutput, parse_reply, plan_from_output};
 use basestation::prompt::{PromptInput, build, count_tokens};
 use basestation::team::parse_team;
 use basestation::validate::validate;
-use mapping::parse_prior_map;
+use semantic_map::parse_prior_map;
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
 const MISSION: &str = "I got reports of a chemical barrel near people around (45, 100) and terrain 1. Establish comms in a central northern location, map the area, and report findings. Use the Spot to map UAV-discovered regions.";
@@ -156,23 +156,21 @@ fn offline_planner_on_the_triage_mission() {
     // Round two: the UAV found roads, the Jackal a person; the Spot explores the UAV regions
     // and someone inspects the person.
     let mut map = map;
-    map.apply(
-        &mapping::DeltaBatch::new("uav_1", 1, 10.0).with(mapping::DeltaOp::AddNodes(vec![{
-            let mut n = mapping::Node::region("road_1_from_uav", 35.4, 54.4);
+    map.apply(&semantic_map::DeltaBatch::new("uav_1", 1, 10.0).with(
+        semantic_map::DeltaOp::AddNodes(vec![{
+            let mut n = semantic_map::Node::region("road_1_from_uav", 35.4, 54.4);
             n.description = Some("from_uav".into());
             n
-        }])),
-    )
+        }]),
+    ))
     .unwrap();
     map.apply(
-        &mapping::DeltaBatch::new("jackal_1", 1, 11.0)
-            .with(mapping::DeltaOp::AddNodes(vec![mapping::Node::object(
-                "discovered_person_0",
-                -3.2,
-                24.2,
-            )]))
-            .with(mapping::DeltaOp::AddConnections(vec![
-                mapping::Connection::new("discovered_person_0", "ground_2"),
+        &semantic_map::DeltaBatch::new("jackal_1", 1, 11.0)
+            .with(semantic_map::DeltaOp::AddNodes(vec![
+                semantic_map::Node::object("discovered_person_0", -3.2, 24.2),
+            ]))
+            .with(semantic_map::DeltaOp::AddConnections(vec![
+                semantic_map::Connection::new("discovered_person_0", "ground_2"),
             ])),
     )
     .unwrap();

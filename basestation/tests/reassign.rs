@@ -16,10 +16,10 @@ use basestation::offline::OfflinePlanner;
 use basestation::plan::PlannerOutput;
 use basestation::team::parse_team;
 use behaviors::Outcome;
-use mapping::parse_prior_map;
 use protocol::Stream;
 use protocol::to_agent;
 use protocol::to_basestation::{self, AgentState, Heartbeat, OutcomeReport, Pose2};
+use semantic_map::parse_prior_map;
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
 const MISSION: &str = "I got reports of a chemical barrel near people around (45, 100) and terrain 1. Establish comms in a central northern location, map the area, and report findings. Use the Spot to map UAV-discovered regions.";

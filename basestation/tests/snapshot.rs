@@ -4,10 +4,10 @@
 
 use basestation::mission::{Mission, MissionConfig};
 use basestation::team::parse_team;
-use mapping::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, parse_prior_map};
 use protocol::to_agent::{self, Ack};
 use protocol::to_basestation::{self, DeltaEnvelope, SnapshotReply};
 use protocol::{Stream, to_agent::Message as Down};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, parse_prior_map};
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
 const TEAM: &str = "You have one Boston Dynamics Spot, one Clearpath Husky, one Clearpath Jackal, and one high-altitude UAV. The Jackal is equipped with a strong radio.";

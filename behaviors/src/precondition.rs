@@ -1,7 +1,7 @@
 //! Preconditions of behavior calls against the current map and a robot, with feedback text a
 //! planner can act on (the paper's validator: "closest reachable node … try explore_to_node").
 
-use mapping::{NodeKind, SemanticMap};
+use semantic_map::{NodeKind, SemanticMap};
 
 use crate::call::BehaviorCall;
 use crate::catalog::spec;

@@ -1,8 +1,8 @@
 //! The catalog on the paper's own example calls and prior maps.
 
 use behaviors::{BehaviorCall, Platform, Robot, RobotSelector, check};
-use mapping::parse_prior_map;
 use proptest::prelude::*;
+use semantic_map::parse_prior_map;
 
 const TRIAGE_PRIOR: &str = include_str!("../../maps/triage_prior.json");
 
@@ -75,14 +75,12 @@ fn husky_cannot_inspect() {
     let map = parse_prior_map(TRIAGE_PRIOR).unwrap();
     let mut map = map;
     map.apply(
-        &mapping::DeltaBatch::new("jackal_1", 1, 1.0)
-            .with(mapping::DeltaOp::AddNodes(vec![mapping::Node::object(
-                "discovered_person_0",
-                -3.2,
-                24.2,
-            )]))
-            .with(mapping::DeltaOp::AddConnections(vec![
-                mapping::Connection::new("discovered_person_0", "ground_2"),
+        &semantic_map::DeltaBatch::new("jackal_1", 1, 1.0)
+            .with(semantic_map::DeltaOp::AddNodes(vec![
+                semantic_map::Node::object("discovered_person_0", -3.2, 24.2),
+            ]))
+            .with(semantic_map::DeltaOp::AddConnections(vec![
+                semantic_map::Connection::new("discovered_person_0", "ground_2"),
             ])),
     )
     .unwrap();
@@ -116,13 +114,13 @@ fn feedback_for_hallucinated_unreachable_and_misused_targets() {
     assert!(e.feedback.starts_with("\"ground_9\" is not a node of the semantic graph; existing regions with similar names: ground_1"), "{e}");
     // A UAV region not connected to the ground graph.
     map.apply(
-        &mapping::DeltaBatch::new("uav_1", 1, 1.0)
-            .with(mapping::DeltaOp::AddNodes(vec![
-                mapping::Node::region("road_1_from_uav", 35.4, 54.4),
-                mapping::Node::region("road_2_from_uav", 27.5, 49.9),
+        &semantic_map::DeltaBatch::new("uav_1", 1, 1.0)
+            .with(semantic_map::DeltaOp::AddNodes(vec![
+                semantic_map::Node::region("road_1_from_uav", 35.4, 54.4),
+                semantic_map::Node::region("road_2_from_uav", 27.5, 49.9),
             ]))
-            .with(mapping::DeltaOp::AddConnections(vec![
-                mapping::Connection::new("road_1_from_uav", "road_2_from_uav"),
+            .with(semantic_map::DeltaOp::AddConnections(vec![
+                semantic_map::Connection::new("road_1_from_uav", "road_2_from_uav"),
             ])),
     )
     .unwrap();

@@ -11,7 +11,7 @@ use mapping::objects::synth::Rng;
 use mapping::objects::{
     AlwaysClear, MapperConfig, ObjectMapper, Observation, Tracker, TrackerConfig,
 };
-use mapping::{DeltaBatch, DeltaOp, Node, SemanticMap};
+use semantic_map::{DeltaBatch, DeltaOp, Node, SemanticMap};
 
 const LABELS: [&str; 4] = ["person", "chair", "car", "bottle"];
 

@@ -1,7 +1,7 @@
 //! Applies 10,000 nodes and 9,999 connections to an empty map, 30 times, and prints the
 //! elementary delta ops per second (for profiling the apply path with perf).
 
-use mapping::{Connection, DeltaBatch, DeltaOp, Node, SemanticMap};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, SemanticMap};
 
 fn main() {
     let n = 10_000;

@@ -1,12 +1,19 @@
-//! Linear assignment, solved exactly: subtasks to robots (basestation), detections to tracks
-//! (object tracking).
+//! Linear assignment, solved exactly, for every part that pairs things: subtasks to robots
+//! (the basestation's dispatch) and detections to tracks (the object tracker, which also
+//! needs the k best assignments: [`murty`], [`k_best_combinations`]).
 //!
 //! The solver is the shortest-augmenting-path Hungarian method with potentials (the
 //! Jonker–Volgenant family that scipy's `linear_sum_assignment` also uses), O(n²m), on
 //! rectangular matrices in either orientation. `+∞` marks a forbidden pair (a robot lacking
 //! the capability); NaN and `-∞` are errors, never a panic.
 
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashSet};
+
 use thiserror::Error;
+
+/// A forbidden pair in a cost matrix.
+pub const FORBIDDEN: f64 = f64::INFINITY;
 
 /// Why a cost matrix could not be solved.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -108,6 +115,19 @@ pub fn solve(costs: &[Vec<f64>]) -> Result<Assignment, AssignmentError> {
     Ok(Assignment { row_to_col, total })
 }
 
+/// The cheapest complete assignment of rows to distinct columns: `(cost, column of each
+/// row)`, or `None` when rows outnumber columns, the matrix is ragged or holds NaN/−∞, or
+/// every complete assignment uses a forbidden pair ([`FORBIDDEN`]). Costs may be negative.
+pub fn complete(cost: &[Vec<f64>]) -> Option<(f64, Vec<usize>)> {
+    let cols = cost.first().map_or(0, Vec::len);
+    if cost.len() > cols {
+        return None;
+    }
+    let solved = solve(cost).ok()?;
+    let row_to_col: Option<Vec<usize>> = solved.row_to_col.into_iter().collect();
+    Some((solved.total, row_to_col?))
+}
+
 /// Shortest augmenting paths with dual potentials (Crouse, "On implementing 2D rectangular
 /// assignment algorithms", 2016) for n ≤ m on a flat row-major `n × m` matrix of finite
 /// costs: the column of each row. Each augmentation scans only the columns not yet on the
@@ -204,4 +224,218 @@ fn hungarian(n: usize, m: usize, cost: &[f64]) -> Vec<usize> {
         }
     }
     col4row
+}
+
+/// A subproblem of Murty's partition: its best assignment and the constraints that define it.
+struct Node {
+    cost: f64,
+    cols: Vec<usize>,
+    forced: Vec<Option<usize>>,
+    forbidden: Vec<(usize, usize)>,
+}
+
+impl PartialEq for Node {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Node {
+    // Min-heap on cost, ties by the assignment for determinism.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .cost
+            .total_cmp(&self.cost)
+            .then_with(|| other.cols.cmp(&self.cols))
+    }
+}
+
+fn solve_constrained(
+    cost: &[Vec<f64>],
+    forced: &[Option<usize>],
+    forbidden: &[(usize, usize)],
+) -> Option<(f64, Vec<usize>)> {
+    let mut c = cost.to_vec();
+    for &(r, col) in forbidden {
+        c[r][col] = FORBIDDEN;
+    }
+    for (r, f) in forced.iter().enumerate() {
+        if let Some(col) = *f {
+            for (j, v) in c[r].iter_mut().enumerate() {
+                if j != col {
+                    *v = FORBIDDEN;
+                }
+            }
+            for (i, row) in c.iter_mut().enumerate() {
+                if i != r {
+                    row[col] = FORBIDDEN;
+                }
+            }
+        }
+    }
+    complete(&c)
+}
+
+/// Murty's algorithm: up to `k` cheapest distinct complete assignments, cheapest first.
+pub fn murty(cost: &[Vec<f64>], k: usize) -> Vec<(f64, Vec<usize>)> {
+    let n = cost.len();
+    let mut out = Vec::new();
+    if k == 0 {
+        return out;
+    }
+    let Some((c0, cols0)) = complete(cost) else {
+        return out;
+    };
+    let mut heap = BinaryHeap::new();
+    heap.push(Node {
+        cost: c0,
+        cols: cols0,
+        forced: vec![None; n],
+        forbidden: Vec::new(),
+    });
+    while let Some(node) = heap.pop() {
+        // Partition the node's space around its solution.
+        let mut forced = node.forced.clone();
+        for r in 0..n {
+            if node.forced[r].is_some() {
+                continue;
+            }
+            let mut forbidden = node.forbidden.clone();
+            forbidden.push((r, node.cols[r]));
+            if let Some((c, cols)) = solve_constrained(cost, &forced, &forbidden) {
+                heap.push(Node {
+                    cost: c,
+                    cols,
+                    forced: forced.clone(),
+                    forbidden,
+                });
+            }
+            forced[r] = Some(node.cols[r]);
+        }
+        out.push((node.cost, node.cols));
+        if out.len() >= k {
+            break;
+        }
+    }
+    out
+}
+
+/// The `k` cheapest ways to pick one entry from each list (lists sorted cheapest first,
+/// none empty): index vectors with their summed cost, cheapest first.
+pub fn k_best_combinations(lists: &[Vec<f64>], k: usize) -> Vec<(f64, Vec<usize>)> {
+    #[derive(PartialEq)]
+    struct State(f64, Vec<usize>, usize);
+    impl Eq for State {}
+    impl PartialOrd for State {
+        fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+            Some(self.cmp(other))
+        }
+    }
+    impl Ord for State {
+        fn cmp(&self, other: &Self) -> Ordering {
+            other
+                .0
+                .total_cmp(&self.0)
+                .then_with(|| other.1.cmp(&self.1))
+        }
+    }
+    let mut out = Vec::new();
+    if k == 0 || lists.iter().any(Vec::is_empty) {
+        return out;
+    }
+    let start = vec![0usize; lists.len()];
+    let c0: f64 = lists.iter().map(|l| l[0]).sum();
+    let mut heap = BinaryHeap::new();
+    let mut seen = HashSet::new();
+    seen.insert(start.clone());
+    heap.push(State(c0, start, 0));
+    while let Some(State(c, idx, from)) = heap.pop() {
+        for q in from..lists.len() {
+            if idx[q] + 1 < lists[q].len() {
+                let mut next = idx.clone();
+                next[q] += 1;
+                if seen.insert(next.clone()) {
+                    let nc = c - lists[q][idx[q]] + lists[q][next[q]];
+                    heap.push(State(nc, next, q));
+                }
+            }
+        }
+        out.push((c, idx));
+        if out.len() >= k {
+            break;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute(cost: &[Vec<f64>]) -> Vec<f64> {
+        fn rec(cost: &[Vec<f64>], r: usize, used: &mut Vec<bool>, acc: f64, out: &mut Vec<f64>) {
+            if r == cost.len() {
+                out.push(acc);
+                return;
+            }
+            for j in 0..cost[r].len() {
+                if !used[j] && cost[r][j].is_finite() {
+                    used[j] = true;
+                    rec(cost, r + 1, used, acc + cost[r][j], out);
+                    used[j] = false;
+                }
+            }
+        }
+        let mut out = Vec::new();
+        rec(cost, 0, &mut vec![false; cost[0].len()], 0.0, &mut out);
+        out.sort_by(f64::total_cmp);
+        out
+    }
+
+    #[test]
+    fn murty_matches_brute_force() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as f64 / (1u64 << 31) as f64
+        };
+        for _ in 0..40 {
+            let n = 1 + (rnd() * 3.0) as usize;
+            let m = n + (rnd() * 3.0) as usize;
+            let cost: Vec<Vec<f64>> = (0..n)
+                .map(|_| {
+                    (0..m)
+                        .map(|_| {
+                            if rnd() < 0.2 {
+                                FORBIDDEN
+                            } else {
+                                rnd() * 10.0 - 5.0
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let all = brute(&cost);
+            let got = murty(&cost, 6);
+            assert_eq!(got.len(), all.len().min(6));
+            for (g, b) in got.iter().zip(&all) {
+                assert!((g.0 - b).abs() < 1e-9, "{cost:?}: {got:?} vs {all:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn combinations_are_the_k_cheapest() {
+        let lists = vec![vec![0.0, 1.0, 5.0], vec![0.0, 0.5], vec![2.0]];
+        let got = k_best_combinations(&lists, 4);
+        let costs: Vec<f64> = got.iter().map(|g| g.0).collect();
+        assert_eq!(costs, vec![2.0, 2.5, 3.0, 3.5]);
+    }
 }

@@ -11,7 +11,7 @@ use bags::{
     BagError, ColorRgba, Header, Marker, MarkerArray, McapWriter, Point, Pose, Time, Vector3,
 };
 
-use crate::{EdgeKind, Node, SemanticMap};
+use semantic_map::{EdgeKind, Node, SemanticMap};
 
 /// The topic [`write_map_mcap`] records on.
 pub const MAP_MARKERS_TOPIC: &str = "/semantic_map/markers";
@@ -227,7 +227,7 @@ mod tests {
             eprintln!("SKIP: prior map {} is missing", p.display());
             return;
         }
-        let map = crate::read_prior_map_file(&p).unwrap();
+        let map = semantic_map::read_prior_map_file(&p).unwrap();
         let arr = map_markers(&map, "map", 5, &VizStyle::default());
         let ns = |n: &str| arr.markers.iter().filter(|m| m.ns == n).count();
         assert_eq!(ns("regions"), map.regions().count());

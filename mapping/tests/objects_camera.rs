@@ -8,11 +8,11 @@ use mapping::objects::{
     AlwaysClear, CameraView, MapperConfig, ObjectMapper, Tracker, TrackerConfig,
     observations_from_detections,
 };
-use mapping::{DeltaBatch, DeltaOp, Node, SemanticMap};
 use models::localize::{
     DepthImage, Intrinsics, LocalizeOptions, LocalizedDetection, Pose, localize_detections,
 };
 use models::{DetectOptions, Detection, Detector, SessionOptions, Yolox};
+use semantic_map::{DeltaBatch, DeltaOp, Node, SemanticMap};
 
 /// Camera optical frame (x right, y down, z forward) looking along map +x from (1, 2, 0.5).
 fn map_from_camera() -> Pose {
@@ -126,7 +126,7 @@ fn tum_frame_to_object_nodes() {
         .unwrap()
         .unwrap();
     map.apply(&batch).unwrap();
-    println!("{}", mapping::render::render_batch(&batch));
+    println!("{}", semantic_map::render::render_batch(&batch));
     assert!(map.contains("discovered_chair_0") && map.contains("discovered_chair_1"));
     assert!(map.contains("discovered_bottle_0"));
     for o in map.objects() {

@@ -1,17 +1,17 @@
 //! Confirmed tracks → object nodes: stable names, the nearest region in line of sight,
-//! minimal delta batches (checked against `mapping::diff::diff`), reconnection, removal,
+//! minimal delta batches (checked against `semantic_map::diff::diff`), reconnection, removal,
 //! descriptions, the synthetic sequence end to end into the paper's triage map, bad input.
 
 mod common;
 
-use mapping::diff::diff;
 use mapping::objects::synth::Scenario;
 use mapping::objects::{
     AlwaysClear, LineOfSight, MapperConfig, ObjectMapper, OccupancyLineOfSight, TrackStatus,
     TrackView, Tracker, TrackerConfig,
 };
-use mapping::render::render_batch;
-use mapping::{DeltaBatch, DeltaOp, Node, SemanticMap};
+use semantic_map::diff::diff;
+use semantic_map::render::render_batch;
+use semantic_map::{DeltaBatch, DeltaOp, Node, SemanticMap};
 
 fn track(id: u32, label: &str, p: [f64; 3], confidence: f64, last_seen: f64) -> TrackView {
     TrackView {
@@ -197,17 +197,16 @@ fn reconnects_when_regions_change() {
     let mut add = DeltaBatch::new("jackal_1_regions", 1, 2.0);
     add.ops
         .push(DeltaOp::AddNodes(vec![Node::region("ground_9", 3.0, 11.0)]));
-    add.ops
-        .push(DeltaOp::AddConnections(vec![mapping::Connection::new(
-            "ground_9", "ground_2",
-        )]));
+    add.ops.push(DeltaOp::AddConnections(vec![
+        semantic_map::Connection::new("ground_9", "ground_2"),
+    ]));
     map.apply(&add).unwrap();
     let b = m.update(&map, &t, 2.0, &AlwaysClear).unwrap().unwrap();
     assert_eq!(
         b.ops,
         vec![
             DeltaOp::RemoveConnections(vec![("discovered_person_0".into(), first)]),
-            DeltaOp::AddConnections(vec![mapping::Connection::new(
+            DeltaOp::AddConnections(vec![semantic_map::Connection::new(
                 "discovered_person_0",
                 "ground_9"
             )]),
@@ -239,7 +238,7 @@ fn synthetic_sequence_end_to_end_into_the_map() {
         .map(|i| Node::region(format!("ground_{i}"), 5.0 * i as f64, 0.0))
         .collect();
     let edges = (1..8)
-        .map(|i| mapping::Connection::new(format!("ground_{}", i - 1), format!("ground_{i}")))
+        .map(|i| semantic_map::Connection::new(format!("ground_{}", i - 1), format!("ground_{i}")))
         .collect();
     add.ops.push(DeltaOp::AddNodes(regions));
     add.ops.push(DeltaOp::AddConnections(edges));

@@ -53,7 +53,7 @@ fn writes_map_overlay_and_deltas() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(report["variant"], variant);
-        let map = mapping::read_prior_map_file(&out.join("map.json")).unwrap();
+        let map = semantic_map::read_prior_map_file(&out.join("map.json")).unwrap();
         assert!(map.regions().count() >= 1);
         assert_eq!(
             map.regions().count() as u64,
@@ -61,7 +61,7 @@ fn writes_map_overlay_and_deltas() {
         );
         let overlay = image::open(out.join("overlay.png")).unwrap();
         assert_eq!((overlay.width(), overlay.height()), (300, 200));
-        let batches: Vec<mapping::DeltaBatch> =
+        let batches: Vec<semantic_map::DeltaBatch> =
             serde_json::from_str(&std::fs::read_to_string(out.join("deltas.json")).unwrap())
                 .unwrap();
         assert_eq!(batches.len() as u64, report["footprints"].as_u64().unwrap());

@@ -11,9 +11,9 @@ use mapping::uav::objects::{add_objects, object_sightings};
 use mapping::uav::paper::{PaperGraph, PaperParams, furthest_road_pixel};
 use mapping::uav::skeleton::{SkeletonGraph, SkeletonParams, skeleton_graph};
 use mapping::uav::{BinaryMask, MaskSegmenter, UavError};
-use mapping::{SemanticMap, write_prior_map};
 use models::{LabelMap, RgbImage, Segmenter};
 use nalgebra::Vector3;
+use semantic_map::{SemanticMap, write_prior_map};
 
 /// A mask with filled axis-aligned rectangles `[x0, y0, x1, y1)`.
 fn mask(w: u32, h: u32, rects: &[[u32; 4]]) -> BinaryMask {

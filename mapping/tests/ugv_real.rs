@@ -10,7 +10,8 @@ use std::process::Command;
 use bags::{Bag, LaserScan, MessageFilter, PointCloud2, TfBuffer};
 use mapping::ugv::eval::{MapEvaluation, evaluate};
 use mapping::ugv::{GroundLabels, GroundSegmenter, RobotProfile, ScanData, UgvMapper};
-use mapping::{DeltaBatch, SemanticMap, wire};
+use protocol::to_basestation::{self, DeltaEnvelope, Message};
+use semantic_map::{DeltaBatch, SemanticMap};
 
 fn data(rel: &str) -> Option<PathBuf> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -84,10 +85,23 @@ fn map_laser_bag(bag: &Path, max: usize) -> Run {
     }
 }
 
-/// The checks of the issue on a laser bag; prints the figures.
+/// The protocol message that carries a batch to the basestation.
+fn envelope(batch: &semantic_map::DeltaBatch) -> Message {
+    Message::Deltas(DeltaEnvelope {
+        batch: batch.clone(),
+        created_unix_ns: 0,
+        subtask: None,
+    })
+}
+
+/// The free-space checks on a laser bag; prints the figures.
 fn check_laser_run(name: &str, r: &Run, max_breaks: f64) {
     let e = &r.eval;
-    let bytes: usize = r.batches.iter().map(|b| wire::encode_batch(b).len()).sum();
+    let bytes: usize = r
+        .batches
+        .iter()
+        .map(|b| to_basestation::encode(&envelope(b)).len())
+        .sum();
     let per_s = bytes as f64 / r.duration.max(1e-9);
     eprintln!("{name}: {e:?}");
     eprintln!(
@@ -113,8 +127,12 @@ fn check_laser_run(name: &str, r: &Run, max_breaks: f64) {
     // The batches rebuild the mapper's map, and survive the wire.
     let mut rebuilt = SemanticMap::new();
     for b in &r.batches {
-        let back = wire::decode_batch(&wire::encode_batch(b)).unwrap();
-        rebuilt.apply(&back).unwrap();
+        let Message::Deltas(back) =
+            to_basestation::decode(&to_basestation::encode(&envelope(b))).unwrap()
+        else {
+            panic!("a delta message decoded as another kind");
+        };
+        rebuilt.apply(&back.batch).unwrap();
     }
     assert_eq!(&rebuilt, r.mapper.map());
 }
@@ -359,7 +377,7 @@ fn map_bag_writes_every_output() {
         .unwrap();
     assert!(info.status.success());
     let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
-    let map = mapping::read_prior_map_file(&dir.join("map.json")).unwrap();
+    let map = semantic_map::read_prior_map_file(&dir.join("map.json")).unwrap();
     assert_eq!(
         v["regions"].as_u64().unwrap() as usize,
         map.regions().count()
@@ -445,7 +463,7 @@ fn map_bag_warns_on_bad_frames_and_time_and_keeps_the_map() {
     assert!(stderr.contains("ghost"), "{stderr}");
     assert!(stderr.contains("time went backwards"), "{stderr}");
     assert!(stderr.contains("NaN"), "{stderr}");
-    let map = mapping::read_prior_map_file(&out_dir.join("map.json")).unwrap();
+    let map = semantic_map::read_prior_map_file(&out_dir.join("map.json")).unwrap();
     assert!(map.regions().count() >= 1);
     for n in map.regions() {
         assert!(n.position.is_finite());

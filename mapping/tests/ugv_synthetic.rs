@@ -7,8 +7,8 @@ use mapping::ugv::grid::{CellState, OccupancyGrid, distance_transform};
 use mapping::ugv::{
     GroundLabels, GroundParams, GroundSegmenter, MapWarning, RobotProfile, ScanData, UgvMapper,
 };
-use mapping::{DeltaOp, SemanticMap};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use semantic_map::{DeltaOp, SemanticMap};
 
 /// A wall: two end points.
 type Wall = ((f64, f64), (f64, f64));
@@ -110,7 +110,7 @@ fn planar(ranges: &[f32]) -> ScanData<'_> {
 
 /// Runs the mapper over `path` (one scan per pose, 0.05 s apart); returns the mapper and
 /// the map built by applying every emitted batch to an empty map.
-fn drive(path: &[(f64, f64, f64)]) -> (UgvMapper, SemanticMap, Vec<mapping::DeltaBatch>) {
+fn drive(path: &[(f64, f64, f64)]) -> (UgvMapper, SemanticMap, Vec<semantic_map::DeltaBatch>) {
     let mut m = UgvMapper::new(RobotProfile::default()).unwrap();
     let mut replica = SemanticMap::new();
     let mut batches = Vec::new();
@@ -191,7 +191,7 @@ fn batches_are_minimal_diffs() {
     for b in &batches {
         let before = map.clone();
         map.apply(b).unwrap();
-        let d = mapping::diff::diff(&before, &map, &b.robot, b.seq, b.stamp);
+        let d = semantic_map::diff::diff(&before, &map, &b.robot, b.seq, b.stamp);
         assert_eq!(
             d.op_count(),
             b.op_count(),

@@ -8,7 +8,7 @@
 //! | [`Message::Labels`] | `spine/<robot>/labels` |
 //! | [`Message::SnapshotRequest`], [`Message::Resend`], [`Message::Map`] | `spine/<robot>/requests` |
 
-use mapping::MapSnapshot;
+use semantic_map::MapSnapshot;
 use serde::{Deserialize, Serialize};
 
 use crate::Stream;

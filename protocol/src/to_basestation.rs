@@ -9,7 +9,7 @@
 //! | [`Message::Snapshot`] | `spine/<robot>/snapshot` | answers a snapshot request |
 
 use behaviors::{Capability, FailureReason, Outcome, Platform};
-use mapping::{DeltaBatch, MapSnapshot};
+use semantic_map::{DeltaBatch, MapSnapshot};
 use serde::{Deserialize, Serialize};
 
 use crate::Stream;

@@ -1,13 +1,13 @@
 //! Round trips and rejection of bad bytes, both directions.
 
 use behaviors::{Capability, FailureReason, Outcome, Platform};
-use mapping::{DeltaBatch, DeltaOp, MapSnapshot, Node, SemanticMap};
 use proptest::prelude::*;
 use protocol::to_agent::{self, Ack, Mode, Subtask};
 use protocol::to_basestation::{
     self, AgentState, Announce, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2, SnapshotReply,
 };
 use protocol::{DecodeError, Stream, Topic};
+use semantic_map::{DeltaBatch, DeltaOp, MapSnapshot, Node, SemanticMap};
 
 fn up_messages() -> Vec<to_basestation::Message> {
     let batch = DeltaBatch::new("jackal_1", 3, 12.5)

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use bags::{Bag, PoseStamped};
-use mapping::SemanticMap;
+use semantic_map::SemanticMap;
 use serde::Serialize;
 
 use crate::error::SimError;

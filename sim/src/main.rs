@@ -134,7 +134,7 @@ fn main() -> Result<()> {
         Cmd::Truth { world, out } => {
             let spec = WorldSpec::load(&world)?;
             let map = sim::truth_map(&spec)?;
-            std::fs::write(&out, mapping::write_prior_map(&map))
+            std::fs::write(&out, semantic_map::write_prior_map(&map))
                 .with_context(|| format!("writing {}", out.display()))?;
             eprintln!(
                 "{}: {} regions, {} objects, {} region connections, {} object connections",
@@ -153,7 +153,7 @@ fn main() -> Result<()> {
             radius,
         } => {
             let spec = WorldSpec::load(&world)?;
-            let m = mapping::read_prior_map_file(&map)
+            let m = semantic_map::read_prior_map_file(&map)
                 .with_context(|| format!("reading {}", map.display()))?;
             let traj = sim::truth_trajectory(&bag)?;
             let profile = Profile::of(platform(&robot)?);

@@ -277,7 +277,7 @@ impl World {
             robot: name.to_string(),
             problem,
         };
-        mapping::node::validate_name(name).map_err(|e| bad(e.to_string()))?;
+        semantic_map::node::validate_name(name).map_err(|e| bad(e.to_string()))?;
         if self.robots.iter().any(|r| r.name == name) {
             return Err(bad("a robot of this name is already in the world".into()));
         }

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 
 use behaviors::team::Platform;
-use mapping::{Connection, Node, SemanticMap};
+use semantic_map::{Connection, Node, SemanticMap};
 use serde_json::json;
 
 use crate::error::SimError;
@@ -78,7 +78,7 @@ fn sight_clear(world: &WorldSpec, a: P2, b: P2, skip_object: Option<&str>) -> bo
 
 /// The ground-truth map of `world`.
 pub fn truth_map(world: &WorldSpec) -> Result<SemanticMap, SimError> {
-    let err = |e: mapping::MapError| SimError::Truth(e.to_string());
+    let err = |e: semantic_map::MapError| SimError::Truth(e.to_string());
     let s = world.truth_spacing;
     let [lo, hi] = world.bounds;
     let nx = ((hi[0] - lo[0]) / s).floor() as usize;

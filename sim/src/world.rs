@@ -537,7 +537,8 @@ impl WorldSpec {
         let mut objects = Vec::with_capacity(f.objects.len());
         for (i, o) in f.objects.iter().enumerate() {
             let entry = format!("objects[{i}] \"{}\"", o.name);
-            mapping::node::validate_name(&o.name).map_err(|e| bad(entry.clone(), e.to_string()))?;
+            semantic_map::node::validate_name(&o.name)
+                .map_err(|e| bad(entry.clone(), e.to_string()))?;
             claim(&entry, &o.name)?;
             if !finite(o.position) || !in_bounds(o.position) {
                 return Err(bad(
@@ -586,7 +587,7 @@ impl WorldSpec {
             let label = o
                 .label
                 .clone()
-                .unwrap_or_else(|| mapping::node::label_from_name(&o.name));
+                .unwrap_or_else(|| semantic_map::node::label_from_name(&o.name));
             if label.trim().is_empty() {
                 return Err(bad(entry, "label must not be empty".into()));
             }
@@ -605,7 +606,7 @@ impl WorldSpec {
         let mut hazards = Vec::with_capacity(f.hazards.len());
         for (i, hz) in f.hazards.iter().enumerate() {
             let entry = format!("hazards[{i}] \"{}\"", hz.name);
-            mapping::node::validate_name(&hz.name)
+            semantic_map::node::validate_name(&hz.name)
                 .map_err(|e| bad(entry.clone(), e.to_string()))?;
             claim(&entry, &hz.name)?;
             check_polygon(&entry, &hz.polygon)?;
@@ -634,7 +635,7 @@ impl WorldSpec {
                 label: hz
                     .label
                     .clone()
-                    .unwrap_or_else(|| mapping::node::label_from_name(&hz.name)),
+                    .unwrap_or_else(|| semantic_map::node::label_from_name(&hz.name)),
                 polygon: hz.polygon.clone(),
                 height: hz.height,
                 from: hz.from,

@@ -9,8 +9,8 @@ use behaviors::Platform;
 use sim::plan::CostMap;
 use sim::{Profile, TerrainClass, World, WorldSpec};
 
-fn prior() -> mapping::SemanticMap {
-    mapping::parse_prior_map(include_str!("../../maps/sim_site_prior.json")).unwrap()
+fn prior() -> semantic_map::SemanticMap {
+    semantic_map::parse_prior_map(include_str!("../../maps/sim_site_prior.json")).unwrap()
 }
 
 fn path_length(points: &[[f64; 2]], from: [f64; 2]) -> f64 {
@@ -43,7 +43,7 @@ fn sim_site_matches_its_prior_map() {
         );
     }
     for ((ea, eb), edge) in map.edges() {
-        if edge.kind != mapping::EdgeKind::Traversable {
+        if edge.kind != semantic_map::EdgeKind::Traversable {
             continue;
         }
         let (a, b) = (map.node(ea).unwrap(), map.node(eb).unwrap());

@@ -73,11 +73,11 @@ fn truth_cli_writes_a_prior_map_mapping_reads() {
     ] {
         assert!(v[k].as_array().is_some_and(|a| !a.is_empty()), "{k}");
     }
-    let map = mapping::parse_prior_map(&text).unwrap();
+    let map = semantic_map::parse_prior_map(&text).unwrap();
     let barrel = map.node("chemical_barrel_1").unwrap();
     assert_eq!(barrel.attributes["condition"], "leaking");
     // Deterministic: the same world writes the same bytes.
-    let again = mapping::write_prior_map(
+    let again = semantic_map::write_prior_map(
         &sim::truth_map(&WorldSpec::builtin("triage_park").unwrap()).unwrap(),
     );
     assert_eq!(again, text);

@@ -174,14 +174,14 @@ fn main() {
     let prior_path = dir.path().join("prior.json");
     std::fs::write(
         &prior_path,
-        mapping::write_prior_map(&sim::truth_map(&spec).expect("truth map")),
+        semantic_map::write_prior_map(&sim::truth_map(&spec).expect("truth map")),
     )
     .unwrap();
-    let prior = mapping::read_prior_map_file(&prior_path).expect("prior");
+    let prior = semantic_map::read_prior_map_file(&prior_path).expect("prior");
     let plan = Arc::new(Plan {
         regions: prior
             .nodes()
-            .filter(|n| n.kind == mapping::NodeKind::Region)
+            .filter(|n| n.kind == semantic_map::NodeKind::Region)
             .map(|n| n.name.clone())
             .collect(),
     });

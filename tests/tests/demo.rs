@@ -108,11 +108,11 @@ fn short_demo_completes_the_triage_mission() {
         assert!(succeeded(robot), "{robot} finished no subtask: {report}");
     }
     // The UAV found the chemical barrel from the air (its road-graph mapper) ...
-    let map = mapping::read_prior_map_file(&out.join("map.json")).unwrap();
+    let map = semantic_map::read_prior_map_file(&out.join("map.json")).unwrap();
     let barrel = map
         .nodes()
         .find(|n| {
-            n.kind == mapping::NodeKind::Object
+            n.kind == semantic_map::NodeKind::Object
                 && n.label == "chemical barrel"
                 && n.robot.as_deref() == Some("uav_1")
         })

@@ -25,8 +25,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use mapping::{DeltaBatch, MapReplica, Receipt};
 use protocol::Stream;
+use semantic_map::{DeltaBatch, MapReplica, Receipt};
 
 use integration_tests::{MISSION, Proxy, TEAM, binaries, free_port, last_json, repo};
 
@@ -135,7 +135,7 @@ struct Counted {
 /// Replays the log's delta batches (and snapshot adoptions) through a replica of `prior`,
 /// in log order, as the basestation applies them.
 fn replay_deltas(log: &Path, prior: &Path) -> BTreeMap<String, Counted> {
-    let mut replica = MapReplica::new(mapping::read_prior_map_file(prior).unwrap());
+    let mut replica = MapReplica::new(semantic_map::read_prior_map_file(prior).unwrap());
     let mut streams: BTreeMap<String, Counted> = BTreeMap::new();
     let text = std::fs::read_to_string(log).unwrap();
     for line in text.lines() {

@@ -21,10 +21,10 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use agent::link::{ZenohLink, default_config};
 use behaviors::FailureReason;
 use integration_tests::Proxy;
-use mapping::{DeltaBatch, DeltaOp, MapReplica, Receipt, SemanticMap};
 use protocol::to_agent::{self, Ack, Mode, Subtask};
 use protocol::to_basestation::{self, Heartbeat, OutcomeReport};
 use protocol::{Stream, Topic};
+use semantic_map::{DeltaBatch, DeltaOp, MapReplica, Receipt, SemanticMap};
 use zenoh::Wait;
 
 const SPEED: f64 = 20.0;
@@ -326,8 +326,8 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     let spec = sim::WorldSpec::load(&world_path().display().to_string()).unwrap();
     let prior = partial_prior(&spec);
     let prior_path = dir.path().join("prior.json");
-    std::fs::write(&prior_path, mapping::write_prior_map(&prior)).unwrap();
-    let prior = mapping::read_prior_map_file(&prior_path).unwrap();
+    std::fs::write(&prior_path, semantic_map::write_prior_map(&prior)).unwrap();
+    let prior = semantic_map::read_prior_map_file(&prior_path).unwrap();
     let near = |x: f64, y: f64| prior.nearest_region(x, y).unwrap().0.name.clone();
 
     let port = free_port();

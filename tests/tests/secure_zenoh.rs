@@ -18,10 +18,10 @@ use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use mapping::DeltaBatch;
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{self, DeltaEnvelope};
 use security::{Deployment, DeploymentSpec, agent_config, new_ca};
+use semantic_map::DeltaBatch;
 use serde_json::{Value, json};
 use zenoh::Wait;
 

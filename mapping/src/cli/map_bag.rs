@@ -20,7 +20,7 @@ use bags::{
 use mapping::ugv::eval::{MapEvaluation, evaluate};
 use mapping::ugv::{MapWarning, RobotProfile, ScanData, UgvMapper};
 use mapping::viz::{MAP_MARKERS_TOPIC, VizStyle, map_markers};
-use mapping::{DeltaBatch, wire, write_prior_map};
+use semantic_map::{DeltaBatch, write_prior_map};
 
 const LASER: &str = "sensor_msgs/msg/LaserScan";
 const CLOUD: &str = "sensor_msgs/msg/PointCloud2";
@@ -353,7 +353,7 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
     let mut write_batch = |b: &DeltaBatch, deltas: &mut BufWriter<std::fs::File>| -> Result<()> {
         let line = serde_json::to_string(b)?;
         json_bytes += line.len() + 1;
-        delta_bytes += wire::encode_batch(b).len();
+        delta_bytes += wire_len(b);
         batches += 1;
         writeln!(deltas, "{line}")?;
         Ok(())
@@ -580,4 +580,15 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
     }
     println!("  wrote {}", Path::new(&args.out).display());
     Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// Bytes of the protocol message that carries `batch` to the basestation.
+fn wire_len(batch: &semantic_map::DeltaBatch) -> usize {
+    use protocol::to_basestation::{DeltaEnvelope, Message, encode};
+    encode(&Message::Deltas(DeltaEnvelope {
+        batch: batch.clone(),
+        created_unix_ns: 0,
+        subtask: None,
+    }))
+    .len()
 }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use serde_json::json;
 
-use mapping::{Connectivity, read_prior_map_file};
+use semantic_map::{Connectivity, read_prior_map_file};
 
 /// Arguments of `map-info`.
 #[derive(clap::Args)]

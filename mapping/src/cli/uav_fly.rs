@@ -17,7 +17,7 @@ use mapping::uav::overlay::{OverlayLayers, overlay};
 use mapping::uav::{
     BinaryMask, EnuOrigin, FlightConfig, Intrinsics, MaskEncoding, MaskSegmenter, Variant, fly,
 };
-use mapping::write_prior_map;
+use semantic_map::write_prior_map;
 
 /// Which road-graph algorithm.
 #[derive(Clone, Copy, clap::ValueEnum)]

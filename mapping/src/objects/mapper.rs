@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use super::ObjectsError;
 use super::tracker::TrackView;
-use crate::delta::{Connection, DeltaBatch, DeltaOp, NodeUpdate};
-use crate::map::SemanticMap;
-use crate::node::{Node, NodeKind, Position, validate_name};
+use semantic_map::delta::{Connection, DeltaBatch, DeltaOp, NodeUpdate};
+use semantic_map::map::SemanticMap;
+use semantic_map::node::{Node, NodeKind, Position, validate_name};
 
 /// A free-space query: is the straight segment from an object to a region unobstructed?
 pub trait LineOfSight {

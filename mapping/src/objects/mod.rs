@@ -14,7 +14,6 @@
 //! - [`synth`]: a synthetic sequence with known truth and the tracking metrics (ID
 //!   switches, false tracks, misses, position error).
 
-pub mod assign;
 pub mod mapper;
 pub mod synth;
 pub mod tracker;

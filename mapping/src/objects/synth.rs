@@ -12,8 +12,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde::{Deserialize, Serialize};
 
 use super::ObjectsError;
-use super::assign::{FORBIDDEN, hungarian};
 use super::tracker::{Observation, Tracker};
+use crate::assignment::{FORBIDDEN, complete};
 
 /// A small deterministic generator (SplitMix64) with uniform, normal and Poisson draws.
 #[derive(Debug, Clone)]
@@ -280,7 +280,7 @@ fn match_tracks(truth: &[TruthObject], tracks: &[(u32, String, [f64; 3])]) -> Ve
         }
         row[cols + r] = 0.0;
     }
-    let Some((_, assign)) = hungarian(&cost) else {
+    let Some((_, assign)) = complete(&cost) else {
         return Vec::new();
     };
     assign

@@ -24,7 +24,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
 use super::ObjectsError;
-use super::assign::{FORBIDDEN, k_best_combinations, murty};
+use crate::assignment::{FORBIDDEN, k_best_combinations, murty};
 
 /// One localised detection, in the map frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

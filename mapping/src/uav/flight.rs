@@ -13,9 +13,9 @@ use bags::{Header, NavSatFix};
 use models::{LabelMap, RgbImage, Segmenter};
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::delta::DeltaBatch;
-use crate::diff::diff;
-use crate::map::SemanticMap;
+use semantic_map::delta::DeltaBatch;
+use semantic_map::diff::diff;
+use semantic_map::map::SemanticMap;
 
 use super::geo::{
     CameraPose, DEFAULT_MAX_RANGE_M, EnuOrigin, Georegistration, Intrinsics, body_from_camera_nadir,

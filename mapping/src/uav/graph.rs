@@ -4,9 +4,9 @@ use std::collections::BTreeSet;
 
 use serde_json::json;
 
-use crate::delta::{Connection, DeltaBatch, DeltaOp};
-use crate::map::SemanticMap;
-use crate::node::{Node, NodeKind, Position};
+use semantic_map::delta::{Connection, DeltaBatch, DeltaOp};
+use semantic_map::map::SemanticMap;
+use semantic_map::node::{Node, NodeKind, Position};
 
 use super::{Result, UavError};
 

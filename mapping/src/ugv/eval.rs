@@ -8,8 +8,8 @@ use serde::Serialize;
 
 use super::grid::{CellState, OccupancyGrid};
 use super::mapper::PathSample;
-use crate::map::SemanticMap;
-use crate::query::Connectivity;
+use semantic_map::map::SemanticMap;
+use semantic_map::query::Connectivity;
 
 /// What [`evaluate`] measured.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -76,7 +76,7 @@ pub fn evaluate(
         for n in c {
             if map
                 .node(n)
-                .is_some_and(|n| n.kind == crate::NodeKind::Region)
+                .is_some_and(|n| n.kind == semantic_map::NodeKind::Region)
             {
                 comp_of.insert(n.as_str(), i);
             }
@@ -92,7 +92,7 @@ pub fn evaluate(
         let visible = map
             .k_nearest_nodes(s.pos.0, s.pos.1, 8)
             .into_iter()
-            .filter(|(n, _)| n.kind == crate::NodeKind::Region)
+            .filter(|(n, _)| n.kind == semantic_map::NodeKind::Region)
             .find(|(n, _)| !crosses_occupied(grid, s.pos, (n.position.x, n.position.y)));
         match visible.or_else(|| map.nearest_region(s.pos.0, s.pos.1)) {
             Some((n, d)) => {

@@ -17,9 +17,9 @@ use super::grid::OccupancyGrid;
 use super::ground::{GroundLabels, GroundSegmenter};
 use super::profile::RobotProfile;
 use super::regions::{PlacementParams, RegionGraph};
-use crate::delta::{Connection, DeltaBatch, DeltaOp, NodeUpdate};
-use crate::map::SemanticMap;
-use crate::node::{Node, NodeKind, Position};
+use semantic_map::delta::{Connection, DeltaBatch, DeltaOp, NodeUpdate};
+use semantic_map::map::SemanticMap;
+use semantic_map::node::{Node, NodeKind, Position};
 
 /// One sensor reading in the sensor's own frame.
 #[derive(Debug, Clone, Copy)]

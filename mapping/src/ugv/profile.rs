@@ -166,5 +166,5 @@ impl RobotProfile {
 }
 
 fn mapping_name_ok(name: &str) -> Result<(), String> {
-    crate::node::validate_name(name).map_err(|e| format!("robot: {e}"))
+    semantic_map::node::validate_name(name).map_err(|e| format!("robot: {e}"))
 }

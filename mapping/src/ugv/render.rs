@@ -5,7 +5,7 @@ use image::{Rgb, RgbImage};
 
 use super::grid::{CellState, OccupancyGrid};
 use super::mapper::PathSample;
-use crate::map::SemanticMap;
+use semantic_map::map::SemanticMap;
 
 /// Largest image side, pixels; larger grids are drawn with several cells a pixel.
 pub const MAX_SIDE: u32 = 2400;

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use mapping::{SemanticMap, parse_prior_map};
+use semantic_map::{SemanticMap, parse_prior_map};
 
 /// The paper's triage-mission prior map (appendix, condensed form).
 pub const TRIAGE_PRIOR: &str = r#"{
@@ -31,14 +31,19 @@ pub fn triage() -> SemanticMap {
 }
 
 /// A file in `../shared/data`, or `None` (printing a loud SKIPPED line naming the path).
+/// With `SPINE_REQUIRE_DATA=1` (CI) a missing file fails the test instead.
 pub fn shared(relative: &str) -> Option<PathBuf> {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data")
         .join(relative);
     if path.exists() {
-        Some(path)
-    } else {
-        eprintln!("SKIPPED: real data not found at {}", path.display());
-        None
+        return Some(path);
     }
+    assert!(
+        std::env::var("SPINE_REQUIRE_DATA").as_deref() != Ok("1"),
+        "real data not found at {} (SPINE_REQUIRE_DATA=1)",
+        path.display()
+    );
+    eprintln!("SKIPPED: real data not found at {}", path.display());
+    None
 }

@@ -2,7 +2,7 @@
 
 mod common;
 
-use mapping::{Connectivity, EdgeKind, parse_prior_map, read_prior_map_file, write_prior_map};
+use semantic_map::{Connectivity, EdgeKind, parse_prior_map, read_prior_map_file, write_prior_map};
 
 #[test]
 fn real_prior_maps_load_with_their_counts() {

@@ -3,11 +3,11 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use mapping::wire::{self, MapMessage};
-use mapping::{
-    Connection, DeltaBatch, DeltaOp, MapReplica, Node, NodeKind, NodeUpdate, Position, SemanticMap,
-};
 use proptest::prelude::*;
+use semantic_map::{
+    Connection, DeltaBatch, DeltaOp, MapReplica, MapSnapshot, Node, NodeKind, NodeUpdate, Position,
+    SemanticMap,
+};
 
 const ROBOTS: [&str; 3] = ["husky_1", "jackal_1", "spot_1"];
 
@@ -306,12 +306,12 @@ proptest! {
         let split = cut.index(order.len() + 1);
         let old = apply_all(&order[..split]);
         let new = apply_all(&order);
-        let delta = mapping::diff::diff(&old, &new, "differ", 1, 1e9);
+        let delta = semantic_map::diff::diff(&old, &new, "differ", 1, 1e9);
         let mut patched = old.clone();
         patched.apply(&delta).unwrap();
         prop_assert_eq!(&patched, &new);
         // And the diff of a map with itself is a heartbeat.
-        let same = mapping::diff::diff(&new, &new, "differ", 2, 1e9);
+        let same = semantic_map::diff::diff(&new, &new, "differ", 2, 1e9);
         prop_assert_eq!(same.ops, vec![DeltaOp::NoUpdates]);
     }
 
@@ -319,8 +319,8 @@ proptest! {
     fn encode_decode_round_trips(plan in plan(), choices in prop::collection::vec(any::<u8>(), 40)) {
         let order = interleave(&batches(&plan), &choices);
         for batch in &order {
-            let bytes = wire::encode_batch(batch);
-            prop_assert_eq!(&wire::decode_batch(&bytes).unwrap(), batch);
+            let bytes = postcard::to_allocvec(batch).unwrap();
+            prop_assert_eq!(&postcard::from_bytes::<DeltaBatch>(&bytes).unwrap(), batch);
             let text = serde_json::to_string(batch).unwrap();
             prop_assert_eq!(&serde_json::from_str::<DeltaBatch>(&text).unwrap(), batch);
         }
@@ -329,9 +329,9 @@ proptest! {
             replica.receive(batch.clone()).unwrap();
         }
         let snapshot = replica.snapshot();
-        let bytes = wire::encode(&MapMessage::Snapshot(Box::new(snapshot.clone())));
-        let MapMessage::Snapshot(back) = wire::decode(&bytes).unwrap() else { panic!("not a snapshot") };
-        prop_assert_eq!(&*back, &snapshot);
+        let bytes = postcard::to_allocvec(&snapshot).unwrap();
+        let back: MapSnapshot = postcard::from_bytes(&bytes).unwrap();
+        prop_assert_eq!(&back, &snapshot);
         // Full state (versions, tombstones) survives too: merging continues identically.
         prop_assert_eq!(serde_json::to_value(&back.map).unwrap(), serde_json::to_value(&snapshot.map).unwrap());
     }
@@ -368,10 +368,8 @@ proptest! {
 
     #[test]
     fn decoder_survives_random_bytes(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
-        let _ = wire::decode(&bytes);
-        let mut versioned = vec![wire::WIRE_VERSION];
-        versioned.extend_from_slice(&bytes);
-        let _ = wire::decode(&versioned);
+        let _ = postcard::from_bytes::<DeltaBatch>(&bytes);
+        let _ = postcard::from_bytes::<MapSnapshot>(&bytes);
     }
 
     #[test]
@@ -381,12 +379,12 @@ proptest! {
         cut in any::<prop::sample::Index>(),
     ) {
         let streams = batches(&plan);
-        let mut bytes = wire::encode_batch(&streams[0][0]);
+        let mut bytes = postcard::to_allocvec(&streams[0][0]).unwrap();
         for (i, x) in flips {
             let at = i.index(bytes.len());
             bytes[at] ^= x;
         }
-        let _ = wire::decode(&bytes);
-        let _ = wire::decode(&bytes[..cut.index(bytes.len() + 1)]);
+        let _ = postcard::from_bytes::<DeltaBatch>(&bytes);
+        let _ = postcard::from_bytes::<DeltaBatch>(&bytes[..cut.index(bytes.len() + 1)]);
     }
 }

@@ -5,10 +5,21 @@
 
 use std::collections::BTreeMap;
 
+use serde::{Deserialize, Serialize};
+
 use crate::delta::{ApplyReport, DeltaBatch};
 use crate::error::{DeltaError, MapError};
 use crate::map::SemanticMap;
-use crate::wire::MapSnapshot;
+
+/// A full map state that resynchronises a receiver (like Hydra's `full_update`): the map,
+/// versions included, and the last sequence number applied per robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapSnapshot {
+    /// Last applied sequence number per robot.
+    pub seqs: BTreeMap<String, u64>,
+    /// The map.
+    pub map: SemanticMap,
+}
 
 /// Most batches held per robot while waiting for a gap to fill.
 pub const MAX_PENDING_PER_ROBOT: usize = 4096;

@@ -1,6 +1,7 @@
 //! Benchmarks of the map contract: delta ops applied per second, shortest path and
-//! nearest-region queries on a 10,000-region map, and encoded sizes (postcard wire format
-//! against JSON and bincode). Run: `cargo bench -p mapping` (or `bench/map.sh`).
+//! nearest-region queries on a 10,000-region map, and encoded sizes (postcard, the body of
+//! the protocol's wire messages, against JSON). Run: `cargo bench -p semantic-map` (or
+//! `bench/map.sh`).
 //!
 //! The `apply` group runs twice: wall-clock time (`apply/…`) and this thread's CPU time
 //! (`apply_cpu/…`, `CLOCK_THREAD_CPUTIME_ID`), which other processes on a shared machine do
@@ -10,10 +11,9 @@ use std::hint::black_box;
 
 use criterion::measurement::{Measurement, WallTime};
 use criterion::{BatchSize, Criterion, Throughput, criterion_group};
-use mapping::wire::{self, MapMessage};
-use mapping::{Connection, DeltaBatch, DeltaOp, Node, NodeUpdate, SemanticMap};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, NodeUpdate, SemanticMap};
 
-#[path = "common/cpu_time.rs"]
+#[path = "../../mapping/benches/common/cpu_time.rs"]
 mod cpu_time;
 use cpu_time::ThreadCpuTime;
 
@@ -219,15 +219,20 @@ fn bench_queries(c: &mut Criterion) {
     group.finish();
 }
 
+/// The postcard body the protocol's messages carry (without its 2-byte header and envelope).
+fn encode(batch: &DeltaBatch) -> Vec<u8> {
+    postcard::to_allocvec(batch).unwrap()
+}
+
 fn bench_codec(c: &mut Criterion) {
     let batch = typical_batch();
-    let bytes = wire::encode_batch(&batch);
+    let bytes = encode(&batch);
     let mut group = c.benchmark_group("codec");
     group.bench_function("encode_typical_batch", |b| {
-        b.iter(|| black_box(wire::encode_batch(black_box(&batch))))
+        b.iter(|| black_box(encode(black_box(&batch))))
     });
     group.bench_function("decode_typical_batch", |b| {
-        b.iter(|| black_box(wire::decode_batch(black_box(&bytes)).unwrap()))
+        b.iter(|| black_box(postcard::from_bytes::<DeltaBatch>(black_box(&bytes)).unwrap()))
     });
     group.finish();
 }
@@ -239,13 +244,7 @@ fn print_sizes() {
         ops: vec![batch.ops[0].clone()],
         ..batch.clone()
     };
-    let bincode_len = |b: &DeltaBatch| {
-        bincode::serde::encode_to_vec(MapMessage::Batch(b.clone()), bincode::config::standard())
-            .unwrap()
-            .len()
-            + 1
-    };
-    println!("\nencoded sizes (bytes): postcard wire | JSON | bincode-standard");
+    println!("\nencoded sizes (bytes): postcard | JSON");
     for (name, b) in [
         ("one add_nodes op (1 node, all fields)", &op),
         (
@@ -254,10 +253,9 @@ fn print_sizes() {
         ),
     ] {
         let json = serde_json::to_vec(b).unwrap().len();
-        let wire_len = wire::encode_batch(b).len();
+        let wire_len = encode(b).len();
         println!(
-            "  {name}: {wire_len} | {json} | {} (wire/JSON = {:.0}%)",
-            bincode_len(b),
+            "  {name}: {wire_len} | {json} (postcard/JSON = {:.0}%)",
             100.0 * wire_len as f64 / json as f64
         );
     }
@@ -269,16 +267,16 @@ fn print_sizes() {
         )]));
     let json = serde_json::to_vec(&plain).unwrap().len();
     println!(
-        "  paper-style add_nodes (name, type, coords only): {} | {json} | {}",
-        wire::encode_batch(&plain).len(),
-        bincode_len(&plain)
+        "  paper-style add_nodes (name, type, coords only): {} | {json}",
+        encode(&plain).len(),
     );
     let map = grid_map();
-    let snap = wire::encode(&MapMessage::Snapshot(Box::new(mapping::MapSnapshot {
+    let snap = postcard::to_allocvec(&semantic_map::MapSnapshot {
         seqs: Default::default(),
         map: map.clone(),
-    })));
-    let prior = mapping::write_prior_map(&map).len();
+    })
+    .unwrap();
+    let prior = semantic_map::write_prior_map(&map).len();
     println!(
         "  10k-region grid: snapshot {} bytes | prior-map JSON {prior} bytes\n",
         snap.len()

@@ -3,8 +3,8 @@
 
 mod common;
 
-use mapping::render::render_batch;
-use mapping::{
+use semantic_map::render::render_batch;
+use semantic_map::{
     Connection, DeltaBatch, DeltaOp, MapReplica, Node, NodeUpdate, Receipt, SemanticMap,
 };
 
@@ -309,7 +309,7 @@ fn clock_going_backwards_does_not_undo_a_robots_own_edits() {
         DeltaBatch::new("spot_1", seq, stamp).with(DeltaOp::UpdateNodeAttributes(vec![
             NodeUpdate {
                 name: "ground_2".into(),
-                position: Some(mapping::Position::xy(x, 20.0)),
+                position: Some(semantic_map::Position::xy(x, 20.0)),
                 ..Default::default()
             },
         ]))

@@ -1,10 +1,9 @@
-//! The bad-input corpus: malformed prior maps, batches and wire bytes, each rejected with its
+//! The bad-input corpus: malformed prior maps and batches, each rejected with its
 //! specific message, none panicking, and nothing already accepted lost.
 
 mod common;
 
-use mapping::wire::{self, MapMessage, WIRE_VERSION};
-use mapping::{DeltaBatch, parse_prior_map};
+use semantic_map::{DeltaBatch, parse_prior_map};
 
 const REGIONS: &str =
     r#""regions": [{"name": "a", "coords": [0, 0]}, {"name": "b", "coords": [1, 0]}]"#;
@@ -135,7 +134,7 @@ fn batch_corpus() -> Vec<(&'static str, &'static str, &'static str)> {
     ]
 }
 
-fn base() -> mapping::SemanticMap {
+fn base() -> semantic_map::SemanticMap {
     parse_prior_map(&format!(
         "{{{REGIONS}, \"region_connections\": [[\"a\", \"b\"]]}}"
     ))
@@ -148,11 +147,11 @@ fn malformed_batches_are_rejected_and_leave_the_map_unchanged() {
         let mut map = base();
         // A valid op first, so a partial application would show.
         let mut batch =
-            DeltaBatch::new("jackal_1", 1, 10.0).with(mapping::DeltaOp::AddNodes(vec![
-                mapping::Node::region("fresh", 9.0, 9.0),
+            DeltaBatch::new("jackal_1", 1, 10.0).with(semantic_map::DeltaOp::AddNodes(vec![
+                semantic_map::Node::region("fresh", 9.0, 9.0),
             ]));
         batch.ops.extend(
-            serde_json::from_str::<Vec<mapping::DeltaOp>>(ops)
+            serde_json::from_str::<Vec<semantic_map::DeltaOp>>(ops)
                 .unwrap_or_else(|e| panic!("{case}: {e}")),
         );
         let before = map.clone();
@@ -183,66 +182,21 @@ fn shift_op_index(text: &str) -> String {
 fn non_finite_numbers_in_batches_are_rejected() {
     let mut map = base();
     let before = map.clone();
-    let mut node = mapping::Node::region("c", 0.0, 0.0);
+    let mut node = semantic_map::Node::region("c", 0.0, 0.0);
     node.position.y = f64::NAN;
-    let batch = DeltaBatch::new("jackal_1", 1, 1.0).with(mapping::DeltaOp::AddNodes(vec![node]));
+    let batch =
+        DeltaBatch::new("jackal_1", 1, 1.0).with(semantic_map::DeltaOp::AddNodes(vec![node]));
     let message = map.apply(&batch).unwrap_err().to_string();
     assert_eq!(
         message,
         "batch jackal_1#1: ops[0] (add_nodes)[0]: node \"c\": position is not a finite number"
     );
-    let bad_stamp = DeltaBatch::new("jackal_1", 1, f64::INFINITY).with(mapping::DeltaOp::NoUpdates);
+    let bad_stamp =
+        DeltaBatch::new("jackal_1", 1, f64::INFINITY).with(semantic_map::DeltaOp::NoUpdates);
     let message = map.apply(&bad_stamp).unwrap_err().to_string();
     assert!(
         message.contains("stamp is not a finite number"),
         "{message}"
     );
     assert_eq!(map, before);
-}
-
-#[test]
-fn malformed_wire_bytes_are_rejected_with_their_message() {
-    let batch = DeltaBatch::new("jackal_1", 3, 1.5).with(mapping::DeltaOp::AddNodes(vec![
-        mapping::Node::object("discovered_person_0", -3.2, 24.2),
-    ]));
-    let good = wire::encode(&MapMessage::Batch(batch.clone()));
-    assert_eq!(wire::decode(&good).unwrap(), MapMessage::Batch(batch));
-    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        ("empty", vec![], "empty message"),
-        (
-            "wrong version",
-            [&[WIRE_VERSION + 1][..], &good[1..]].concat(),
-            "wire version 2 is not supported (expected 1)",
-        ),
-        (
-            "truncated",
-            good[..good.len() - 3].to_vec(),
-            "malformed message",
-        ),
-        ("only the version", vec![WIRE_VERSION], "malformed message"),
-        (
-            "trailing bytes",
-            [&good[..], &[0, 1, 2]].concat(),
-            "3 trailing bytes after the message",
-        ),
-        (
-            "unknown variant",
-            vec![WIRE_VERSION, 7],
-            "malformed message",
-        ),
-        (
-            "random bytes",
-            vec![WIRE_VERSION, 0, 200, 13, 255, 255, 255, 255, 255, 1],
-            "malformed message",
-        ),
-    ];
-    for (case, bytes, expected) in cases {
-        let error = wire::decode(&bytes)
-            .err()
-            .unwrap_or_else(|| panic!("{case}: accepted"));
-        assert!(
-            error.to_string().starts_with(expected),
-            "{case}: got {error}, want {expected}"
-        );
-    }
 }

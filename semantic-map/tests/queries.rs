@@ -2,7 +2,7 @@
 
 mod common;
 
-use mapping::{Connection, Connectivity, DeltaBatch, DeltaOp, MapError, Node, SemanticMap};
+use semantic_map::{Connection, Connectivity, DeltaBatch, DeltaOp, MapError, Node, SemanticMap};
 
 /// Two islands: a–b–c (with a shortcut a–c of explicit length 10) and d–e; object o seen from b.
 fn islands() -> SemanticMap {
@@ -121,9 +121,9 @@ fn queries_follow_map_changes() {
     assert!(!map.path_exists("a", "e").unwrap());
     // Moving a node changes edge lengths computed from positions.
     let moved = DeltaBatch::new("husky_1", 3, 7.0).with(DeltaOp::UpdateNodeAttributes(vec![
-        mapping::NodeUpdate {
+        semantic_map::NodeUpdate {
             name: "b".into(),
-            position: Some(mapping::Position::xy(3.0, 40.0)),
+            position: Some(semantic_map::Position::xy(3.0, 40.0)),
             ..Default::default()
         },
     ]));
