@@ -1,4 +1,6 @@
-//! Secure zenoh deployments for SPINE-HT (issue I, build item 4).
+//! Secure zenoh deployments for SPINE-HT: a certificate authority, per-robot TLS certificates
+//! and passwords, and zenoh configs whose access control lets only the basestation publish
+//! subtasks and each agent only its own robot's deltas.
 //!
 //! The loopback demo runs open (`agent::link::default_config`: plain TCP on 127.0.0.1). On a
 //! real network every link is:

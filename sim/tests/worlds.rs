@@ -29,7 +29,7 @@ fn load(v: &Value) -> Result<WorldSpec, SimError> {
 }
 
 #[test]
-fn builtin_worlds_load_and_have_what_the_issue_asks() {
+fn builtin_worlds_have_road_rough_buildings_the_mission_objects_and_a_hazard() {
     let names: Vec<String> = sim::builtin_worlds().into_iter().map(|(n, _)| n).collect();
     assert!(names.contains(&"triage_park".to_string()) && names.contains(&"yard".to_string()));
     for name in &names {
