@@ -92,15 +92,57 @@ impl RawMessage {
 struct LazyChunk {
     header: mcap::records::ChunkHeader,
     data: Bytes,
+    /// Total length of its message payloads, counted when the chunk was indexed.
+    arena_len: usize,
 }
 
 /// How many decompressed chunks [`Bag`] keeps while iterating.
 const CHUNK_CACHE: usize = 4;
 
+/// The most bytes one compressed chunk may decompress to. Recorders write chunks of a few
+/// MiB (one large image or cloud makes a chunk as big as that message); a header claiming
+/// more is taken as corrupt rather than allocated, so iterating holds at most
+/// `CHUNK_CACHE` such chunks.
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// The most output bytes one input byte of `compression` can produce: a zstd RLE block
+/// turns 4 bytes into 128 KiB, an LZ4 match-length byte adds 255 bytes.
+fn max_expansion(compression: &str) -> Option<u64> {
+    match compression {
+        "zstd" => Some(32 * 1024),
+        "lz4" => Some(256),
+        _ => None,
+    }
+}
+
+/// Checks what a compressed chunk's header claims against what its `compressed_len` bytes
+/// can hold and against [`MAX_CHUNK_BYTES`], before anything is allocated for it.
+fn check_chunk_size(
+    header: &mcap::records::ChunkHeader,
+    compressed_len: usize,
+) -> Result<(), String> {
+    let claim = header.uncompressed_size;
+    let codec = header.compression.as_str();
+    let ratio = max_expansion(codec)
+        .ok_or_else(|| format!("compression {codec:?} is not supported (zstd, lz4)"))?;
+    let can_hold = (compressed_len as u64).saturating_mul(ratio);
+    if claim > can_hold {
+        return Err(format!(
+            "header claims {claim} uncompressed bytes, but its {compressed_len} {codec} bytes expand to at most {can_hold} (corrupt header)"
+        ));
+    }
+    if claim > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "header claims {claim} uncompressed bytes, more than the {MAX_CHUNK_BYTES} a chunk may hold"
+        ));
+    }
+    Ok(())
+}
+
 /// Decompresses `chunk` and concatenates its message payloads in record order (the layout
 /// recorded at open time).
 fn chunk_arena(chunk: &LazyChunk) -> Bytes {
-    let mut arena = Vec::with_capacity(chunk.header.uncompressed_size.min(1 << 30) as usize);
+    let mut arena = Vec::with_capacity(chunk.arena_len);
     if let Ok(reader) = mcap::read::ChunkReader::new(chunk.header.clone(), &chunk.data) {
         for r in reader {
             match r {
@@ -696,11 +738,18 @@ impl McapState<'_> {
                     }
                     self.chunk_records(rstart, rend, pos, c);
                 } else {
-                    let lazy = LazyChunk {
+                    if let Err(problem) = check_chunk_size(&header, data.len()) {
+                        c.errors.push(format!(
+                            "{label}: chunk at offset {pos}: {problem}; its messages are skipped"
+                        ));
+                        return false;
+                    }
+                    let mut lazy = LazyChunk {
                         header: header.clone(),
                         data: self.file.slice(
                             rstart_of(start, &header)..rstart_of(start, &header) + data.len(),
                         ),
+                        arena_len: 0,
                     };
                     let reader = match mcap::read::ChunkReader::new(header, &data) {
                         Ok(r) => r,
@@ -734,6 +783,7 @@ impl McapState<'_> {
                         }
                     }
                     let ci = c.chunks.len() as u32;
+                    lazy.arena_len = arena_len;
                     c.chunks.push(lazy);
                     for (ch, lt, pt, s, n) in spans {
                         match self.channels.get(&ch) {

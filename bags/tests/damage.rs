@@ -5,6 +5,8 @@
 
 mod common;
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::path::PathBuf;
 
 use bags::*;
@@ -332,4 +334,133 @@ fn corrupt_metadata_yaml_is_an_error_naming_it() {
     let bag = Bag::open(&dir).unwrap();
     assert_eq!(bag.message_count(), 1);
     assert!(bag.errors()[0].contains("metadata.yaml"));
+}
+
+/// Offsets of the top-level chunk records (opcode 0x06) of an MCAP file.
+fn chunk_offsets(bytes: &[u8]) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut pos = 8;
+    while pos + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        if bytes[pos] == 0x06 {
+            out.push(pos);
+        }
+        if bytes[pos] == 0x02 {
+            break;
+        }
+        pos += 9 + len;
+    }
+    out
+}
+
+/// A zstd-chunked bag of 40 scans in several chunks, with the third chunk's header claiming
+/// `claim` uncompressed bytes. Returns the bytes, the patched chunk's offset and how many
+/// messages the chunks before it hold.
+fn bag_with_lying_chunk(claim: u64) -> (Vec<u8>, usize, usize) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("lying.mcap");
+    let mut w = McapWriter::create_chunked(&p, true, Some(600)).unwrap();
+    for k in 0..40u64 {
+        w.write("/scan", k, &common::scan(k)).unwrap();
+    }
+    w.finish().unwrap();
+    let mut bytes = std::fs::read(&p).unwrap();
+    let chunks = chunk_offsets(&bytes);
+    assert!(
+        chunks.len() >= 4,
+        "want several chunks, got {}",
+        chunks.len()
+    );
+    let clean = Bag::from_mcap_bytes(&bytes, "lying.mcap");
+    assert!(clean.errors().is_empty(), "{:?}", clean.errors());
+    // Messages before the third chunk: what the file cut there holds.
+    let at = chunks[2];
+    let before = Bag::from_mcap_bytes(&bytes[..at], "cut").message_count();
+    assert!(before > 0);
+    // Chunk body: message_start_time, message_end_time, then uncompressed_size.
+    bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&claim.to_le_bytes());
+    (bytes, at, before)
+}
+
+/// The system allocator, recording the largest single allocation each thread asks for.
+struct PeakAlloc;
+
+thread_local! {
+    static PEAK: Cell<usize> = const { Cell::new(0) };
+}
+
+fn note(size: usize) {
+    let _ = PEAK.try_with(|p| p.set(p.get().max(size)));
+}
+
+// SAFETY: every call forwards to `System` unchanged; `note` neither allocates nor unwinds.
+unsafe impl GlobalAlloc for PeakAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note(layout.size());
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note(layout.size());
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note(new_size);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOC: PeakAlloc = PeakAlloc;
+
+fn assert_lying_chunk_reported(claim: u64) {
+    let (bytes, at, before) = bag_with_lying_chunk(claim);
+    PEAK.with(|p| p.set(0));
+    let bag = Bag::from_mcap_bytes(&bytes, "lying.mcap");
+    let payloads: usize = bag
+        .messages(&MessageFilter::all())
+        .map(|m| m.data.len())
+        .sum();
+    let peak = PEAK.with(|p| p.get());
+    assert!(
+        peak < 1 << 20,
+        "reading a {} byte file ({payloads} payload bytes) allocated {peak} bytes at once",
+        bytes.len()
+    );
+    let hit = bag
+        .errors()
+        .iter()
+        .find(|e| e.contains("lying.mcap") && e.contains(&format!("chunk at offset {at}")))
+        .unwrap_or_else(|| panic!("no error names the chunk at {at}: {:?}", bag.errors()));
+    assert!(hit.contains(&claim.to_string()), "{hit}");
+    assert!(
+        bag.message_count() >= before,
+        "{} < {before}",
+        bag.message_count()
+    );
+    assert!(
+        bag.message_count() < 40,
+        "the lying chunk's messages are skipped"
+    );
+    let times: Vec<u64> = bag
+        .messages(&MessageFilter::all())
+        .map(|m| {
+            assert!(!m.data.is_empty());
+            m.log_time
+        })
+        .collect();
+    assert_eq!(times[..before], (0..before as u64).collect::<Vec<_>>()[..]);
+}
+
+#[test]
+fn chunk_header_claiming_a_terabyte_is_refused_without_allocating_it() {
+    assert_lying_chunk_reported(1 << 40);
+}
+
+#[test]
+fn chunk_header_claiming_more_than_its_compressed_bytes_can_hold_is_refused() {
+    // Under the size cap but far more than a few hundred zstd bytes can expand to.
+    assert_lying_chunk_reported(200 << 20);
 }
