@@ -183,82 +183,7 @@ impl CostMap {
         } else {
             self.center(sb.0, sb.1)
         };
-        let min_cost = self
-            .cost
-            .iter()
-            .copied()
-            .filter(|c| c.is_finite())
-            .fold(f32::INFINITY, f32::min) as f64;
-        let hfun = |c: (usize, usize)| {
-            let (dx, dy) = (
-                (c.0 as f64 - sb.0 as f64).abs(),
-                (c.1 as f64 - sb.1 as f64).abs(),
-            );
-            (dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)) * min_cost
-        };
-        let mut g = vec![f64::INFINITY; self.w * self.h];
-        let mut parent = vec![u32::MAX; self.w * self.h];
-        let mut heap = BinaryHeap::new();
-        g[idx(sa)] = 0.0;
-        heap.push(Entry {
-            f: hfun(sa),
-            k: idx(sa),
-        });
-        let goal = idx(sb);
-        while let Some(Entry { f: _, k }) = heap.pop() {
-            if k == goal {
-                break;
-            }
-            let (cx, cy) = ((k % self.w) as i64, (k / self.w) as i64);
-            for (dx, dy) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (1, -1),
-                (-1, 1),
-                (-1, -1),
-            ] {
-                let (nx, ny) = (cx + dx, cy + dy);
-                if nx < 0 || ny < 0 || nx >= self.w as i64 || ny >= self.h as i64 {
-                    continue;
-                }
-                let nk = ny as usize * self.w + nx as usize;
-                if !passable(nk) {
-                    continue;
-                }
-                let diag = dx != 0 && dy != 0;
-                if diag
-                    && (!passable(cy as usize * self.w + nx as usize)
-                        || !passable(ny as usize * self.w + cx as usize))
-                {
-                    continue;
-                }
-                let step = 0.5
-                    * (self.cost[k] + self.cost[nk]) as f64
-                    * if diag { std::f64::consts::SQRT_2 } else { 1.0 };
-                let ng = g[k] + step;
-                if ng < g[nk] {
-                    g[nk] = ng;
-                    parent[nk] = k as u32;
-                    heap.push(Entry {
-                        f: ng + hfun((nx as usize, ny as usize)),
-                        k: nk,
-                    });
-                }
-            }
-        }
-        if !g[goal].is_finite() {
-            return None;
-        }
-        let mut cells = vec![goal];
-        let mut k = goal;
-        while parent[k] != u32::MAX {
-            k = parent[k] as usize;
-            cells.push(k);
-        }
-        cells.reverse();
+        let cells = self.search(sa, sb, &passable, &mut |_, _| {})?;
         let pts: Vec<P2> = cells
             .iter()
             .map(|&k| self.center(k % self.w, k / self.w))
@@ -302,12 +227,118 @@ impl CostMap {
         }
         Some(out)
     }
+
+    /// The cheapest 8-connected cell path from `sa` to `sb` through `passable` cells (A*
+    /// with the octile distance at the cheapest cell's cost, which never overestimates), as
+    /// raster indices from `sa` to `sb`; `expanded` sees each cell the search expands, with
+    /// its cost from `sa` then.
+    fn search(
+        &self,
+        sa: (usize, usize),
+        sb: (usize, usize),
+        passable: &dyn Fn(usize) -> bool,
+        expanded: &mut dyn FnMut(usize, f64),
+    ) -> Option<Vec<usize>> {
+        let idx = |c: (usize, usize)| c.1 * self.w + c.0;
+        let min_cost = self
+            .cost
+            .iter()
+            .copied()
+            .filter(|c| c.is_finite())
+            .fold(f32::INFINITY, f32::min) as f64;
+        let hfun = |c: (usize, usize)| {
+            let (dx, dy) = (
+                (c.0 as f64 - sb.0 as f64).abs(),
+                (c.1 as f64 - sb.1 as f64).abs(),
+            );
+            (dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)) * min_cost
+        };
+        let mut g = vec![f64::INFINITY; self.w * self.h];
+        let mut parent = vec![u32::MAX; self.w * self.h];
+        let mut heap = BinaryHeap::new();
+        g[idx(sa)] = 0.0;
+        heap.push(Entry {
+            f: hfun(sa),
+            g: 0.0,
+            k: idx(sa),
+        });
+        let goal = idx(sb);
+        while let Some(Entry { g: gk, k, .. }) = heap.pop() {
+            if k == goal {
+                break;
+            }
+            // An entry pushed before the cell's cost last improved is stale: the cell was (or
+            // will be) expanded at its better cost, and expanding it again changes nothing.
+            if gk > g[k] {
+                continue;
+            }
+            expanded(k, gk);
+            let (cx, cy) = ((k % self.w) as i64, (k / self.w) as i64);
+            for (dx, dy) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let (nx, ny) = (cx + dx, cy + dy);
+                if nx < 0 || ny < 0 || nx >= self.w as i64 || ny >= self.h as i64 {
+                    continue;
+                }
+                let nk = ny as usize * self.w + nx as usize;
+                if !passable(nk) {
+                    continue;
+                }
+                let diag = dx != 0 && dy != 0;
+                if diag
+                    && (!passable(cy as usize * self.w + nx as usize)
+                        || !passable(ny as usize * self.w + cx as usize))
+                {
+                    continue;
+                }
+                let step = 0.5
+                    * (self.cost[k] + self.cost[nk]) as f64
+                    * if diag { std::f64::consts::SQRT_2 } else { 1.0 };
+                let ng = g[k] + step;
+                if ng < g[nk] {
+                    g[nk] = ng;
+                    parent[nk] = k as u32;
+                    heap.push(Entry {
+                        f: ng + hfun((nx as usize, ny as usize)),
+                        g: ng,
+                        k: nk,
+                    });
+                }
+            }
+        }
+        if !g[goal].is_finite() {
+            return None;
+        }
+        let mut cells = vec![goal];
+        let mut k = goal;
+        while parent[k] != u32::MAX {
+            k = parent[k] as usize;
+            cells.push(k);
+        }
+        cells.reverse();
+        Some(cells)
+    }
 }
 
-#[derive(PartialEq)]
+/// A heap entry: cell `k` reached at cost `g`, ordered by the estimate `f` (lowest first,
+/// ties by cell index).
 struct Entry {
     f: f64,
+    g: f64,
     k: usize,
+}
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
 }
 impl Eq for Entry {}
 impl Ord for Entry {
@@ -365,4 +396,123 @@ fn distance_transform(blocked: &[bool], w: usize, h: usize) -> Vec<f32> {
         }
     }
     d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use behaviors::Platform;
+
+    /// Plain Dijkstra over the same 8-connected graph and step costs: the cheapest cost.
+    fn dijkstra_cost(cm: &CostMap, sa: usize, goal: usize) -> f64 {
+        let mut g = vec![f64::INFINITY; cm.w * cm.h];
+        let mut done = vec![false; cm.w * cm.h];
+        let mut heap = BinaryHeap::new();
+        g[sa] = 0.0;
+        heap.push(Entry {
+            f: 0.0,
+            g: 0.0,
+            k: sa,
+        });
+        let ok = |k: usize| cm.cost[k].is_finite();
+        while let Some(Entry { k, .. }) = heap.pop() {
+            if std::mem::replace(&mut done[k], true) {
+                continue;
+            }
+            if k == goal {
+                break;
+            }
+            let (cx, cy) = ((k % cm.w) as i64, (k / cm.w) as i64);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (cx + dx, cy + dy);
+                    if (dx, dy) == (0, 0)
+                        || nx < 0
+                        || ny < 0
+                        || nx >= cm.w as i64
+                        || ny >= cm.h as i64
+                    {
+                        continue;
+                    }
+                    let nk = ny as usize * cm.w + nx as usize;
+                    let diag = dx != 0 && dy != 0;
+                    if !ok(nk)
+                        || (diag
+                            && (!ok(cy as usize * cm.w + nx as usize)
+                                || !ok(ny as usize * cm.w + cx as usize)))
+                    {
+                        continue;
+                    }
+                    let step = 0.5
+                        * (cm.cost[k] + cm.cost[nk]) as f64
+                        * if diag { std::f64::consts::SQRT_2 } else { 1.0 };
+                    if g[k] + step < g[nk] {
+                        g[nk] = g[k] + step;
+                        heap.push(Entry {
+                            f: g[nk],
+                            g: g[nk],
+                            k: nk,
+                        });
+                    }
+                }
+            }
+        }
+        g[goal]
+    }
+
+    fn path_cost(cm: &CostMap, cells: &[usize]) -> f64 {
+        cells
+            .windows(2)
+            .map(|p| {
+                let diag = p[0] % cm.w != p[1] % cm.w && p[0] / cm.w != p[1] / cm.w;
+                0.5 * (cm.cost[p[0]] + cm.cost[p[1]]) as f64
+                    * if diag { std::f64::consts::SQRT_2 } else { 1.0 }
+            })
+            .sum()
+    }
+
+    #[test]
+    fn search_skips_stale_entries_and_finds_the_cheapest_path() {
+        let world = WorldSpec::from_json(include_str!("../worlds/triage_park.json"), "triage_park")
+            .unwrap();
+        let cm = CostMap::new(&world, &Profile::of(Platform::Husky));
+        let passable = |k: usize| cm.cost[k].is_finite();
+        let mut ends: Vec<(usize, usize)> = world
+            .tour
+            .iter()
+            .filter_map(|&p| cm.nearest_free(p, 10.0))
+            .filter_map(|p| cm.cell_of(p))
+            .collect();
+        ends.dedup();
+        assert!(ends.len() >= 4);
+        let mut total = 0;
+        for pair in ends.windows(2) {
+            let (sa, sb) = (pair[0], pair[1]);
+            // The cost each cell had when last expanded: a cell is expanded again only at a
+            // lower cost (never for a stale heap entry).
+            let mut last = vec![f64::INFINITY; cm.w * cm.h];
+            let mut again = 0usize;
+            let mut expansions = 0usize;
+            let cells = cm
+                .search(sa, sb, &passable, &mut |k, g| {
+                    expansions += 1;
+                    if g >= last[k] {
+                        again += 1;
+                    }
+                    last[k] = g;
+                })
+                .expect("a path");
+            assert_eq!(
+                again, 0,
+                "{sa:?} → {sb:?}: {again} expansions at no lower cost"
+            );
+            total += expansions;
+            let (a, b) = (sa.1 * cm.w + sa.0, sb.1 * cm.w + sb.0);
+            assert_eq!((cells[0], *cells.last().unwrap()), (a, b));
+            let best = dijkstra_cost(&cm, a, b);
+            let got = path_cost(&cm, &cells);
+            assert!((got - best).abs() < 1e-9 * best.max(1.0), "{got} vs {best}");
+        }
+        assert!(total > 0);
+    }
 }
