@@ -6,8 +6,8 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use behaviors::{BehaviorCall, FailureReason, Outcome, Robot};
-use mapping::ugv::{RobotProfile, ScanData, UgvMapper};
+use behaviors::{BehaviorCall, FailureReason, Outcome, Robot, RobotSelector};
+use mapping::ugv::{CellState, RobotProfile, ScanData, UgvMapper};
 use nalgebra::{Isometry3, Vector3};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{
@@ -94,6 +94,30 @@ struct Tracker {
     placed: u64,
 }
 
+/// A drive of the robot's own to the given graph may take this long plus 4 s per metre
+/// at nominal speed, seconds.
+pub const JOIN_DRIVE_BASE_S: f64 = 60.0;
+
+/// A region of the given graph this far from the robot's region, over cells the free-space
+/// mapper observed free all the way, is joined to it directly, metres.
+pub const JOIN_FREE_RANGE_M: f64 = 10.0;
+
+/// How the robot's own regions join the graph it was given (the prior map, or regions other
+/// robots added). Until its location is connected to a region it did not add itself, the
+/// agent joins it: to the region it stands on, or to one it sees through observed free
+/// space; failing both, while it has no subtask, it drives to the nearest such region itself
+/// (a drive of its own, reported as no subtask). Once joined it stays so.
+#[derive(Default)]
+struct Join {
+    done: bool,
+    /// The region driven to and the drive.
+    drive: Option<(String, Execution)>,
+    /// Regions a drive did not reach.
+    failed: BTreeSet<String>,
+    /// No region left to drive to (said once).
+    gave_up: bool,
+}
+
 /// One robot's agent.
 pub struct Agent {
     profile: AgentProfile,
@@ -117,6 +141,7 @@ pub struct Agent {
     mapper: Option<UgvMapper>,
     uav_mapper: Option<UavMapper>,
     uav_link_m: f64,
+    join: Join,
 }
 
 fn unix_ns() -> u64 {
@@ -167,6 +192,7 @@ impl Agent {
             mapper: None,
             uav_mapper: None,
             uav_link_m: 0.0,
+            join: Join::default(),
         };
         // Own unacknowledged batches are part of what the robot knows.
         let own: Vec<Vec<u8>> = agent
@@ -624,7 +650,10 @@ impl Agent {
                     .nearest_region(pos[0], pos[1])
                     .is_none_or(|(_, d)| d >= spacing);
                 let left = prev_pos.is_none_or(|p| dist(p, pos) >= spacing);
-                if far && left {
+                // With the free-space mapper on, a region only once a scan came with a pose
+                // (odometry may arrive before the first scan, and before the map).
+                let sensed = self.mapper.is_none() || self.stats.scans > 0;
+                if far && left && sensed {
                     self.tracker.placed += 1;
                     let name = format!(
                         "{}_b{}_path_{}",
@@ -661,6 +690,171 @@ impl Agent {
         ops
     }
 
+    /// Whether `region`'s component of the region graph holds a region this robot did not add
+    /// (the given map's, or another robot's).
+    fn joined(&self, region: &str) -> bool {
+        let own = Some(self.robot.name.as_str());
+        let mut seen = BTreeSet::new();
+        let mut stack = vec![region.to_string()];
+        while let Some(r) = stack.pop() {
+            if !seen.insert(r.clone()) {
+                continue;
+            }
+            match self.map.node(&r) {
+                Some(n) if n.kind == NodeKind::Region => {
+                    if n.robot.as_deref() != own {
+                        return true;
+                    }
+                }
+                _ => continue,
+            }
+            stack.extend(
+                self.map
+                    .neighbors(&r)
+                    .filter(|m| !seen.contains(*m))
+                    .map(str::to_string),
+            );
+        }
+        false
+    }
+
+    /// Whether the free-space mapper observed every cell on the segment `a`–`b` free
+    /// (`false` without the mapper).
+    fn free_line(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let Some(mapper) = &self.mapper else {
+            return false;
+        };
+        let grid = mapper.grid();
+        let n = (dist(a, b) / (grid.cell_size() * 0.5)).ceil().max(1.0) as usize;
+        (0..=n).all(|i| {
+            let t = i as f64 / n as f64;
+            let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
+            grid.state_at(x, y) == CellState::Free
+        })
+    }
+
+    /// The regions this robot did not add, nearest to `pos` first.
+    fn foreign_regions(&self, pos: [f64; 2]) -> Vec<(String, [f64; 2], f64)> {
+        let own = Some(self.robot.name.as_str());
+        let mut out: Vec<(String, [f64; 2], f64)> = self
+            .map
+            .regions()
+            .filter(|r| r.robot.as_deref() != own)
+            .map(|r| {
+                let at = [r.position.x, r.position.y];
+                (r.name.clone(), at, dist(pos, at))
+            })
+            .collect();
+        out.sort_by(|a, b| a.2.total_cmp(&b.2));
+        out
+    }
+
+    /// Joins the robot's location to the given graph ([`Join`]); returns the edits to send.
+    fn join_step(
+        &mut self,
+        robot: &mut dyn RobotInterface,
+        pos: [f64; 2],
+        now: f64,
+    ) -> Vec<DeltaOp> {
+        let Some((here, here_at)) = self.tracker.location.as_ref().and_then(|r| {
+            self.map
+                .node(r)
+                .map(|n| (r.clone(), [n.position.x, n.position.y]))
+        }) else {
+            return Vec::new();
+        };
+        if self.joined(&here) {
+            self.end_join(robot, format!("{here} is part of the map's region graph"));
+            return Vec::new();
+        }
+        let foreign = self.foreign_regions(pos);
+        let reachable = foreign.iter().find(|(_, at, d)| {
+            *d <= AT_REGION_M
+                || (dist(here_at, *at) <= JOIN_FREE_RANGE_M && self.free_line(here_at, *at))
+        });
+        if let Some((anchor, at, d)) = reachable.cloned() {
+            let how = if d <= AT_REGION_M {
+                format!("standing {d:.1} m from it")
+            } else {
+                format!("{:.1} m of observed free space", dist(here_at, at))
+            };
+            self.end_join(robot, format!("joined {here} to {anchor} ({how})"));
+            return vec![DeltaOp::AddConnections(vec![Connection::new(here, anchor)])];
+        }
+        let idle = self.current.is_none() && self.queue.is_empty();
+        if self.join.drive.is_some() || !idle || self.join.gave_up {
+            return Vec::new();
+        }
+        if foreign.is_empty() {
+            return Vec::new(); // nothing to join yet (no map given)
+        }
+        let Some((anchor, _, d)) = foreign
+            .into_iter()
+            .find(|(n, _, _)| !self.join.failed.contains(n))
+        else {
+            self.join.gave_up = true;
+            self.log.push(format!(
+                "{here} is not joined to the map and no region of it was reached; waiting for subtasks"
+            ));
+            return Vec::new();
+        };
+        let call = BehaviorCall::UgvExploreToNode {
+            region_node: anchor.clone(),
+            ugv_type: RobotSelector::Robot(self.robot.name.clone()),
+        };
+        let limit = JOIN_DRIVE_BASE_S + 4.0 * d / self.profile.speeds.nominal.max(0.1);
+        self.log.push(format!(
+            "{here} is not joined to the map: driving to its nearest region {anchor} ({d:.1} m, at most {limit:.0} s)"
+        ));
+        self.join.drive = Some((anchor, Execution::new(0, call, now, Some(limit))));
+        Vec::new()
+    }
+
+    /// The robot is joined: any drive of its own ends.
+    fn end_join(&mut self, robot: &mut dyn RobotInterface, why: String) {
+        self.join.done = true;
+        if self.join.drive.take().is_some() {
+            let _ = robot.stop();
+        }
+        self.log.push(why);
+    }
+
+    /// Steps the drive to the given graph while no subtask runs; returns its edits.
+    fn step_join_drive(&mut self, robot: &mut dyn RobotInterface) -> Vec<DeltaOp> {
+        let Some((target, mut exec)) = self.join.drive.take() else {
+            return Vec::new();
+        };
+        if self.current.is_some() {
+            // A subtask takes over the robot.
+            exec.abort(robot, FailureReason::Preempted);
+            return Vec::new();
+        }
+        let ctx = self.context();
+        let step = exec.step(robot, &self.map, &ctx);
+        match step.finished {
+            Some(f) => {
+                if !f.success {
+                    self.log.push(format!(
+                        "drive to {target} to join the map ended: {}",
+                        f.reason
+                            .map_or_else(|| "no reason".into(), |r| r.to_string())
+                    ));
+                    self.join.failed.insert(target);
+                }
+            }
+            None => self.join.drive = Some((target, exec)),
+        }
+        step.ops
+    }
+
+    fn context(&self) -> Context {
+        Context {
+            robot: self.robot.clone(),
+            nominal_speed: self.profile.speeds.nominal,
+            labels: self.labels.clone(),
+        }
+    }
+
     /// One control step after the robot advanced: track regions, run the subtask, emit a
     /// batch of what changed, an outcome when it ended, heartbeats and resends when due.
     pub fn tick(&mut self, robot: &mut dyn RobotInterface) -> Result<(), AgentError> {
@@ -677,6 +871,13 @@ impl Agent {
             && self.current.is_some()
         {
             self.map_overhead(&frame, now)?;
+        }
+        if let Some(p) = pose
+            && self.robot.platform.is_ground()
+            && !self.join.done
+        {
+            self.emit(std::mem::take(&mut ops), now, None)?;
+            ops = self.join_step(robot, [p.x, p.y], now);
         }
         // Tracked edits first, so the execution sees them.
         if !ops.is_empty() {
@@ -720,12 +921,10 @@ impl Agent {
                 }
             }
         }
+        let drive = self.step_join_drive(robot);
+        self.emit(drive, now, None)?;
         if let Some(mut running) = self.current.take() {
-            let ctx = Context {
-                robot: self.robot.clone(),
-                nominal_speed: self.profile.speeds.nominal,
-                labels: self.labels.clone(),
-            };
+            let ctx = self.context();
             let step = running.exec.step(robot, &self.map, &ctx);
             if let Some(seq) = self.emit(step.ops, now, Some(running.subtask.id))? {
                 running.batches.push(seq);
