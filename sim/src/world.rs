@@ -385,295 +385,22 @@ impl WorldSpec {
             origin: origin.into(),
             detail: e.to_string(),
         })?;
-        let bad = |entry: String, problem: String| SimError::Invalid {
-            origin: origin.into(),
-            entry,
-            problem,
-        };
-        if f.name.trim().is_empty() {
-            return Err(bad("name".into(), "must not be empty".into()));
-        }
-        let [lo, hi] = f.bounds;
-        if !(finite(lo) && finite(hi) && lo[0] < hi[0] && lo[1] < hi[1]) {
-            return Err(bad(
-                "bounds".into(),
-                format!("need finite [min, max] with min < max, got {:?}", f.bounds),
-            ));
-        }
-        if !(f.cell_size.is_finite() && f.cell_size >= 0.05 && f.cell_size <= 10.0) {
-            return Err(bad(
-                "cell_size".into(),
-                format!("must be in [0.05, 10] m, got {}", f.cell_size),
-            ));
-        }
-        let w = ((hi[0] - lo[0]) / f.cell_size).ceil() as usize;
-        let h = ((hi[1] - lo[1]) / f.cell_size).ceil() as usize;
-        if w.saturating_mul(h) > 16_000_000 {
-            return Err(bad(
-                "cell_size".into(),
-                format!("raster of {w} × {h} cells is too large (at most 16 M cells)"),
-            ));
-        }
-        if !(f.truth_spacing.is_finite() && f.truth_spacing >= 2.0 * f.cell_size) {
-            return Err(bad(
-                "truth_spacing".into(),
-                format!(
-                    "must be at least two cells ({} m), got {}",
-                    2.0 * f.cell_size,
-                    f.truth_spacing
-                ),
-            ));
-        }
-        let g = f.gps_origin;
-        if !(g.latitude.abs() <= 89.0 && g.longitude.abs() <= 180.0 && g.altitude.is_finite()) {
-            return Err(bad(
-                "gps_origin".into(),
-                format!("latitude must be within ±89° and longitude within ±180°, got {g:?}"),
-            ));
-        }
-        let default_terrain = TerrainClass::parse(&f.default_terrain)
-            .ok_or_else(|| bad("default_terrain".into(), unknown_class(&f.default_terrain)))?;
-        if !default_terrain.is_ground() {
-            return Err(bad(
-                "default_terrain".into(),
-                format!("must be a ground class, not {default_terrain}"),
-            ));
-        }
-        let in_bounds = |p: P2| p[0] >= lo[0] && p[0] <= hi[0] && p[1] >= lo[1] && p[1] <= hi[1];
-        let mut names: BTreeMap<String, String> = BTreeMap::new();
-        let mut claim = |entry: &str, name: &str| -> Result<(), SimError> {
-            if let Some(prev) = names.get(name) {
-                return Err(bad(
-                    entry.into(),
-                    format!("name \"{name}\" is already used by {prev}"),
-                ));
-            }
-            names.insert(name.to_string(), entry.to_string());
-            Ok(())
-        };
-        let check_polygon = |entry: &str, poly: &[P2]| -> Result<(), SimError> {
-            if poly.len() < 3 {
-                return Err(bad(
-                    entry.into(),
-                    format!("polygon needs at least 3 vertices, has {}", poly.len()),
-                ));
-            }
-            if let Some(i) = poly.iter().position(|p| !finite(*p)) {
-                return Err(bad(entry.into(), format!("vertex {i} is not finite")));
-            }
-            if let Some(i) = poly.iter().position(|p| !in_bounds(*p)) {
-                return Err(bad(
-                    entry.into(),
-                    format!("vertex {i} {:?} lies outside the world bounds", poly[i]),
-                ));
-            }
-            if let Some((i, j)) = geom::self_crossing(poly) {
-                return Err(bad(
-                    entry.into(),
-                    format!("polygon is not simple: edges {i} and {j} cross"),
-                ));
-            }
-            if geom::area(poly) < 1e-6 {
-                return Err(bad(entry.into(), "polygon has zero area".into()));
-            }
-            Ok(())
-        };
-
-        let mut areas = Vec::with_capacity(f.terrain.len());
-        for (i, a) in f.terrain.iter().enumerate() {
-            let entry = format!("terrain[{i}] \"{}\"", a.name);
-            if a.name.trim().is_empty() {
-                return Err(bad(entry, "name must not be empty".into()));
-            }
-            claim(&entry, &a.name)?;
-            let class = TerrainClass::parse(&a.class)
-                .ok_or_else(|| bad(entry.clone(), unknown_class(&a.class)))?;
-            check_polygon(&entry, &a.polygon)?;
-            let height = match (class, a.height) {
-                (TerrainClass::Building, Some(h)) if h.is_finite() && h > 0.0 && h < 1000.0 => h,
-                (TerrainClass::Building, Some(h)) => {
-                    return Err(bad(
-                        entry,
-                        format!("building height must be in (0, 1000) m, got {h}"),
-                    ));
-                }
-                (TerrainClass::Building, None) => {
-                    return Err(bad(entry, "a building needs a height".into()));
-                }
-                (_, Some(_)) => {
-                    return Err(bad(
-                        entry,
-                        format!("height is only for buildings, not {class}"),
-                    ));
-                }
-                (_, None) => 0.0,
-            };
-            areas.push(Area {
-                name: a.name.clone(),
-                class,
-                polygon: a.polygon.clone(),
-                height,
-            });
-        }
-        // Overlaps: crossing edges, or a vertex strictly inside another polygon.
-        for i in 0..areas.len() {
-            for j in 0..i {
-                let (a, b) = (&areas[i], &areas[j]);
-                let (ba, bb) = (geom::bbox(&a.polygon), geom::bbox(&b.polygon));
-                if ba[0] > bb[2] || bb[0] > ba[2] || ba[1] > bb[3] || bb[1] > ba[3] {
-                    continue;
-                }
-                let inside = a.polygon.iter().any(|p| strictly_inside(*p, &b.polygon))
-                    || b.polygon.iter().any(|p| strictly_inside(*p, &a.polygon));
-                if inside || geom::polygons_cross(&a.polygon, &b.polygon) {
-                    return Err(bad(
-                        format!("terrain[{i}] \"{}\"", a.name),
-                        format!("overlaps terrain[{j}] \"{}\"", b.name),
-                    ));
-                }
-            }
-        }
-
-        let mut objects = Vec::with_capacity(f.objects.len());
-        for (i, o) in f.objects.iter().enumerate() {
-            let entry = format!("objects[{i}] \"{}\"", o.name);
-            semantic_map::node::validate_name(&o.name)
-                .map_err(|e| bad(entry.clone(), e.to_string()))?;
-            claim(&entry, &o.name)?;
-            if !finite(o.position) || !in_bounds(o.position) {
-                return Err(bad(
-                    entry,
-                    format!(
-                        "position {:?} is not a finite point inside the world bounds",
-                        o.position
-                    ),
-                ));
-            }
-            if o.size
-                .iter()
-                .any(|s| !(s.is_finite() && *s > 0.0 && *s <= 100.0))
-            {
-                return Err(bad(
-                    entry,
-                    format!("size {:?} must be three lengths in (0, 100] m", o.size),
-                ));
-            }
-            if !o.yaw.is_finite() {
-                return Err(bad(entry, "yaw is not finite".into()));
-            }
-            let corners = geom::box_corners(o.position, o.size[0], o.size[1], o.yaw);
-            if let Some(k) = corners.iter().position(|p| !in_bounds(*p)) {
-                return Err(bad(
-                    entry,
-                    format!("corner {k} lies outside the world bounds"),
-                ));
-            }
-            for (j, a) in areas.iter().enumerate() {
-                if a.class != TerrainClass::Building {
-                    continue;
-                }
-                let inside = geom::point_in_polygon(o.position, &a.polygon)
-                    || corners
-                        .iter()
-                        .any(|p| geom::point_in_polygon(*p, &a.polygon))
-                    || geom::polygons_cross(&corners, &a.polygon);
-                if inside {
-                    return Err(bad(
-                        entry,
-                        format!("lies inside building terrain[{j}] \"{}\"", a.name),
-                    ));
-                }
-            }
-            let label = o
-                .label
-                .clone()
-                .unwrap_or_else(|| semantic_map::node::label_from_name(&o.name));
-            if label.trim().is_empty() {
-                return Err(bad(entry, "label must not be empty".into()));
-            }
-            objects.push(Object {
-                name: o.name.clone(),
-                label,
-                position: o.position,
-                size: o.size,
-                yaw: o.yaw,
-                description: o.description.clone(),
-                attributes: o.attributes.clone(),
-                corners,
-            });
-        }
-
-        let mut hazards = Vec::with_capacity(f.hazards.len());
-        for (i, hz) in f.hazards.iter().enumerate() {
-            let entry = format!("hazards[{i}] \"{}\"", hz.name);
-            semantic_map::node::validate_name(&hz.name)
-                .map_err(|e| bad(entry.clone(), e.to_string()))?;
-            claim(&entry, &hz.name)?;
-            check_polygon(&entry, &hz.polygon)?;
-            if !(hz.height.is_finite() && hz.height > 0.0 && hz.height <= 100.0) {
-                return Err(bad(
-                    entry,
-                    format!("height must be in (0, 100] m, got {}", hz.height),
-                ));
-            }
-            if !(hz.from.is_finite() && hz.from >= 0.0) {
-                return Err(bad(
-                    entry,
-                    format!("from must be a time ≥ 0 s, got {}", hz.from),
-                ));
-            }
-            if let Some(u) = hz.until
-                && !(u.is_finite() && u > hz.from)
-            {
-                return Err(bad(
-                    entry,
-                    format!("until ({u}) must come after from ({})", hz.from),
-                ));
-            }
-            hazards.push(Hazard {
-                name: hz.name.clone(),
-                label: hz
-                    .label
-                    .clone()
-                    .unwrap_or_else(|| semantic_map::node::label_from_name(&hz.name)),
-                polygon: hz.polygon.clone(),
-                height: hz.height,
-                from: hz.from,
-                until: hz.until,
-                description: hz.description.clone(),
-            });
-        }
-        for (i, p) in f.tour.iter().enumerate() {
-            if !finite(*p) || !in_bounds(*p) {
-                return Err(bad(
-                    format!("tour[{i}]"),
-                    format!("{p:?} lies outside the world bounds"),
-                ));
-            }
-        }
-        for (k, pts) in &f.tours {
-            if behaviors::team::Platform::parse(k).is_none_or(|p| p.as_str() != k) {
-                return Err(bad(
-                    format!("tours.{k}"),
-                    "not a platform name (jackal, husky, spot, warthog, uav)".into(),
-                ));
-            }
-            for (i, p) in pts.iter().enumerate() {
-                if !finite(*p) || !in_bounds(*p) {
-                    return Err(bad(
-                        format!("tours.{k}[{i}]"),
-                        format!("{p:?} lies outside the world bounds"),
-                    ));
-                }
-            }
-        }
-
-        let raster = build_raster(lo, f.cell_size, w, h, default_terrain, &areas, &objects)
-            .map_err(|(e, p)| bad(e, p))?;
+        let mut v = Validator::new(origin, &f)?;
+        let (w, h) = v.raster_size(&f)?;
+        v.check_truth_spacing(&f)?;
+        v.check_gps_origin(&f.gps_origin)?;
+        let default_terrain = v.default_terrain(&f.default_terrain)?;
+        let areas = v.areas(&f.terrain)?;
+        v.check_area_overlaps(&areas)?;
+        let objects = v.objects(&f.objects, &areas)?;
+        let hazards = v.hazards(&f.hazards)?;
+        v.check_tours(&f.tour, &f.tours)?;
+        let raster = build_raster(v.lo, f.cell_size, w, h, default_terrain, &areas, &objects)
+            .map_err(|(e, p)| v.bad(e, p))?;
         let spec = WorldSpec {
             name: f.name,
             description: f.description,
-            gps_origin: g,
+            gps_origin: f.gps_origin,
             bounds: f.bounds,
             cell_size: f.cell_size,
             default_terrain,
@@ -687,31 +414,7 @@ impl WorldSpec {
             truth_spacing: f.truth_spacing,
             raster,
         };
-        let s = f.start.position;
-        if !finite(s) || !in_bounds(s) || !f.start.yaw.is_finite() {
-            return Err(bad(
-                "start".into(),
-                format!("{s:?} is not a finite point inside the bounds"),
-            ));
-        }
-        match spec.terrain_at(s[0], s[1]) {
-            Some(c) if c.is_ground() => {}
-            c => {
-                return Err(bad(
-                    "start".into(),
-                    format!(
-                        "{s:?} is on {}, not on ground",
-                        c.map_or("nothing", |c| c.as_str())
-                    ),
-                ));
-            }
-        }
-        if let Some(o) = spec.object_at(s[0], s[1]) {
-            return Err(bad(
-                "start".into(),
-                format!("{s:?} lies inside object \"{}\"", o.name),
-            ));
-        }
+        v.check_start(&spec, &f.start)?;
         Ok(spec)
     }
 
@@ -813,6 +516,403 @@ fn unknown_class(name: &str) -> String {
 
 fn strictly_inside(p: P2, poly: &[P2]) -> bool {
     geom::point_in_polygon(p, poly) && geom::point_boundary_distance(p, poly) > 1e-6
+}
+
+/// The checks of a world file, in the order [`WorldSpec::from_json`] runs them: each names
+/// the offending entry in its error. Holds the file's origin, its bounds and the names
+/// claimed so far (terrain, objects and hazards share one namespace).
+struct Validator<'a> {
+    origin: &'a str,
+    lo: P2,
+    hi: P2,
+    names: BTreeMap<String, String>,
+}
+
+impl<'a> Validator<'a> {
+    /// Checks the name and the bounds, which every later check relies on.
+    fn new(origin: &'a str, f: &WorldFile) -> Result<Validator<'a>, SimError> {
+        let [lo, hi] = f.bounds;
+        let v = Validator {
+            origin,
+            lo,
+            hi,
+            names: BTreeMap::new(),
+        };
+        if f.name.trim().is_empty() {
+            return Err(v.bad("name".into(), "must not be empty".into()));
+        }
+        if !(finite(lo) && finite(hi) && lo[0] < hi[0] && lo[1] < hi[1]) {
+            return Err(v.bad(
+                "bounds".into(),
+                format!("need finite [min, max] with min < max, got {:?}", f.bounds),
+            ));
+        }
+        Ok(v)
+    }
+
+    fn bad(&self, entry: String, problem: String) -> SimError {
+        SimError::Invalid {
+            origin: self.origin.into(),
+            entry,
+            problem,
+        }
+    }
+
+    fn in_bounds(&self, p: P2) -> bool {
+        p[0] >= self.lo[0] && p[0] <= self.hi[0] && p[1] >= self.lo[1] && p[1] <= self.hi[1]
+    }
+
+    /// The raster's width and height in cells, for a cell size in [0.05, 10] m and at most
+    /// 16 M cells.
+    fn raster_size(&self, f: &WorldFile) -> Result<(usize, usize), SimError> {
+        if !(f.cell_size.is_finite() && f.cell_size >= 0.05 && f.cell_size <= 10.0) {
+            return Err(self.bad(
+                "cell_size".into(),
+                format!("must be in [0.05, 10] m, got {}", f.cell_size),
+            ));
+        }
+        let w = ((self.hi[0] - self.lo[0]) / f.cell_size).ceil() as usize;
+        let h = ((self.hi[1] - self.lo[1]) / f.cell_size).ceil() as usize;
+        if w.saturating_mul(h) > 16_000_000 {
+            return Err(self.bad(
+                "cell_size".into(),
+                format!("raster of {w} × {h} cells is too large (at most 16 M cells)"),
+            ));
+        }
+        Ok((w, h))
+    }
+
+    fn check_truth_spacing(&self, f: &WorldFile) -> Result<(), SimError> {
+        if !(f.truth_spacing.is_finite() && f.truth_spacing >= 2.0 * f.cell_size) {
+            return Err(self.bad(
+                "truth_spacing".into(),
+                format!(
+                    "must be at least two cells ({} m), got {}",
+                    2.0 * f.cell_size,
+                    f.truth_spacing
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn check_gps_origin(&self, g: &GpsOrigin) -> Result<(), SimError> {
+        if !(g.latitude.abs() <= 89.0 && g.longitude.abs() <= 180.0 && g.altitude.is_finite()) {
+            return Err(self.bad(
+                "gps_origin".into(),
+                format!("latitude must be within ±89° and longitude within ±180°, got {g:?}"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The class where no polygon lies: a known ground class.
+    fn default_terrain(&self, name: &str) -> Result<TerrainClass, SimError> {
+        let class = TerrainClass::parse(name)
+            .ok_or_else(|| self.bad("default_terrain".into(), unknown_class(name)))?;
+        if !class.is_ground() {
+            return Err(self.bad(
+                "default_terrain".into(),
+                format!("must be a ground class, not {class}"),
+            ));
+        }
+        Ok(class)
+    }
+
+    /// Records `name` for `entry`; a name already used is an error naming both entries.
+    fn claim(&mut self, entry: &str, name: &str) -> Result<(), SimError> {
+        if let Some(prev) = self.names.get(name) {
+            return Err(self.bad(
+                entry.into(),
+                format!("name \"{name}\" is already used by {prev}"),
+            ));
+        }
+        self.names.insert(name.to_string(), entry.to_string());
+        Ok(())
+    }
+
+    /// A simple polygon of at least 3 finite vertices inside the bounds, with an area.
+    fn check_polygon(&self, entry: &str, poly: &[P2]) -> Result<(), SimError> {
+        if poly.len() < 3 {
+            return Err(self.bad(
+                entry.into(),
+                format!("polygon needs at least 3 vertices, has {}", poly.len()),
+            ));
+        }
+        if let Some(i) = poly.iter().position(|p| !finite(*p)) {
+            return Err(self.bad(entry.into(), format!("vertex {i} is not finite")));
+        }
+        if let Some(i) = poly.iter().position(|p| !self.in_bounds(*p)) {
+            return Err(self.bad(
+                entry.into(),
+                format!("vertex {i} {:?} lies outside the world bounds", poly[i]),
+            ));
+        }
+        if let Some((i, j)) = geom::self_crossing(poly) {
+            return Err(self.bad(
+                entry.into(),
+                format!("polygon is not simple: edges {i} and {j} cross"),
+            ));
+        }
+        if geom::area(poly) < 1e-6 {
+            return Err(self.bad(entry.into(), "polygon has zero area".into()));
+        }
+        Ok(())
+    }
+
+    /// The terrain polygons: named, of a known class, buildings (only they) with a height.
+    fn areas(&mut self, terrain: &[AreaFile]) -> Result<Vec<Area>, SimError> {
+        let mut areas = Vec::with_capacity(terrain.len());
+        for (i, a) in terrain.iter().enumerate() {
+            let entry = format!("terrain[{i}] \"{}\"", a.name);
+            if a.name.trim().is_empty() {
+                return Err(self.bad(entry, "name must not be empty".into()));
+            }
+            self.claim(&entry, &a.name)?;
+            let class = TerrainClass::parse(&a.class)
+                .ok_or_else(|| self.bad(entry.clone(), unknown_class(&a.class)))?;
+            self.check_polygon(&entry, &a.polygon)?;
+            let height = self.area_height(&entry, class, a.height)?;
+            areas.push(Area {
+                name: a.name.clone(),
+                class,
+                polygon: a.polygon.clone(),
+                height,
+            });
+        }
+        Ok(areas)
+    }
+
+    /// A building's roof height in (0, 1000) m; 0 for the other classes, which take none.
+    fn area_height(
+        &self,
+        entry: &str,
+        class: TerrainClass,
+        height: Option<f64>,
+    ) -> Result<f64, SimError> {
+        match (class, height) {
+            (TerrainClass::Building, Some(h)) if h.is_finite() && h > 0.0 && h < 1000.0 => Ok(h),
+            (TerrainClass::Building, Some(h)) => Err(self.bad(
+                entry.into(),
+                format!("building height must be in (0, 1000) m, got {h}"),
+            )),
+            (TerrainClass::Building, None) => {
+                Err(self.bad(entry.into(), "a building needs a height".into()))
+            }
+            (_, Some(_)) => Err(self.bad(
+                entry.into(),
+                format!("height is only for buildings, not {class}"),
+            )),
+            (_, None) => Ok(0.0),
+        }
+    }
+
+    /// No two terrain polygons overlap: no crossing edges, no vertex strictly inside another.
+    fn check_area_overlaps(&self, areas: &[Area]) -> Result<(), SimError> {
+        for i in 0..areas.len() {
+            for j in 0..i {
+                let (a, b) = (&areas[i], &areas[j]);
+                let (ba, bb) = (geom::bbox(&a.polygon), geom::bbox(&b.polygon));
+                if ba[0] > bb[2] || bb[0] > ba[2] || ba[1] > bb[3] || bb[1] > ba[3] {
+                    continue;
+                }
+                let inside = a.polygon.iter().any(|p| strictly_inside(*p, &b.polygon))
+                    || b.polygon.iter().any(|p| strictly_inside(*p, &a.polygon));
+                if inside || geom::polygons_cross(&a.polygon, &b.polygon) {
+                    return Err(self.bad(
+                        format!("terrain[{i}] \"{}\"", a.name),
+                        format!("overlaps terrain[{j}] \"{}\"", b.name),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The objects: valid node names, boxes of sane size inside the bounds and outside every
+    /// building, with a label (from the name when not given).
+    fn objects(&mut self, files: &[ObjectFile], areas: &[Area]) -> Result<Vec<Object>, SimError> {
+        let mut objects = Vec::with_capacity(files.len());
+        for (i, o) in files.iter().enumerate() {
+            let entry = format!("objects[{i}] \"{}\"", o.name);
+            semantic_map::node::validate_name(&o.name)
+                .map_err(|e| self.bad(entry.clone(), e.to_string()))?;
+            self.claim(&entry, &o.name)?;
+            let corners = self.object_footprint(&entry, o)?;
+            if let Some(j) = building_under(o.position, &corners, areas) {
+                return Err(self.bad(
+                    entry,
+                    format!("lies inside building terrain[{j}] \"{}\"", areas[j].name),
+                ));
+            }
+            let label = o
+                .label
+                .clone()
+                .unwrap_or_else(|| semantic_map::node::label_from_name(&o.name));
+            if label.trim().is_empty() {
+                return Err(self.bad(entry, "label must not be empty".into()));
+            }
+            objects.push(Object {
+                name: o.name.clone(),
+                label,
+                position: o.position,
+                size: o.size,
+                yaw: o.yaw,
+                description: o.description.clone(),
+                attributes: o.attributes.clone(),
+                corners,
+            });
+        }
+        Ok(objects)
+    }
+
+    /// The corners of an object's box, checked: a finite position, sizes in (0, 100] m, a
+    /// finite yaw, every corner inside the bounds.
+    fn object_footprint(&self, entry: &str, o: &ObjectFile) -> Result<Vec<P2>, SimError> {
+        if !finite(o.position) || !self.in_bounds(o.position) {
+            return Err(self.bad(
+                entry.into(),
+                format!(
+                    "position {:?} is not a finite point inside the world bounds",
+                    o.position
+                ),
+            ));
+        }
+        if o.size
+            .iter()
+            .any(|s| !(s.is_finite() && *s > 0.0 && *s <= 100.0))
+        {
+            return Err(self.bad(
+                entry.into(),
+                format!("size {:?} must be three lengths in (0, 100] m", o.size),
+            ));
+        }
+        if !o.yaw.is_finite() {
+            return Err(self.bad(entry.into(), "yaw is not finite".into()));
+        }
+        let corners = geom::box_corners(o.position, o.size[0], o.size[1], o.yaw);
+        if let Some(k) = corners.iter().position(|p| !self.in_bounds(*p)) {
+            return Err(self.bad(
+                entry.into(),
+                format!("corner {k} lies outside the world bounds"),
+            ));
+        }
+        Ok(corners)
+    }
+
+    /// The hazards: valid node names, polygons, heights in (0, 100] m, and a time span
+    /// starting at `from` ≥ 0 and ending (if it does) after it.
+    fn hazards(&mut self, files: &[HazardFile]) -> Result<Vec<Hazard>, SimError> {
+        let mut hazards = Vec::with_capacity(files.len());
+        for (i, hz) in files.iter().enumerate() {
+            let entry = format!("hazards[{i}] \"{}\"", hz.name);
+            semantic_map::node::validate_name(&hz.name)
+                .map_err(|e| self.bad(entry.clone(), e.to_string()))?;
+            self.claim(&entry, &hz.name)?;
+            self.check_polygon(&entry, &hz.polygon)?;
+            if !(hz.height.is_finite() && hz.height > 0.0 && hz.height <= 100.0) {
+                return Err(self.bad(
+                    entry,
+                    format!("height must be in (0, 100] m, got {}", hz.height),
+                ));
+            }
+            if !(hz.from.is_finite() && hz.from >= 0.0) {
+                return Err(self.bad(entry, format!("from must be a time ≥ 0 s, got {}", hz.from)));
+            }
+            if let Some(u) = hz.until
+                && !(u.is_finite() && u > hz.from)
+            {
+                return Err(self.bad(
+                    entry,
+                    format!("until ({u}) must come after from ({})", hz.from),
+                ));
+            }
+            hazards.push(Hazard {
+                name: hz.name.clone(),
+                label: hz
+                    .label
+                    .clone()
+                    .unwrap_or_else(|| semantic_map::node::label_from_name(&hz.name)),
+                polygon: hz.polygon.clone(),
+                height: hz.height,
+                from: hz.from,
+                until: hz.until,
+                description: hz.description.clone(),
+            });
+        }
+        Ok(hazards)
+    }
+
+    /// Every tour point inside the bounds; per-platform tours only for known platforms.
+    fn check_tours(&self, tour: &[P2], tours: &BTreeMap<String, Vec<P2>>) -> Result<(), SimError> {
+        for (i, p) in tour.iter().enumerate() {
+            if !finite(*p) || !self.in_bounds(*p) {
+                return Err(self.bad(
+                    format!("tour[{i}]"),
+                    format!("{p:?} lies outside the world bounds"),
+                ));
+            }
+        }
+        for (k, pts) in tours {
+            if behaviors::team::Platform::parse(k).is_none_or(|p| p.as_str() != k) {
+                return Err(self.bad(
+                    format!("tours.{k}"),
+                    "not a platform name (jackal, husky, spot, warthog, uav)".into(),
+                ));
+            }
+            for (i, p) in pts.iter().enumerate() {
+                if !finite(*p) || !self.in_bounds(*p) {
+                    return Err(self.bad(
+                        format!("tours.{k}[{i}]"),
+                        format!("{p:?} lies outside the world bounds"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The start lies inside the bounds, on ground and outside every object.
+    fn check_start(&self, spec: &WorldSpec, start: &StartFile) -> Result<(), SimError> {
+        let s = start.position;
+        if !finite(s) || !self.in_bounds(s) || !start.yaw.is_finite() {
+            return Err(self.bad(
+                "start".into(),
+                format!("{s:?} is not a finite point inside the bounds"),
+            ));
+        }
+        match spec.terrain_at(s[0], s[1]) {
+            Some(c) if c.is_ground() => {}
+            c => {
+                return Err(self.bad(
+                    "start".into(),
+                    format!(
+                        "{s:?} is on {}, not on ground",
+                        c.map_or("nothing", |c| c.as_str())
+                    ),
+                ));
+            }
+        }
+        if let Some(o) = spec.object_at(s[0], s[1]) {
+            return Err(self.bad(
+                "start".into(),
+                format!("{s:?} lies inside object \"{}\"", o.name),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The index of a building that the box (`position`, `corners`) overlaps, if any.
+fn building_under(position: P2, corners: &[P2], areas: &[Area]) -> Option<usize> {
+    areas.iter().position(|a| {
+        a.class == TerrainClass::Building
+            && (geom::point_in_polygon(position, &a.polygon)
+                || corners
+                    .iter()
+                    .any(|p| geom::point_in_polygon(*p, &a.polygon))
+                || geom::polygons_cross(corners, &a.polygon))
+    })
 }
 
 fn build_raster(
