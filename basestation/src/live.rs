@@ -571,7 +571,7 @@ impl Live {
                         (d.created_unix_ns, d.batch.stamp),
                     );
                 }
-                let replies = mission.receive(now(), message);
+                let replies = mission.receive(now(), message)?;
                 if let Some(lags) = &mut lag_log {
                     // Everything newly applied (a batch and any it unblocked).
                     let applied_ns = unix_ns();
@@ -608,7 +608,7 @@ impl Live {
             }
             if planning {
                 let round_before = mission.round();
-                let sent = mission.step(now(), &mut planner);
+                let sent = mission.step(now(), &mut planner)?;
                 for w in planner.warnings.drain(..) {
                     *warnings.entry("planner".into()).or_default() += 1;
                     say(format!("warning: {w}"));

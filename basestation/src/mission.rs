@@ -121,6 +121,37 @@ pub enum MissionError {
         /// What is wrong.
         message: String,
     },
+    /// The event sink refused an event, so the mission did not apply it (a restart would
+    /// not replay it).
+    #[error("{event} event not recorded, so not applied: {source}")]
+    NotRecorded {
+        /// The event's kind (`inbound`, `planned`, `dispatched`, …).
+        event: &'static str,
+        /// The sink's error.
+        source: std::io::Error,
+    },
+}
+
+impl Event {
+    /// The event's kind, as its `event` tag in the log.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Event::Inbound { .. } => "inbound",
+            Event::Planned { .. } => "planned",
+            Event::Dispatched { .. } => "dispatched",
+            Event::Lost { .. } => "lost",
+            Event::Unassignable { .. } => "unassignable",
+            Event::Adopted { .. } => "adopted",
+            Event::Silent { .. } => "silent",
+        }
+    }
+}
+
+/// Where a mission's events go before they take effect (the durable log that a restarted
+/// basestation replays).
+pub trait EventSink {
+    /// Records one event.
+    fn append(&mut self, event: &Event) -> std::io::Result<()>;
 }
 
 /// An append-only, fsync'd JSON-lines event log.
@@ -192,6 +223,12 @@ impl EventLog {
         };
         self.file.write_all(line.as_bytes()).map_err(io)?;
         self.file.sync_data().map_err(io)
+    }
+}
+
+impl EventSink for EventLog {
+    fn append(&mut self, event: &Event) -> std::io::Result<()> {
+        EventLog::append(self, event).map_err(std::io::Error::other)
     }
 }
 
@@ -347,7 +384,7 @@ pub struct Mission {
     answers: Vec<String>,
     answer: Option<String>,
     needs_plan: bool,
-    log: Option<EventLog>,
+    log: Option<Box<dyn EventSink + Send>>,
 }
 
 impl Mission {
@@ -356,7 +393,7 @@ impl Mission {
         config: MissionConfig,
         team: Vec<TeamMember>,
         prior: SemanticMap,
-        log: Option<EventLog>,
+        log: Option<Box<dyn EventSink + Send>>,
     ) -> Self {
         Mission {
             config,
@@ -401,19 +438,23 @@ impl Mission {
         for event in &events {
             mission.apply(event);
         }
-        mission.log = Some(log);
+        mission.log = Some(Box::new(log));
         // Heartbeats of the replay are stale: redelivery waits for fresh ones.
         mission.beats.clear();
         Ok((mission, Vec::new()))
     }
 
-    fn record(&mut self, event: Event) -> Vec<(String, to_agent::Message)> {
-        if let Some(log) = &mut self.log
-            && let Err(e) = log.append(&event)
-        {
-            eprintln!("warning: {e}");
+    /// Records `event`, then applies it; returns the messages it implies. An event the sink
+    /// refuses is not applied: the mission stays what its log replays to.
+    fn record(&mut self, event: Event) -> Result<Vec<(String, to_agent::Message)>, MissionError> {
+        if let Some(log) = &mut self.log {
+            log.append(&event)
+                .map_err(|source| MissionError::NotRecorded {
+                    event: event.kind(),
+                    source,
+                })?;
         }
-        self.apply(&event)
+        Ok(self.apply(&event))
     }
 
     /// Applies an event to the state; returns the messages it implies (acks).
@@ -691,12 +732,13 @@ impl Mission {
         })
     }
 
-    /// Takes one message from an agent; returns the replies (acks, resend requests).
+    /// Takes one message from an agent; returns the replies (acks, resend requests). A
+    /// message that cannot be recorded is not taken (no reply: the agent sends it again).
     pub fn receive(
         &mut self,
         now: f64,
         message: to_basestation::Message,
-    ) -> Vec<(String, to_agent::Message)> {
+    ) -> Result<Vec<(String, to_agent::Message)>, MissionError> {
         if let to_basestation::Message::Snapshot(reply) = &message {
             let robot = reply.robot.clone();
             return match self.snapshot_batch(&robot, &reply.snapshot) {
@@ -705,22 +747,25 @@ impl Mission {
                     robot,
                     batch,
                 }),
-                None => Vec::new(),
+                None => Ok(Vec::new()),
             };
         }
         self.record(Event::Inbound { at: now, message })
     }
 
     /// Advances the mission at time `now`: silent subtasks fail, a planning round runs when
-    /// needed, ready subtasks go to free robots. Returns the messages to send.
+    /// needed, ready subtasks go to free robots. Returns the messages to send. An event that
+    /// cannot be recorded ends the step with the error, unapplied; what was recorded before
+    /// it stands (a subtask recorded as dispatched but not sent is sent again once its
+    /// robot's heartbeat shows it lacks it).
     pub fn step(
         &mut self,
         now: f64,
         planner: &mut dyn Planner,
-    ) -> Vec<(String, to_agent::Message)> {
+    ) -> Result<Vec<(String, to_agent::Message)>, MissionError> {
         let mut out = Vec::new();
         if self.answer.is_some() {
-            return out;
+            return Ok(out);
         }
         // Silence: a dispatched subtask past its deadline, or whose robot stopped talking.
         let silent: Vec<(u64, f64)> = self
@@ -745,7 +790,7 @@ impl Mission {
                 at: now,
                 subtask,
                 for_s,
-            });
+            })?;
         }
         // Delivery: a dispatched subtask that a heartbeat received long enough after it was
         // sent does not show (idle, nothing queued, every outcome acknowledged, so it did not
@@ -785,7 +830,7 @@ impl Mission {
                     subtask: id,
                     boot,
                     replacement,
-                });
+                })?;
             }
         }
         // A ready subtask no responsive robot is capable of fails, so that the planner
@@ -844,7 +889,7 @@ impl Mission {
                 at: now,
                 subtask,
                 reason,
-            });
+            })?;
         }
         // Drop pending subtasks whose prerequisite failed.
         let failed: Vec<u64> = self
@@ -904,9 +949,9 @@ impl Mission {
                 unavailable: self.silent_robots.iter().cloned().collect(),
             };
             let output = planner.plan(&request);
-            self.record(Event::Planned { at: now, output });
+            self.record(Event::Planned { at: now, output })?;
             if self.answer.is_some() {
-                return out;
+                return Ok(out);
             }
         }
         // Dispatch ready subtasks to free robots.
@@ -925,7 +970,7 @@ impl Mission {
             })
             .collect();
         if ready.is_empty() {
-            return out;
+            return Ok(out);
         }
         let busy: Vec<&str> = self
             .subtasks
@@ -951,7 +996,7 @@ impl Mission {
             self.replica.map(),
             None,
         ) else {
-            return out;
+            return Ok(out);
         };
         for d in round.dispatched {
             let id = self.subtasks[d.task].id;
@@ -961,11 +1006,11 @@ impl Mission {
                 subtask: id,
                 robot: d.robot.clone(),
                 boot,
-            });
+            })?;
             self.sent_at.insert(id, now);
             out.push((d.robot, self.subtask_message(&self.subtasks[d.task])));
         }
-        out
+        Ok(out)
     }
 
     /// Robots whose delta stream has a gap, with the first sequence number missing.

@@ -467,7 +467,11 @@ pub fn run_mission(
     while now <= opts.max_sim_s {
         if now >= next_step {
             next_step += opts.basestation_dt;
-            inbox.extend(mission.step(now, &mut planner));
+            inbox.extend(
+                mission
+                    .step(now, &mut planner)
+                    .map_err(|e| setup(e.to_string()))?,
+            );
             if mission.answer().is_some() {
                 break;
             }
@@ -480,7 +484,11 @@ pub fn run_mission(
             }
             for (key, bytes) in r.agent.take_outgoing() {
                 match to_basestation::decode(&bytes) {
-                    Ok(message) => inbox.extend(mission.receive(now, message)),
+                    Ok(message) => inbox.extend(
+                        mission
+                            .receive(now, message)
+                            .map_err(|e| setup(e.to_string()))?,
+                    ),
                     Err(e) => eprintln!("warning: {}: message on {key}: {e}", m.name),
                 }
             }

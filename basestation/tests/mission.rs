@@ -4,8 +4,10 @@
 //! subtask twice, and the mission ends with an answer.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
-use basestation::mission::{Mission, MissionConfig, SubtaskState};
+use basestation::mission::{Event, EventLog, EventSink, Mission, MissionConfig, SubtaskState};
 use basestation::offline::OfflinePlanner;
 use basestation::team::parse_team;
 use behaviors::Outcome;
@@ -148,10 +150,10 @@ fn triage_mission_with_silence_restart_and_answer() {
     let mut now = 0.0;
     let mut restarted = false;
     while mission.answer().is_none() && now < 2000.0 {
-        let sent = mission.step(now, &mut planner);
+        let sent = mission.step(now, &mut planner).unwrap();
         agents.take(now, sent);
         for message in agents.tick(now) {
-            let replies = mission.receive(now, message);
+            let replies = mission.receive(now, message).unwrap();
             agents.take(now, replies);
         }
         now += 5.0;
@@ -212,4 +214,97 @@ fn triage_mission_with_silence_restart_and_answer() {
         "no subtask dispatched twice"
     );
     assert!(mission.map().contains("discovered_person_0"));
+}
+
+/// A log that fails its appends while `failing` is set (a full disk), writing through to a
+/// real event log otherwise.
+struct FlakyLog {
+    log: EventLog,
+    failing: Arc<AtomicBool>,
+}
+
+impl EventSink for FlakyLog {
+    fn append(&mut self, event: &Event) -> std::io::Result<()> {
+        if self.failing.load(Ordering::SeqCst) {
+            return Err(std::io::Error::other("no space left on device"));
+        }
+        EventSink::append(&mut self.log, event)
+    }
+}
+
+#[test]
+fn an_event_the_log_refuses_is_not_applied() {
+    let dir = std::env::temp_dir().join(format!("mission-flaky-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("mission.jsonl");
+    let team = parse_team(TEAM).unwrap();
+    let prior = parse_prior_map(PRIOR).unwrap();
+    let config = MissionConfig::new(MISSION);
+    let failing = Arc::new(AtomicBool::new(false));
+    let (log, _) = EventLog::open(&path).unwrap();
+    let sink = FlakyLog {
+        log,
+        failing: failing.clone(),
+    };
+    let mut mission = Mission::new(
+        config.clone(),
+        team.clone(),
+        prior.clone(),
+        Some(Box::new(sink)),
+    );
+    let mut planner = OfflinePlanner::default();
+    // The first round is planned and dispatched while the log works.
+    let sent = mission.step(0.0, &mut planner).unwrap();
+    let (robot, first) = sent
+        .iter()
+        .find_map(|(r, m)| match m {
+            to_agent::Message::Subtask(s) => Some((r.clone(), s.clone())),
+            _ => None,
+        })
+        .expect("round 1 dispatches a subtask");
+    // The disk fills: an outcome and a planning step cannot be recorded.
+    failing.store(true, Ordering::SeqCst);
+    let outcome = Outcome::success(first.id, &robot, &first.call);
+    let error = mission
+        .receive(
+            10.0,
+            to_basestation::Message::Outcome(OutcomeReport::new(1, 10.0, outcome)),
+        )
+        .expect_err("the caller learns that the outcome was not recorded");
+    assert!(
+        error.to_string().contains("inbound event not recorded")
+            && error.to_string().contains("no space left"),
+        "{error}"
+    );
+    let state = |m: &Mission| {
+        m.subtasks()
+            .iter()
+            .find(|s| s.id == first.id)
+            .map(|s| s.state.clone())
+    };
+    assert!(
+        matches!(state(&mission), Some(SubtaskState::Dispatched { .. })),
+        "an unrecorded outcome must not finish the subtask: {:?}",
+        state(&mission)
+    );
+    // Nor does a step dispatch what it cannot record.
+    let dispatched = |m: &Mission| {
+        m.subtasks()
+            .iter()
+            .filter(|s| matches!(s.state, SubtaskState::Dispatched { .. }))
+            .count()
+    };
+    let before = dispatched(&mission);
+    assert!(mission.step(10.0, &mut planner).is_err() || dispatched(&mission) == before);
+    assert_eq!(dispatched(&mission), before);
+    // What the mission holds is exactly what the log replays to.
+    failing.store(false, Ordering::SeqCst);
+    drop(mission);
+    let (resumed, _) = Mission::resume(config, team, prior, &path).unwrap();
+    assert!(matches!(
+        state(&resumed),
+        Some(SubtaskState::Dispatched { .. })
+    ));
+    assert_eq!(dispatched(&resumed), before);
 }

@@ -189,10 +189,10 @@ fn run(
         // The agents report in first (as `basestation run` waits for the team).
         hook(now, team, mission);
         for message in team.tick(now) {
-            let replies = mission.receive(now, message);
+            let replies = mission.receive(now, message).unwrap();
             team.take(now, replies);
         }
-        let sent = mission.step(now, planner);
+        let sent = mission.step(now, planner).unwrap();
         team.take(now, sent);
         now += 5.0;
     }

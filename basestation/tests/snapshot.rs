@@ -48,8 +48,12 @@ fn snapshot_closes_an_unhealed_gap_and_replays() {
         Mission::resume(config.clone(), team.clone(), prior.clone(), &log).unwrap();
     let node = |name: &str, x: f64| DeltaOp::AddNodes(vec![Node::region(name, x, 2.0)]);
     // jackal_1 batch 1 arrives, 2 is lost for good, 3 is held behind the gap.
-    mission.receive(1.0, deltas("jackal_1", 1, vec![node("j_1", 1.0)]));
-    let replies = mission.receive(3.0, deltas("jackal_1", 3, vec![node("j_3", 3.0)]));
+    mission
+        .receive(1.0, deltas("jackal_1", 1, vec![node("j_1", 1.0)]))
+        .unwrap();
+    let replies = mission
+        .receive(3.0, deltas("jackal_1", 3, vec![node("j_3", 3.0)]))
+        .unwrap();
     assert!(
         replies.iter().any(|(_, m)| matches!(
             m,
@@ -64,7 +68,9 @@ fn snapshot_closes_an_unhealed_gap_and_replays() {
     assert_eq!(acks(&replies), vec![1]);
     assert_eq!(mission.delta_gaps().get("jackal_1"), Some(&2));
     // Another robot's node the jackal never saw must survive the adoption.
-    mission.receive(4.0, deltas("husky_1", 1, vec![node("h_1", 9.0)]));
+    mission
+        .receive(4.0, deltas("husky_1", 1, vec![node("h_1", 9.0)]))
+        .unwrap();
     // The jackal's snapshot: its map with batches 1..=3 (the prior, j_1, j_2, j_3, an edge).
     let mut theirs = prior.clone();
     for (seq, ops) in [
@@ -90,7 +96,7 @@ fn snapshot_closes_an_unhealed_gap_and_replays() {
             map: theirs,
         },
     }));
-    let replies = mission.receive(10.0, snapshot.clone());
+    let replies = mission.receive(10.0, snapshot.clone()).unwrap();
     assert_eq!(acks(&replies), vec![3]);
     assert!(mission.delta_gaps().is_empty());
     for n in ["j_1", "j_2", "j_3", "h_1", "ground_1"] {
@@ -99,8 +105,10 @@ fn snapshot_closes_an_unhealed_gap_and_replays() {
     assert!(mission.map().edge("j_1", "j_2").is_some());
     assert_eq!(mission.applied_seqs().get("jackal_1"), Some(&3));
     // An old snapshot again changes nothing; batch 4 follows on.
-    assert!(acks(&mission.receive(11.0, snapshot)).is_empty());
-    let replies = mission.receive(12.0, deltas("jackal_1", 4, vec![node("j_4", 4.0)]));
+    assert!(acks(&mission.receive(11.0, snapshot).unwrap()).is_empty());
+    let replies = mission
+        .receive(12.0, deltas("jackal_1", 4, vec![node("j_4", 4.0)]))
+        .unwrap();
     assert_eq!(acks(&replies), vec![4]);
     let map = mission.map().clone();
     // The restarted basestation replays to the same map.
