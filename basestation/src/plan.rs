@@ -78,33 +78,70 @@ impl Plan {
     }
 }
 
-/// Extracts the JSON object from a model reply (bare, or inside ``` fences / prose).
-fn json_object(reply: &str) -> Option<&str> {
-    let start = reply.find('{')?;
-    match reply.rfind('}') {
-        Some(end) if end > start => Some(&reply[start..=end]),
-        // Cut off: hand the rest to the JSON parser, which says where it ends.
-        _ => Some(&reply[start..]),
+/// The JSON text of a model reply: the inside of its first fenced block that holds JSON
+/// (```` ```json ```` or a bare fence around an object), else the whole reply.
+fn fenced_json(reply: &str) -> &str {
+    let mut rest = reply;
+    while let Some(open) = rest.find("```") {
+        let after = &rest[open + 3..];
+        let body = after
+            .strip_prefix("json")
+            .or_else(|| after.strip_prefix("JSON"))
+            .unwrap_or(after);
+        let body = match body.find("```") {
+            Some(close) => &body[..close],
+            None => body,
+        };
+        if body.trim_start().starts_with(['{', '[']) {
+            return body;
+        }
+        match after.find("```") {
+            Some(close) => rest = &after[close + 3..],
+            None => break,
+        }
+    }
+    reply
+}
+
+/// The first complete JSON value of `text`, from its first `{` or `[` to where that value
+/// ends (prose after it, braces included, is not read). `Ok(None)`: no `{` or `[` at all.
+fn first_json_value(text: &str) -> Result<Option<&str>, serde_json::Error> {
+    let Some(start) = text.find(['{', '[']) else {
+        return Ok(None);
+    };
+    let mut values =
+        serde_json::Deserializer::from_str(&text[start..]).into_iter::<serde::de::IgnoredAny>();
+    match values.next() {
+        Some(Ok(_)) => Ok(Some(&text[start..start + values.byte_offset()])),
+        Some(Err(e)) => Err(e),
+        None => Ok(None),
     }
 }
 
 /// Parses a planner reply into a plan, or the feedback explaining every problem found.
 pub fn parse_reply(reply: &str) -> Result<(PlannerOutput, Plan), Vec<String>> {
-    let Some(body) = json_object(reply) else {
-        return Err(vec![
-            "the reply holds no JSON object; answer with a single JSON object following the output format".to_string(),
-        ]);
+    let not_json = |e: serde_json::Error| {
+        vec![format!(
+            "the reply is not valid JSON for the output format (line {} column {} of its JSON: {e}); return the full JSON object again",
+            e.line(),
+            e.column()
+        )]
     };
-    let output: PlannerOutput = match serde_json::from_str(body) {
-        Ok(output) => output,
-        Err(e) => {
-            return Err(vec![format!(
-                "the reply is not valid JSON for the output format (line {} column {}: {e}); return the full JSON object again",
-                e.line(),
-                e.column()
-            )]);
+    let body = match first_json_value(fenced_json(reply)) {
+        Ok(Some(body)) => body,
+        Ok(None) => {
+            return Err(vec![
+                "the reply holds no JSON object; answer with a single JSON object following the output format".to_string(),
+            ]);
         }
+        Err(e) => return Err(not_json(e)),
     };
+    if !body.starts_with('{') {
+        return Err(vec![
+            "the reply's JSON is an array, not an object; answer with a single JSON object following the output format".to_string(),
+        ]);
+    }
+    let output: PlannerOutput = serde_json::from_str(body).map_err(not_json)?;
     let plan = plan_from_output(&output)?;
     Ok((output, plan))
 }

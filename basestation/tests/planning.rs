@@ -207,3 +207,40 @@ fn offline_planner_on_the_triage_mission() {
     let done = planner.plan(MISSION, &team, &map, &state);
     assert!(done.mission_answer.contains("A person lies near ground_2."));
 }
+
+#[test]
+fn the_first_complete_json_value_of_a_reply_is_the_plan() {
+    let a = "ugv_navigate(region_node='ground_3', ugv_type='jackal')";
+    let plan_text = reply(&[a], &[]);
+    // Prose after the object that holds a brace of its own.
+    let (_, plan) = parse_reply(&format!(
+        "{plan_text}\nNote: the jackal relays (see {{comms}} above)."
+    ))
+    .unwrap();
+    assert_eq!(plan.task_strings(), vec![a.to_string()]);
+    // Prose before, with a brace, then a fenced block.
+    let (_, plan) = parse_reply(&format!(
+        "I considered {{the map}} first.\n```json\n{plan_text}\n```\nThat is all {{really}}."
+    ))
+    .unwrap();
+    assert_eq!(plan.task_strings(), vec![a.to_string()]);
+    // Two objects: the first one counts.
+    let other = reply(&["uav_explore_to(x=45.0, y=100.0)"], &[]);
+    let (_, plan) = parse_reply(&format!("{plan_text} {other}")).unwrap();
+    assert_eq!(plan.task_strings(), vec![a.to_string()]);
+    // A reply cut off inside the object says so.
+    let cut = &plan_text[..plan_text.len() / 2];
+    let feedback = parse_reply(cut).unwrap_err();
+    assert!(
+        feedback[0].starts_with("the reply is not valid JSON") && feedback[0].contains("EOF"),
+        "{feedback:?}"
+    );
+    // A value of the wrong shape says what was expected where.
+    let feedback = parse_reply("{\"tasks\": 3}").unwrap_err();
+    assert!(
+        feedback[0].starts_with("the reply is not valid JSON")
+            && feedback[0].contains("expected a sequence")
+            && feedback[0].contains("column"),
+        "{feedback:?}"
+    );
+}
