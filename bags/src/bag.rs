@@ -1082,8 +1082,32 @@ fn read_db3(path: &Path, c: &mut Collector) -> Result<(), BagError> {
     Ok(())
 }
 
-fn yaml_str<'a>(v: &'a serde_yaml::Value, key: &str) -> Option<&'a str> {
-    v.get(key).and_then(|x| x.as_str())
+/// What a rosbag2 `metadata.yaml` says that reading needs; other keys are ignored.
+#[derive(serde::Deserialize)]
+struct Metadata {
+    rosbag2_bagfile_information: BagfileInformation,
+}
+
+#[derive(serde::Deserialize, Default)]
+#[serde(default)]
+struct BagfileInformation {
+    compression_format: String,
+    compression_mode: String,
+    relative_file_paths: Vec<String>,
+    topics_with_message_count: Vec<TopicMessageCount>,
+}
+
+#[derive(serde::Deserialize, Default)]
+#[serde(default)]
+struct TopicMessageCount {
+    topic_metadata: TopicMetadata,
+    message_count: u64,
+}
+
+#[derive(serde::Deserialize, Default)]
+#[serde(default)]
+struct TopicMetadata {
+    name: String,
 }
 
 fn open_dir(dir: &Path, options: &OpenOptions) -> Result<Bag, BagError> {
@@ -1093,43 +1117,29 @@ fn open_dir(dir: &Path, options: &OpenOptions) -> Result<Bag, BagError> {
     let mut expected: Vec<(String, u64)> = Vec::new();
     let listed: Vec<PathBuf> = match std::fs::read_to_string(&meta_path) {
         Ok(text) => {
-            let doc: serde_yaml::Value =
-                serde_yaml::from_str(&text).map_err(|e| BagError::Metadata {
+            let info = serde_saphyr::from_str::<Metadata>(&text)
+                .map_err(|e| BagError::Metadata {
                     path: meta_path.clone(),
                     detail: e.to_string(),
-                })?;
-            let info =
-                doc.get("rosbag2_bagfile_information")
-                    .ok_or_else(|| BagError::Metadata {
-                        path: meta_path.clone(),
-                        detail: "no rosbag2_bagfile_information key".into(),
-                    })?;
-            if let Some(mode) = yaml_str(info, "compression_mode").filter(|m| !m.is_empty()) {
-                c.errors.push(format!("{}: compression_mode {mode:?} ({}) is not supported; compressed splits will not read", meta_path.display(), yaml_str(info, "compression_format").unwrap_or("")));
+                })?
+                .rosbag2_bagfile_information;
+            if !info.compression_mode.is_empty() {
+                c.errors.push(format!(
+                    "{}: compression_mode {:?} ({}) is not supported; compressed splits will not read",
+                    meta_path.display(),
+                    info.compression_mode,
+                    info.compression_format
+                ));
             }
-            if let Some(topics) = info
-                .get("topics_with_message_count")
-                .and_then(|t| t.as_sequence())
-            {
-                for t in topics {
-                    let name = t
-                        .get("topic_metadata")
-                        .and_then(|m| yaml_str(m, "name"))
-                        .unwrap_or("")
-                        .to_string();
-                    let n = t.get("message_count").and_then(|m| m.as_u64()).unwrap_or(0);
-                    expected.push((name, n));
-                }
-            }
-            info.get("relative_file_paths")
-                .and_then(|p| p.as_sequence())
-                .map(|s| {
-                    s.iter()
-                        .filter_map(|p| p.as_str())
-                        .map(|p| dir.join(p))
-                        .collect()
-                })
-                .unwrap_or_default()
+            expected.extend(
+                info.topics_with_message_count
+                    .into_iter()
+                    .map(|t| (t.topic_metadata.name, t.message_count)),
+            );
+            info.relative_file_paths
+                .iter()
+                .map(|p| dir.join(p))
+                .collect()
         }
         Err(e) => {
             let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -1183,4 +1193,78 @@ fn open_dir(dir: &Path, options: &OpenOptions) -> Result<Bag, BagError> {
         }
     }
     Ok(bag)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `metadata.yaml` as `ros2 bag record` writes it (Jazzy, version 8): nested QoS lists,
+    /// QoS as an embedded YAML string (older versions), a null `custom_data`, keys not read.
+    const RECORDED: &str = r#"rosbag2_bagfile_information:
+  version: 8
+  storage_identifier: mcap
+  duration:
+    nanoseconds: 5012345678
+  starting_time:
+    nanoseconds_since_epoch: 1700000000000000000
+  message_count: 120
+  topics_with_message_count:
+    - topic_metadata:
+        name: /scan
+        type: sensor_msgs/msg/LaserScan
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: 3
+            depth: 0
+            reliability: 1
+            durability: 2
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_5f0a
+      message_count: 100
+    - topic_metadata:
+        name: /tf
+        type: tf2_msgs/msg/TFMessage
+        serialization_format: cdr
+        offered_qos_profiles: "- history: 3\n  depth: 0\n  reliability: 1\n"
+        type_description_hash: RIHS01_9e1c
+      message_count: 20
+  compression_format: ""
+  compression_mode: ""
+  relative_file_paths:
+    - rec_0.mcap
+    - rec_1.mcap
+  files:
+    - path: rec_0.mcap
+      starting_time:
+        nanoseconds_since_epoch: 1700000000000000000
+      duration:
+        nanoseconds: 5012345678
+      message_count: 120
+  custom_data: ~
+  ros_distro: jazzy
+"#;
+
+    #[test]
+    fn recorded_metadata_yaml_reads() {
+        let info = serde_saphyr::from_str::<Metadata>(RECORDED)
+            .unwrap()
+            .rosbag2_bagfile_information;
+        assert_eq!(info.relative_file_paths, ["rec_0.mcap", "rec_1.mcap"]);
+        let counts: Vec<(&str, u64)> = info
+            .topics_with_message_count
+            .iter()
+            .map(|t| (t.topic_metadata.name.as_str(), t.message_count))
+            .collect();
+        assert_eq!(counts, [("/scan", 100), ("/tf", 20)]);
+        assert!(info.compression_mode.is_empty() && info.compression_format.is_empty());
+    }
+
+    #[test]
+    fn metadata_yaml_without_the_bag_key_is_an_error() {
+        assert!(serde_saphyr::from_str::<Metadata>("version: 8\n").is_err());
+    }
 }
