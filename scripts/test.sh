@@ -4,3 +4,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 cargo test --workspace --all-targets
+# After the build, which has fetched every dependency's manifest.
+scripts/msrv.sh
