@@ -1,16 +1,14 @@
-//! The UAV road-graph mapper on a flying robot (issue 8, build item 2): overhead frames
-//! (segmented label images with their nadir pose) go through `mapping::uav`'s skeleton
-//! pipeline, footprint after footprint, and what changed in the road graph comes out as
-//! delta operations with the nodes renamed into the robot's namespace
-//! (`<robot>_b<boot>_road_<i>_from_uav`, `<robot>_b<boot>_<label>_<k>_from_uav`).
+//! The UAV road-graph mapper on a flying robot: overhead frames (segmented label images with
+//! their nadir pose), rate- and spacing-gated, go through `mapping::uav`'s per-frame step
+//! (skeleton variant), and what changed in the road graph comes out as delta operations with
+//! the nodes renamed into the robot's namespace (`<robot>_b<boot>_road_<i>_from_uav`,
+//! `<robot>_b<boot>_<label>_<k>_from_uav`).
 
-use mapping::uav::BinaryMask;
 use mapping::uav::geo::{CameraPose, Georegistration, Intrinsics};
-use mapping::uav::objects::{add_objects, object_sightings};
-use mapping::uav::skeleton::{SkeletonGraph, SkeletonParams};
+use mapping::uav::skeleton::SkeletonParams;
+use mapping::uav::{BinaryMask, FrameMapper, FrameMapperConfig, SegmentedFrame, Variant};
 use nalgebra::Vector3;
-use semantic_map::diff::diff;
-use semantic_map::{Connection, DeltaOp, SemanticMap};
+use semantic_map::{Connection, DeltaOp};
 
 use crate::robot::OverheadFrame;
 
@@ -44,31 +42,33 @@ impl Default for UavMapperConfig {
 /// The road-graph mapper state of one UAV (one boot).
 pub struct UavMapper {
     config: UavMapperConfig,
-    graph: SkeletonGraph,
+    frames: FrameMapper,
     robot: String,
     prefix: String,
-    previous: SemanticMap,
     last: Option<(f64, [f64; 2])>,
-    footprints: usize,
 }
 
 impl UavMapper {
     /// A mapper for `robot` whose nodes are named `<prefix><name>_from_uav`.
     pub fn new(robot: &str, prefix: &str, config: UavMapperConfig) -> Self {
+        let frames = FrameMapper::new(FrameMapperConfig {
+            skeleton: config.skeleton,
+            min_object_px: config.min_object_px,
+            same_object_m: config.same_object_m,
+            ..FrameMapperConfig::new(Variant::Skeleton)
+        });
         UavMapper {
-            graph: SkeletonGraph::new(config.skeleton),
             config,
+            frames,
             robot: robot.to_string(),
             prefix: prefix.to_string(),
-            previous: SemanticMap::new(),
             last: None,
-            footprints: 0,
         }
     }
 
     /// Footprints added to the graph so far.
     pub fn footprints(&self) -> usize {
-        self.footprints
+        self.frames.frames()
     }
 
     /// The map name of a pipeline node name.
@@ -131,30 +131,20 @@ impl UavMapper {
             ),
             ground_z: 0.0,
         };
-        if road.count() > 0 {
-            self.graph
-                .add_image(&what, self.footprints, &road, &geo)
-                .map_err(|e| e.to_string())?;
-        }
-        self.footprints += 1;
         let m_per_px = geo.intrinsics.ground_sample_distance(frame.position[2]);
-        let sightings = object_sightings(&road, &objects, self.config.min_object_px);
-        add_objects(
-            &mut self.graph.graph,
-            &sightings,
-            &geo,
-            &what,
-            m_per_px * m_per_px,
-            self.config.same_object_m,
-        )
-        .map_err(|e| e.to_string())?;
-        let current = self
-            .graph
-            .graph
-            .to_semantic_map(&self.robot, frame.stamp)
+        self.frames
+            .add(&SegmentedFrame {
+                what: &what,
+                road: &road,
+                objects: &objects,
+                geo: &geo,
+                pixel_area_m2: m_per_px * m_per_px,
+            })
             .map_err(|e| e.to_string())?;
-        let batch = diff(&self.previous, &current, &self.robot, 0, frame.stamp);
-        self.previous = current;
+        let batch = self
+            .frames
+            .delta(&self.robot, 0, frame.stamp)
+            .map_err(|e| e.to_string())?;
         Ok(batch
             .ops
             .into_iter()

@@ -3,8 +3,9 @@
 //! with delta batches that replay to the final map, and bad input (empty masks, masks of
 //! the wrong size, a mask backend with no mask left).
 
+use mapping::uav::Variant;
 use mapping::uav::eval::{EvalParams, evaluate, junctions};
-use mapping::uav::flight::{FlightConfig, Variant, fly, lawnmower};
+use mapping::uav::flight::{FlightConfig, fly, lawnmower};
 use mapping::uav::geo::{CameraPose, Georegistration, Intrinsics};
 use mapping::uav::graph::RoadNodeKind;
 use mapping::uav::objects::{add_objects, object_sightings};
@@ -409,7 +410,10 @@ fn bad_flight_input_is_refused_with_a_clear_error() {
         FlightConfig::new(0.5, -1.0, Variant::Paper),
     ] {
         let e = fly(&grey, &labels, &cfg, &mut seg).unwrap_err().to_string();
-        assert!(e.contains("--gsd") || e.contains("--altitude"), "{e}");
+        assert!(
+            e.contains("ground sample distance") || e.contains("flight altitude"),
+            "{e}"
+        );
     }
     // A segmenter without a road class.
     let mut noroad = MaskSegmenter::new(vec!["background".into(), "car".into()]).unwrap();

@@ -112,6 +112,14 @@ pub fn run(args: Args) -> Result<ExitCode> {
         VariantArg::Paper => Variant::Paper,
         VariantArg::Skeleton => Variant::Skeleton,
     };
+    for (flag, value) in [("--gsd", args.gsd), ("--altitude", args.altitude)] {
+        if !(value > 0.0 && value.is_finite()) {
+            bail!("{flag} {value}: must be a positive number of metres");
+        }
+    }
+    if !(0.0..=0.9).contains(&args.overlap) {
+        bail!("--overlap {}: must be in [0, 0.9]", args.overlap);
+    }
     let mut cfg = FlightConfig::new(args.gsd, args.altitude, variant);
     cfg.camera = Intrinsics::from_hfov(cw, ch, args.hfov)?;
     cfg.overlap = args.overlap;

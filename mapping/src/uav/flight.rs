@@ -14,28 +14,19 @@ use models::{LabelMap, RgbImage, Segmenter};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use semantic_map::delta::DeltaBatch;
-use semantic_map::diff::diff;
 use semantic_map::map::SemanticMap;
 
+use super::frames::Variant;
+use super::frames::{FrameMapper, FrameMapperConfig, SegmentedFrame};
 use super::geo::{
     CameraPose, DEFAULT_MAX_RANGE_M, EnuOrigin, Georegistration, Intrinsics, body_from_camera_nadir,
 };
 use super::graph::RoadGraph;
 use super::mask_backend::MaskSegmenter;
-use super::objects::{add_objects, object_sightings};
-use super::paper::{PaperGraph, PaperParams};
+use super::paper::PaperParams;
 use super::raster::BinaryMask;
-use super::skeleton::{SkeletonGraph, SkeletonParams};
+use super::skeleton::SkeletonParams;
 use super::{Result, UavError, bad};
-
-/// Which road-graph algorithm to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variant {
-    /// The paper's: one node per image, joined incrementally.
-    Paper,
-    /// The full skeleton per image, merged across images.
-    Skeleton,
-}
 
 /// Settings of a flight.
 #[derive(Debug, Clone)]
@@ -175,6 +166,85 @@ pub fn fly(
     cfg: &FlightConfig,
     segmenter: &mut MaskSegmenter,
 ) -> Result<FlightResult> {
+    check_inputs(grey, labels, cfg)?;
+    let road_class = road_class(segmenter, labels)?;
+    let classes: Vec<String> = segmenter.classes().to_vec();
+    let cam = cfg.camera;
+    let (width_m, height_m) = (
+        labels.width as f64 * cfg.gsd_m,
+        labels.height as f64 * cfg.gsd_m,
+    );
+    let along = cam.height as f64 * cfg.altitude_m / cam.fy;
+    let across = cam.width as f64 * cfg.altitude_m / cam.fx;
+    let mut warnings = coverage_warnings(cfg, along, across, width_m, height_m);
+    let mut mapper = FrameMapper::new(FrameMapperConfig {
+        variant: cfg.variant,
+        paper: cfg.paper,
+        skeleton: cfg.skeleton,
+        min_object_px: cfg.min_object_px,
+        same_object_m: 3.0,
+    });
+    let m_per_px_cam = cam.ground_sample_distance(cfg.altitude_m);
+    let pixel_area_m2 = m_per_px_cam * m_per_px_cam;
+    let mut footprints = Vec::new();
+    let mut batches = Vec::new();
+    let mut timings = FlightTimings::default();
+    let waypoints = lawnmower(width_m, height_m, along, across, cfg.overlap);
+    for (k, wp) in waypoints.iter().enumerate() {
+        let what = format!("footprint {k}");
+        let stamp = k as f64 + 1.0;
+        let geo = georegister(cfg, wp, stamp)?;
+        let t0 = Instant::now();
+        let (image, truth, outside) = render(grey, labels, cfg.gsd_m, &geo, &what)?;
+        let t1 = Instant::now();
+        let seg = segment(segmenter, &what, truth, &image)?;
+        let t2 = Instant::now();
+        let road = BinaryMask::from_labels(&seg, road_class);
+        let road_px = road.count();
+        if road_px == 0 {
+            warnings.push(format!("{what}: empty mask, no road pixels"));
+        }
+        let objects = object_masks(&seg, &classes, road_class);
+        mapper.add(&SegmentedFrame {
+            what: &what,
+            road: &road,
+            objects: &objects,
+            geo: &geo,
+            pixel_area_m2,
+        })?;
+        let t3 = Instant::now();
+        batches.push(mapper.delta(&cfg.robot, k as u64 + 1, stamp)?);
+        let t4 = Instant::now();
+        timings.render_s += (t1 - t0).as_secs_f64();
+        timings.segment_s += (t2 - t1).as_secs_f64();
+        timings.graph_s += (t3 - t2).as_secs_f64();
+        timings.delta_s += (t4 - t3).as_secs_f64();
+        if outside > 0 {
+            warnings.push(format!(
+                "{what}: {outside} camera pixels fall outside the orthoimage"
+            ));
+        }
+        footprints.push(Footprint {
+            waypoint: *wp,
+            corners: ground_corners(&geo, &what, wp),
+            outside_px: outside,
+            road_px,
+            nodes_after: mapper.graph().nodes.len(),
+        });
+    }
+    let map = mapper.published().clone();
+    Ok(FlightResult {
+        footprints,
+        batches,
+        graph: mapper.into_graph(),
+        map,
+        warnings,
+        timings,
+    })
+}
+
+/// The orthoimage and its mask agree in size, and the flight settings are in range.
+fn check_inputs(grey: &[u8], labels: &LabelMap, cfg: &FlightConfig) -> Result<()> {
     let (w, h) = (labels.width, labels.height);
     if w == 0 || h == 0 || labels.labels.len() != w as usize * h as usize {
         return Err(bad(
@@ -194,22 +264,27 @@ pub fn fly(
     }
     if !(cfg.gsd_m > 0.0 && cfg.gsd_m.is_finite()) {
         return Err(bad(
-            "--gsd",
+            "ground sample distance",
             format!("{} m per pixel must be positive", cfg.gsd_m),
         ));
     }
     if !(cfg.altitude_m > 0.0 && cfg.altitude_m.is_finite()) {
         return Err(bad(
-            "--altitude",
+            "flight altitude",
             format!("{} m must be positive", cfg.altitude_m),
         ));
     }
     if !(0.0..=0.9).contains(&cfg.overlap) {
         return Err(bad(
-            "--overlap",
+            "footprint overlap",
             format!("{} must be in [0, 0.9]", cfg.overlap),
         ));
     }
+    Ok(())
+}
+
+/// The segmenter's road class, which the orthoimage's mask must contain.
+fn road_class(segmenter: &MaskSegmenter, labels: &LabelMap) -> Result<u16> {
     let road_class = segmenter
         .classes()
         .iter()
@@ -221,11 +296,17 @@ pub fn fly(
             class: "road".into(),
         });
     }
-    let classes: Vec<String> = segmenter.classes().to_vec();
-    let cam = cfg.camera;
-    let (width_m, height_m) = (w as f64 * cfg.gsd_m, h as f64 * cfg.gsd_m);
-    let along = cam.height as f64 * cfg.altitude_m / cam.fy;
-    let across = cam.width as f64 * cfg.altitude_m / cam.fx;
+    Ok(road_class)
+}
+
+/// Warnings about a footprint larger than the image or a camera finer than the orthoimage.
+fn coverage_warnings(
+    cfg: &FlightConfig,
+    along: f64,
+    across: f64,
+    width_m: f64,
+    height_m: f64,
+) -> Vec<String> {
     let mut warnings = Vec::new();
     if along > width_m || across > height_m {
         warnings.push(format!(
@@ -233,7 +314,7 @@ pub fn fly(
              parts of the view lie outside it"
         ));
     }
-    let m_per_px_cam = cam.ground_sample_distance(cfg.altitude_m);
+    let m_per_px_cam = cfg.camera.ground_sample_distance(cfg.altitude_m);
     if m_per_px_cam < cfg.gsd_m * 0.5 {
         warnings.push(format!(
             "camera resolution {m_per_px_cam:.3} m/px is finer than the orthoimage's {:.3} m/px: \
@@ -241,140 +322,77 @@ pub fn fly(
             cfg.gsd_m
         ));
     }
-    let waypoints = lawnmower(width_m, height_m, along, across, cfg.overlap);
-    let mut paper = PaperGraph::new(cfg.paper);
-    let mut skeleton = SkeletonGraph::new(cfg.skeleton);
-    let mut footprints = Vec::new();
-    let mut batches = Vec::new();
-    let mut timings = FlightTimings::default();
-    let mut previous = SemanticMap::new();
-    let mut current = SemanticMap::new();
-    for (k, wp) in waypoints.iter().enumerate() {
-        let what = format!("footprint {k}");
-        let stamp = k as f64 + 1.0;
-        // Simulated GPS fix and attitude, then the real georegistration path.
-        let (lat, lon, alt) =
-            cfg.origin
-                .geodetic_from_enu(&Vector3::new(wp[0], wp[1], cfg.altitude_m));
-        let fix = NavSatFix {
-            header: Header {
-                stamp: bags::Time::from_nanos((stamp * 1e9) as u64),
-                frame_id: "gps".into(),
-            },
-            status: 0,
-            service: 1,
-            latitude: lat,
-            longitude: lon,
-            altitude: alt,
-            ..Default::default()
-        };
-        let attitude = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wp[2]);
-        let pose = CameraPose::from_fix(
-            &cfg.origin,
-            &fix,
-            &attitude,
-            &body_from_camera_nadir(),
-            DEFAULT_MAX_RANGE_M,
-        )?;
-        let geo = Georegistration {
-            intrinsics: cam,
-            pose,
-            ground_z: 0.0,
-        };
-        let t0 = Instant::now();
-        let (image, truth, outside) = render(grey, labels, cfg.gsd_m, &geo, &what)?;
-        let t1 = Instant::now();
-        segmenter.push(&what, truth)?;
-        let seg = segmenter
-            .segment(&image)
-            .map_err(|source| UavError::Segmenter {
-                what: what.clone(),
-                source: Box::new(source),
-            })?;
-        let t2 = Instant::now();
-        let road = BinaryMask::from_labels(&seg, road_class);
-        let road_px = road.count();
-        if road_px == 0 {
-            warnings.push(format!("{what}: empty mask, no road pixels"));
-        }
-        let objects: Vec<(String, BinaryMask)> = (0..classes.len() as u16)
-            .filter(|&c| c != road_class && classes[c as usize] != "background")
-            .map(|c| {
-                (
-                    classes[c as usize].clone(),
-                    BinaryMask::from_labels(&seg, c),
-                )
-            })
-            .filter(|(_, m)| m.count() > 0)
-            .collect();
-        let graph = match cfg.variant {
-            Variant::Paper => {
-                let others = BinaryMask {
-                    width: road.width,
-                    height: road.height,
-                    data: road.data.iter().map(|&b| !b).collect(),
-                };
-                paper.add_image(&what, k, &road, &others, &geo)?;
-                &mut paper.graph
-            }
-            Variant::Skeleton => {
-                if road_px > 0 {
-                    skeleton.add_image(&what, k, &road, &geo)?;
-                }
-                &mut skeleton.graph
-            }
-        };
-        let sightings = object_sightings(&road, &objects, cfg.min_object_px);
-        add_objects(
-            graph,
-            &sightings,
-            &geo,
-            &what,
-            m_per_px_cam * m_per_px_cam,
-            3.0,
-        )?;
-        let t3 = Instant::now();
-        current = graph.to_semantic_map(&cfg.robot, stamp)?;
-        let batch = diff(&previous, &current, &cfg.robot, k as u64 + 1, stamp);
-        batches.push(batch);
-        previous = current.clone();
-        let t4 = Instant::now();
-        timings.render_s += (t1 - t0).as_secs_f64();
-        timings.segment_s += (t2 - t1).as_secs_f64();
-        timings.graph_s += (t3 - t2).as_secs_f64();
-        timings.delta_s += (t4 - t3).as_secs_f64();
-        if outside > 0 {
-            warnings.push(format!(
-                "{what}: {outside} camera pixels fall outside the orthoimage"
-            ));
-        }
-        let corners = [
-            [0.0, 0.0],
-            [cam.width as f64, 0.0],
-            [cam.width as f64, cam.height as f64],
-            [0.0, cam.height as f64],
-        ]
-        .map(|p| geo.ground_from_pixel(&what, p).unwrap_or([wp[0], wp[1]]));
-        footprints.push(Footprint {
-            waypoint: *wp,
-            corners,
-            outside_px: outside,
-            road_px,
-            nodes_after: graph.nodes.len(),
-        });
-    }
-    let graph = match cfg.variant {
-        Variant::Paper => paper.graph,
-        Variant::Skeleton => skeleton.graph,
+    warnings
+}
+
+/// The camera's georegistration at waypoint `wp`, through the real path from a simulated GPS
+/// fix and attitude.
+fn georegister(cfg: &FlightConfig, wp: &[f64; 3], stamp: f64) -> Result<Georegistration> {
+    let (lat, lon, alt) = cfg
+        .origin
+        .geodetic_from_enu(&Vector3::new(wp[0], wp[1], cfg.altitude_m));
+    let fix = NavSatFix {
+        header: Header {
+            stamp: bags::Time::from_nanos((stamp * 1e9) as u64),
+            frame_id: "gps".into(),
+        },
+        status: 0,
+        service: 1,
+        latitude: lat,
+        longitude: lon,
+        altitude: alt,
+        ..Default::default()
     };
-    Ok(FlightResult {
-        footprints,
-        batches,
-        graph,
-        map: current,
-        warnings,
-        timings,
+    let attitude = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wp[2]);
+    let pose = CameraPose::from_fix(
+        &cfg.origin,
+        &fix,
+        &attitude,
+        &body_from_camera_nadir(),
+        DEFAULT_MAX_RANGE_M,
+    )?;
+    Ok(Georegistration {
+        intrinsics: cfg.camera,
+        pose,
+        ground_z: 0.0,
     })
+}
+
+/// The segmenter's labels for `image` (its mask queued first from the rendered truth).
+fn segment(
+    segmenter: &mut MaskSegmenter,
+    what: &str,
+    truth: LabelMap,
+    image: &RgbImage,
+) -> Result<LabelMap> {
+    segmenter.push(what, truth)?;
+    segmenter
+        .segment(image)
+        .map_err(|source| UavError::Segmenter {
+            what: what.to_string(),
+            source: Box::new(source),
+        })
+}
+
+/// One mask per object class present (every class but road and background).
+fn object_masks(seg: &LabelMap, classes: &[String], road_class: u16) -> Vec<(String, BinaryMask)> {
+    (0..classes.len() as u16)
+        .filter(|&c| c != road_class && classes[c as usize] != "background")
+        .map(|c| (classes[c as usize].clone(), BinaryMask::from_labels(seg, c)))
+        .filter(|(_, m)| m.count() > 0)
+        .collect()
+}
+
+/// Ground points of the image corners (the waypoint where a corner's ray misses the ground).
+fn ground_corners(geo: &Georegistration, what: &str, wp: &[f64; 3]) -> [[f64; 2]; 4] {
+    let cam = geo.intrinsics;
+    [
+        [0.0, 0.0],
+        [cam.width as f64, 0.0],
+        [cam.width as f64, cam.height as f64],
+        [0.0, cam.height as f64],
+    ]
+    .map(|p| geo.ground_from_pixel(what, p).unwrap_or([wp[0], wp[1]]))
 }
 
 /// The camera's view of the orthoimage: grey image, true labels, and the number of pixels

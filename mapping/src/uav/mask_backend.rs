@@ -1,15 +1,14 @@
-//! A [`Segmenter`] backend that returns masks read from files or a bag topic instead of
-//! running a network: for evaluation on ground-truth masks and for simulation.
+//! A [`Segmenter`] backend that returns masks it was given instead of running a network: for
+//! evaluation on ground-truth masks and for simulation. The caller reads them (files, a bag
+//! topic) and queues them here.
 //!
-//! Masks are grey images (PNG, TIFF, `sensor_msgs/Image` mono8/mono16 or a PNG
-//! `sensor_msgs/CompressedImage`). [`MaskEncoding`] says how grey values become classes.
+//! Masks are grey images (encoded PNG or TIFF, or a `sensor_msgs/Image` mono8/mono16). [`MaskEncoding`] says how grey values become classes.
 //! Each [`Segmenter::segment`] call returns the next queued mask, which must have the
 //! image's size.
 
 use std::collections::VecDeque;
-use std::path::Path;
 
-use bags::{Bag, CompressedImage, Image, Pixels};
+use bags::{Image, Pixels};
 use models::{LabelMap, ModelError, RgbImage, Segmenter};
 
 use super::geotiff::{GeoImage, GeoPixels};
@@ -86,71 +85,39 @@ impl MaskSegmenter {
         self.queue.len()
     }
 
-    /// Reads mask files (PNG or TIFF, one grey band) in order.
-    pub fn from_files(
-        paths: &[&Path],
-        classes: Vec<String>,
+    /// Queues an encoded mask (PNG or TIFF, one grey band, detected by content).
+    pub fn push_encoded(
+        &mut self,
+        what: impl Into<String>,
+        bytes: &[u8],
         encoding: MaskEncoding,
-    ) -> Result<Self> {
-        let mut s = Self::new(classes)?;
-        for path in paths {
-            let what = path.display().to_string();
-            let bytes = std::fs::read(path).map_err(|e| bad(&what, format!("cannot read: {e}")))?;
-            let labels = decode_mask(&bytes, &what, encoding)?;
-            s.push(what, labels)?;
-        }
-        Ok(s)
+    ) -> Result<()> {
+        let what = what.into();
+        let labels = decode_mask(bytes, &what, encoding)?;
+        self.push(what, labels)
     }
 
-    /// Reads every mask on `topic` of a bag (`sensor_msgs/msg/Image` mono8/mono16/8UC1, or
-    /// `sensor_msgs/msg/CompressedImage` PNG), in log-time order.
-    pub fn from_bag(
-        bag: &Bag,
-        topic: &str,
-        classes: Vec<String>,
+    /// Queues a mask carried as a ROS image (`mono8`, `mono16` or `8UC1`).
+    pub fn push_image(
+        &mut self,
+        what: impl Into<String>,
+        msg: &Image,
         encoding: MaskEncoding,
-    ) -> Result<Self> {
-        let what_bag = format!("bag {} topic {topic}", bag.path().display());
-        let info = bag
-            .topic(topic)
-            .ok_or_else(|| bad(&what_bag, "no such topic"))?;
-        let mut s = Self::new(classes)?;
-        match info.type_name.as_str() {
-            "sensor_msgs/msg/Image" => {
-                let msgs = bag
-                    .read_all::<Image>(topic)
-                    .map_err(|e| bad(&what_bag, e.to_string()))?;
-                for (k, (t, msg)) in msgs.iter().enumerate() {
-                    let what = format!("{what_bag} message {k} (log time {t} ns)");
-                    let img = msg.decode().map_err(|e| bad(&what, e.to_string()))?;
-                    let values: Vec<u16> = match img.pixels {
-                        Pixels::Mono8(v) => v.into_iter().map(u16::from).collect(),
-                        Pixels::Mono16(v) => v,
-                        _ => {
-                            return Err(bad(
-                                &what,
-                                format!("encoding {:?} is not a grey mask", msg.encoding),
-                            ));
-                        }
-                    };
-                    let labels =
-                        labels_from_values(&what, img.width, img.height, &values, encoding)?;
-                    s.push(what, labels)?;
-                }
+    ) -> Result<()> {
+        let what = what.into();
+        let img = msg.decode().map_err(|e| bad(&what, e.to_string()))?;
+        let values: Vec<u16> = match img.pixels {
+            Pixels::Mono8(v) => v.into_iter().map(u16::from).collect(),
+            Pixels::Mono16(v) => v,
+            _ => {
+                return Err(bad(
+                    &what,
+                    format!("encoding {:?} is not a grey mask", msg.encoding),
+                ));
             }
-            "sensor_msgs/msg/CompressedImage" => {
-                let msgs = bag
-                    .read_all::<CompressedImage>(topic)
-                    .map_err(|e| bad(&what_bag, e.to_string()))?;
-                for (k, (t, msg)) in msgs.iter().enumerate() {
-                    let what = format!("{what_bag} message {k} (log time {t} ns)");
-                    let labels = decode_mask(&msg.data, &what, encoding)?;
-                    s.push(what, labels)?;
-                }
-            }
-            other => return Err(bad(&what_bag, format!("type {other} is not an image type"))),
-        }
-        Ok(s)
+        };
+        let labels = labels_from_values(&what, img.width, img.height, &values, encoding)?;
+        self.push(what, labels)
     }
 }
 

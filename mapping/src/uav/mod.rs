@@ -11,6 +11,8 @@
 //! - [`skeleton`]: the full road skeleton per image and its merge across images.
 //! - [`objects`]: objects placed at the mask point closest to the road, joined to the closest
 //!   region.
+//! - [`frames`]: the per-frame step — a segmented, georegistered frame into the road graph and
+//!   its objects, one delta batch out (the virtual flight and a UAV's on-board mapper).
 //! - [`flight`]: a virtual lawnmower flight over an orthoimage, producing delta batches.
 //! - [`overlay`]: a picture of the graph on the image.
 //! - [`eval`]: comparison with ground-truth centre lines.
@@ -19,6 +21,7 @@
 
 pub mod eval;
 pub mod flight;
+pub mod frames;
 pub mod geo;
 pub mod geotiff;
 pub mod graph;
@@ -29,7 +32,8 @@ pub mod paper;
 pub mod raster;
 pub mod skeleton;
 
-pub use flight::{FlightConfig, FlightResult, Variant, fly};
+pub use flight::{FlightConfig, FlightResult, fly};
+pub use frames::{FrameMapper, FrameMapperConfig, SegmentedFrame, Variant};
 pub use geo::{CameraPose, EnuOrigin, Georegistration, Intrinsics};
 pub use geotiff::{GeoImage, GeoPixels, GeoReference};
 pub use graph::RoadGraph;
