@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Load Must-show (issue I): 50 simulated agents (real agent::Agent + SimRobot + LiDAR mapper,
+# Load: 50 simulated agents (real agent::Agent + SimRobot + LiDAR mapper,
 # each its own zenoh session, in one process) stream deltas to one real `basestation run`
 # process (release build) for 10 minutes of sim time; the basestation's --lag-log gives the
 # creation-to-application lag of every batch, printed as p50/p99 per sim minute.

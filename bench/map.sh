@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Map-contract benchmarks (criterion, release): delta ops/s, queries on 10,000 regions,
-# codec time, and encoded sizes against JSON and bincode (printed first).
+# codec time, and encoded sizes (postcard against JSON, printed first).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo bench -p mapping --bench map_bench -- "$@"
+cargo bench -p semantic-map --bench map_bench -- "$@"

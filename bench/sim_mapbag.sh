@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Must-show of the simulator (issue F), release builds:
+# The simulator's bags, checked end to end (release builds):
 #  1. records a bag of each platform on a built-in world (default triage_park, 180 s, seed 1),
 #  2. opens every bag with the Python mcap + mcap-ros2-support readers (decoding all messages),
 #  3. runs `mapping map-bag` on the Jackal's and the Husky's bags and checks the region graph

@@ -1,4 +1,4 @@
-//! Load (issue I Must-show): N simulated agents (default 50) stream map deltas over zenoh on
+//! Load: N simulated agents (default 50) stream map deltas over zenoh on
 //! loopback to one real `basestation run` process for S seconds of sim time (default 600).
 //! The basestation runs a mission ("Map the area.", offline planner) with all N robots as its
 //! team and applies every batch to its common map exactly as in a mission (event log with

@@ -1,5 +1,4 @@
-//! The demo end to end (issue I's Must-show: "the demo command, in a short variant, runs in
-//! CI from a fresh clone and completes the triage mission"): the real `basestation demo
+//! The demo end to end, as CI runs it from a fresh clone: the real `basestation demo
 //! --short` starts four `agent` processes in the simulated triage park, talks zenoh on
 //! loopback and ends with the mission answer, a map PNG and an MCAP of the run. The paper's
 //! mission end to end: the UAV's road-graph mapper finds the chemical barrel and the people
@@ -7,7 +6,7 @@
 //! the north road), the Husky maps terrain 1, the Jackal relays from ground_3, and the
 //! answer reports the barrel.
 //!
-//! And the basestation kill/restart (issue H's Must-show): `basestation run` with four
+//! And the basestation kill/restart: `basestation run` with four
 //! agents, the basestation killed with SIGKILL mid-mission and started again on the same
 //! state folder — the mission resumes and ends, and no subtask is dispatched twice.
 

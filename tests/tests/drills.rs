@@ -1,4 +1,4 @@
-//! Fault drills, counted (issue I's Must-show): the triage mission runs live — four sim
+//! Fault drills, counted: the triage mission runs live — four sim
 //! agents and `basestation run` over zenoh on loopback — while, in one run,
 //!
 //! 1. the Husky's subtask silently stalls (`agent --stall-after-s`: the robot stops and the

@@ -1,4 +1,4 @@
-//! The Must-show integration test: a sim world, three agent processes (jackal, husky, spot)
+//! Missions end to end without a basestation: a sim world, three agent processes (jackal, husky, spot)
 //! and a test client standing in for the basestation, over zenoh on loopback.
 //!
 //! - navigate / explore / map_region / inspect subtasks run in the simulator;

@@ -1,4 +1,4 @@
-//! Secure zenoh deployment (issue I, build item 4 and the intruder Must-show), on loopback:
+//! Secure zenoh deployment and intruders, on loopback:
 //! `security::Deployment` configs for a basestation router and two agents (spot, husky).
 //!
 //! - legitimate traffic gets through: each agent's deltas reach the basestation, the

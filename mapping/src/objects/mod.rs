@@ -1,7 +1,7 @@
-//! Objects from open-vocabulary detections (issue D, items 3 and 4; paper appendix "UGV
-//! Mapping"): localised detections are associated over time by a multiple-hypothesis
-//! tracker ([`tracker`]), and confirmed tracks become object nodes connected to the nearest
-//! region in line of sight, published as minimal delta batches ([`mapper`]).
+//! Objects from open-vocabulary detections (paper appendix "UGV Mapping"): localised
+//! detections are associated over time by a multiple-hypothesis tracker ([`tracker`]), and
+//! confirmed tracks become object nodes connected to the nearest region in line of sight,
+//! published as minimal delta batches ([`mapper`]).
 //!
 //! - [`Tracker`]: gating (kiddo k-d tree + Mahalanobis), per-cluster Murty k-best
 //!   assignments, hypothesis beam with N-scan pruning, M-of-N confirmation, duplicate
