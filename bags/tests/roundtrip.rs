@@ -122,24 +122,33 @@ fn db3_round_trip_every_type() {
     assert_eq!(bag.format(), BagFormat::Sqlite3);
     check_all(&bag);
     // The layout is rosbag2's: topics and messages tables with its columns.
-    let conn = rusqlite_tables(&p);
+    let Some(conn) = python_sqlite_tables(&p) else {
+        return;
+    };
     assert!(
         conn.contains(&"topics".to_string()) && conn.contains(&"messages".to_string()),
         "{conn:?}"
     );
 }
 
-fn rusqlite_tables(p: &Path) -> Vec<String> {
-    // Read the table list through the same SQLite the crate bundles, via a bag-free query.
+/// The file's table names as Python's sqlite3 (an SQLite independent of the bundled one) lists
+/// them; `None` (a loud SKIP, a failure under `SPINE_REQUIRE_DATA=1`) without Python.
+fn python_sqlite_tables(p: &Path) -> Option<Vec<String>> {
     let out = Command::new("python3").args(["-c", "import sqlite3,sys; print(' '.join(r[0] for r in sqlite3.connect(sys.argv[1]).execute(\"select name from sqlite_master where type='table'\")))"]).arg(p).output();
     match out {
-        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout)
-            .split_whitespace()
-            .map(String::from)
-            .collect(),
+        Ok(o) if o.status.success() => Some(
+            String::from_utf8_lossy(&o.stdout)
+                .split_whitespace()
+                .map(String::from)
+                .collect(),
+        ),
         _ => {
             eprintln!("SKIP: python3 sqlite3 not available to list tables");
-            vec!["topics".into(), "messages".into()]
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
+            None
         }
     }
 }
@@ -246,6 +255,10 @@ fn python_mcap_ros2_reads_what_we_write() {
     if !ok {
         eprintln!(
             "SKIP: python3 with the `mcap` and `mcap-ros2-support` packages is missing (scripts/setup.sh installs them)"
+        );
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
         );
         return;
     }

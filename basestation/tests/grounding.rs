@@ -19,6 +19,10 @@ fn minilm() -> Option<EmbeddingSimilarity> {
         Ok(s) => Some(s),
         Err(e) => {
             eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             None
         }
     }

@@ -1,6 +1,6 @@
 //! The offline planner on every mission of the paper's two appendix tables: the first round
-//! must parse and validate on the mission's prior map; how often it contains what an expert's
-//! first round contains is printed (and documented in docs/offline_planner.md).
+//! must parse and validate on the mission's prior map and contain what an expert's first round
+//! contains (the `expect` entries; docs/offline_planner.md).
 
 use std::collections::BTreeMap;
 
@@ -52,7 +52,9 @@ fn offline_planner_on_the_paper_missions() {
         missions.len() - misses.len(),
         missions.len()
     );
-    for miss in &misses {
-        println!("  {miss}");
-    }
+    assert!(
+        misses.is_empty(),
+        "first rounds without what an expert's contains:\n{}",
+        misses.join("\n")
+    );
 }

@@ -24,6 +24,10 @@ fn runtime_ok() -> bool {
         Ok(_) => true,
         Err(e) => {
             eprintln!("SKIPPED: ONNX Runtime not available: {e}");
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             false
         }
     }

@@ -75,6 +75,10 @@ fn tum_frame_to_object_nodes() {
     };
     if let Err(e) = models::runtime::environment() {
         eprintln!("SKIPPED: ONNX Runtime not available: {e}");
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         return;
     }
     let image = models::imaging::load_image(&color).unwrap();

@@ -21,6 +21,10 @@ fn data(rel: &str) -> Option<PathBuf> {
         Some(p)
     } else {
         eprintln!("SKIP: {} is missing", p.display());
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         None
     }
 }

@@ -41,10 +41,18 @@ fn embeddings_match_python_reference() {
             eprintln!(
                 "SKIP: Python reference needs onnxruntime, numpy, tokenizers (scripts/setup.sh): {err}"
             );
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             return;
         }
         Err(e) => {
             eprintln!("SKIP: python3 not runnable: {e}");
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             return;
         }
     };

@@ -36,10 +36,12 @@ fn fixtures() -> Option<PathBuf> {
                     "fixture script failed: {err}"
                 );
                 eprintln!("SKIP: tiny models need Python onnx + numpy (scripts/setup.sh): {err}");
+                assert!(std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"), "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)");
                 None
             }
             Err(e) => {
                 eprintln!("SKIP: python3 not runnable: {e}");
+                assert!(std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"), "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)");
                 None
             }
         }

@@ -25,6 +25,10 @@ fn python_reference(
         Ok(o) => o,
         Err(e) => {
             eprintln!("SKIP: python3 not runnable: {e}");
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             return None;
         }
     };
@@ -33,6 +37,10 @@ fn python_reference(
         if err.contains("ModuleNotFoundError") {
             eprintln!(
                 "SKIP: Python reference needs onnxruntime, numpy and pillow (scripts/setup.sh): {err}"
+            );
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
             );
             return None;
         }

@@ -32,6 +32,10 @@ fn python_ready() -> bool {
 fn every_platform_bag_opens_in_python() {
     if !python_ready() {
         eprintln!("SKIPPED: python3 with mcap + mcap-ros2-support is not available (pip failed)");
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -62,6 +62,10 @@ pub fn shared_data(relative: &str) -> Option<PathBuf> {
         Some(path)
     } else {
         eprintln!("SKIPPED: real data not found at {}", path.display());
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         None
     }
 }

@@ -12,6 +12,10 @@ fn shared(name: &str) -> Option<PathBuf> {
         Some(p)
     } else {
         eprintln!("SKIP: real bag {} is missing", p.display());
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         None
     }
 }
@@ -32,6 +36,10 @@ fn mapping_bin() -> Option<PathBuf> {
         Some(bin)
     } else {
         eprintln!("SKIP: mapping binary not found at {}", bin.display());
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         None
     }
 }

@@ -16,6 +16,10 @@ pub fn shared(rel: &str) -> Option<PathBuf> {
             "SKIP: test data {} is missing (../shared/data not laid out here)",
             p.display()
         );
+        assert!(
+            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+        );
         None
     }
 }
@@ -26,6 +30,10 @@ pub fn runtime_ok() -> bool {
         Ok(_) => true,
         Err(e) => {
             eprintln!("SKIP: {e}");
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             false
         }
     }
