@@ -20,6 +20,8 @@ need_pip=()
 need_pip+=(onnxruntime==1.31.1 onnx==1.23.2 numpy pillow tokenizers==0.22.2)
 # bags: the Python MCAP reader the round-trip test and the decode benchmark compare against.
 need_pip+=(mcap==1.6.0 mcap-ros2-support==0.6.0)
+# agent: Eclipse Cyclone DDS, the stand-in ROS 2 robot of the interoperability test.
+need_pip+=(cyclonedds==11.0.1)
 if [ ${#need_pip[@]} -gt 0 ]; then
   python3 -m pip install -q "${need_pip[@]}"
 fi

@@ -1,4 +1,4 @@
-//! Agent benchmarks (the Must-show), printed as a table:
+//! Agent benchmarks, printed as a table:
 //!
 //! 1. CPU and memory of one `agent` process (release build, simulated Jackal at real-time
 //!    speed, LiDAR free-space mapper on), idle and while mapping (exploring + map_region);

@@ -208,7 +208,7 @@ impl Agent {
         Ok(agent)
     }
 
-    /// Runs the UGV free-space mapper (issue C, `mapping::ugv`) on the robot's laser scans:
+    /// Runs the UGV free-space mapper (`mapping::ugv`) on the robot's laser scans:
     /// its regions (`<robot>_b<boot>_region_<id>`) and edges go out as delta batches.
     pub fn enable_free_space_mapper(&mut self, sensor_height: f64) -> Result<(), String> {
         let profile = RobotProfile {
@@ -238,12 +238,19 @@ impl Agent {
                 Vector3::new(s.pose.x, s.pose.y, s.height),
                 Vector3::new(0.0, 0.0, s.pose.yaw),
             );
-            let data = ScanData::Planar {
-                angle_min: s.angle_min,
-                angle_increment: s.angle_increment,
-                range_min: s.range_min,
-                range_max: s.range_max,
-                ranges: &s.ranges,
+            let data = if s.cloud.is_empty() {
+                ScanData::Planar {
+                    angle_min: s.angle_min,
+                    angle_increment: s.angle_increment,
+                    range_min: s.range_min,
+                    range_max: s.range_max,
+                    ranges: &s.ranges,
+                }
+            } else {
+                ScanData::Cloud {
+                    points: &s.cloud,
+                    sensor_height: Some(s.height),
+                }
             };
             let warnings = mapper.add_scan(s.stamp, &iso, data);
             self.stats.scans += 1;

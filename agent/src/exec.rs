@@ -14,6 +14,7 @@ use std::f64::consts::PI;
 use behaviors::catalog::spec;
 use behaviors::precondition::COORD_TOLERANCE_M;
 use behaviors::{BehaviorCall, FailureReason, Robot};
+use protocol::to_basestation::Pose2;
 use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
 
 use crate::robot::{Detection, Motion, RobotInterface};
@@ -196,6 +197,101 @@ enum Phase {
         failed: Vec<[f64; 2]>,
     },
     Done,
+}
+
+/// What follows the last leg: nothing (`None`), a look-around, or an inspection (an
+/// approach first when the object is beyond the camera's range).
+fn phase_after_legs(
+    after: After,
+    map: &SemanticMap,
+    pos: [f64; 2],
+    now: f64,
+    ctx: &Context,
+) -> Option<Phase> {
+    Some(match after {
+        After::Nothing => return None,
+        After::LookAround { region } => Phase::LookAround {
+            region,
+            until: now + 2.0 * PI / 0.8,
+            next_look: now,
+            seen: Vec::new(),
+        },
+        After::Inspect { object, query } => {
+            let target = map
+                .node(&object)
+                .map_or(pos, |n| [n.position.x, n.position.y]);
+            let d = dist(pos, target);
+            if d > INSPECT_RANGE_M {
+                let k = (d - INSPECT_STANDOFF_M) / d;
+                let goal = [
+                    pos[0] + k * (target[0] - pos[0]),
+                    pos[1] + k * (target[1] - pos[1]),
+                ];
+                Phase::Approach {
+                    object,
+                    query,
+                    target,
+                    goal,
+                    started: false,
+                    stuck_since: None,
+                    until: now + 10.0 + 3.0 * d / ctx.nominal_speed.max(0.1),
+                    from_m: d,
+                }
+            } else {
+                Phase::Face {
+                    object,
+                    query,
+                    target,
+                    until: now + 15.0,
+                }
+            }
+        }
+    })
+}
+
+/// The way around blocked edges: on the graph without them (after an edge leg, up to
+/// [`MAX_REROUTES`] times), else straight for the target on the local planner (once; the
+/// `bool` says so). `None` when the straight drive failed too.
+fn detour(
+    map: &SemanticMap,
+    pos: [f64; 2],
+    target: &str,
+    leg: &Leg,
+    removed: &[(String, String)],
+    direct: bool,
+) -> Option<(Vec<Leg>, bool)> {
+    if direct {
+        return None;
+    }
+    if leg.from.is_some()
+        && removed.len() <= MAX_REROUTES
+        && let Some(avoid) = without_edges(map, removed)
+        && let Ok(new) = Execution::plan(&avoid, pos, target)
+    {
+        return Some((new, false));
+    }
+    map.node(target).map(|n| {
+        let goal = [n.position.x, n.position.y];
+        let leg = Leg {
+            from: None,
+            to: target.to_string(),
+            goal,
+            length: dist(pos, goal),
+        };
+        (vec![leg], true)
+    })
+}
+
+/// A robot command's failure as the subtask's end.
+fn command(r: Result<(), crate::robot::RobotError>) -> Option<Finished> {
+    r.err().map(|e| {
+        Finished::fail(
+            FailureReason::Other {
+                message: e.to_string(),
+            },
+            None,
+        )
+    })
 }
 
 /// One subtask being run.
@@ -546,340 +642,337 @@ impl Execution {
             step.finished = Some(finished);
             return step;
         }
-        let command = |r: Result<(), crate::robot::RobotError>| {
-            r.err().map(|e| {
-                Finished::fail(
-                    FailureReason::Other {
-                        message: e.to_string(),
+        match &self.phase {
+            Phase::Start | Phase::Done => step,
+            Phase::Legs { .. } => self.step_legs(robot, map, ctx, now, pos, moved),
+            Phase::LookAround { .. } => self.step_look_around(robot, map, ctx, now),
+            Phase::Approach { .. } => self.step_approach(robot, now, pos),
+            Phase::Face { .. } => self.step_face(robot, now, p),
+            Phase::Travel { .. } => self.step_travel(robot, map, now, pos),
+        }
+    }
+
+    /// Drives the planned legs one by one; a leg it cannot drive is a blocked edge: it
+    /// re-plans around it, or drives straight for the target once.
+    fn step_legs(
+        &mut self,
+        robot: &mut dyn RobotInterface,
+        map: &SemanticMap,
+        ctx: &Context,
+        now: f64,
+        pos: [f64; 2],
+        moved: f64,
+    ) -> Step {
+        let mut step = Step::default();
+        let Phase::Legs {
+            legs,
+            index,
+            after,
+            leg_started,
+            driven,
+            blocked_since,
+            target,
+            removed,
+            direct,
+        } = &mut self.phase
+        else {
+            return step;
+        };
+        let leg = legs[*index].clone();
+        if leg_started.is_none() {
+            *leg_started = Some(now);
+            *driven = 0.0;
+            *blocked_since = None;
+            if let Some(f) = command(robot.go_to(leg.goal[0], leg.goal[1])) {
+                step.finished = Some(f);
+                self.phase = Phase::Done;
+                return step;
+            }
+            return step;
+        }
+        *driven += moved;
+        let elapsed = now - leg_started.unwrap_or(now);
+        let d = dist(pos, leg.goal);
+        let motion = robot.motion();
+        let arrived =
+            d <= ARRIVE_TOLERANCE_M || (motion == Motion::Arrived && d <= 2.0 * ARRIVE_TOLERANCE_M);
+        if arrived {
+            *index += 1;
+            *leg_started = None;
+            self.progress = *index as f64 / (legs.len() as f64 + 1.0);
+            if *index == legs.len() {
+                let _ = robot.stop();
+                match phase_after_legs(after.clone(), map, pos, now, ctx) {
+                    Some(next) => self.phase = next,
+                    None => {
+                        self.phase = Phase::Done;
+                        step.finished = Some(Finished::ok(None));
+                    }
+                }
+            }
+            return step;
+        }
+        if matches!(motion, Motion::Blocked { .. }) {
+            blocked_since.get_or_insert(now);
+        } else {
+            *blocked_since = None;
+        }
+        let expected = leg.length / ctx.nominal_speed.max(0.1);
+        // Straight for the target, the local planner may detour a good deal.
+        let (stretch, slack) = if *direct { (3.0, 15.0) } else { (2.0, 6.0) };
+        // The local planner gave up short of the goal (it went to the nearest free
+        // place: the goal is inside an obstacle) or found no path.
+        let blocked = motion == Motion::NoPath
+            || motion == Motion::Arrived
+            || blocked_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
+            || *driven > stretch * leg.length + slack
+            || elapsed > (stretch + 1.0) * expected + 20.0 + slack;
+        if blocked {
+            let _ = robot.stop();
+            if let Some(from) = &leg.from {
+                step.ops.push(DeltaOp::RemoveConnections(vec![(
+                    from.clone(),
+                    leg.to.clone(),
+                )]));
+                removed.push((from.clone(), leg.to.clone()));
+            }
+            let reroute = detour(map, pos, target, &leg, removed, *direct);
+            if let Some((new, straight)) = reroute {
+                *legs = new;
+                *index = 0;
+                *leg_started = None;
+                *direct = straight;
+                return step;
+            }
+            step.finished = Some(match removed.first() {
+                Some((from, to)) => Finished::fail(
+                    FailureReason::Blocked {
+                        from: from.clone(),
+                        to: to.clone(),
                     },
                     None,
-                )
-            })
+                ),
+                None => Finished::fail(
+                    FailureReason::Unreachable {
+                        target: leg.to.clone(),
+                    },
+                    None,
+                ),
+            });
+            self.phase = Phase::Done;
+        }
+        step
+    }
+
+    /// Turns on the spot, collecting detections; at the end, maps what it saw.
+    fn step_look_around(
+        &mut self,
+        robot: &mut dyn RobotInterface,
+        map: &SemanticMap,
+        ctx: &Context,
+        now: f64,
+    ) -> Step {
+        let mut step = Step::default();
+        let Phase::LookAround {
+            region,
+            until,
+            next_look,
+            seen,
+        } = &mut self.phase
+        else {
+            return step;
         };
-        match &mut self.phase {
-            Phase::Start | Phase::Done => {}
-            Phase::Legs {
-                legs,
-                index,
-                after,
-                leg_started,
-                driven,
-                blocked_since,
-                target,
-                removed,
-                direct,
-            } => {
-                let leg = legs[*index].clone();
-                if leg_started.is_none() {
-                    *leg_started = Some(now);
-                    *driven = 0.0;
-                    *blocked_since = None;
-                    if let Some(f) = command(robot.go_to(leg.goal[0], leg.goal[1])) {
-                        step.finished = Some(f);
-                        self.phase = Phase::Done;
-                        return step;
-                    }
-                    return step;
-                }
-                *driven += moved;
-                let elapsed = now - leg_started.unwrap_or(now);
-                let d = dist(pos, leg.goal);
-                let motion = robot.motion();
-                let arrived = d <= ARRIVE_TOLERANCE_M
-                    || (motion == Motion::Arrived && d <= 2.0 * ARRIVE_TOLERANCE_M);
-                if arrived {
-                    *index += 1;
-                    *leg_started = None;
-                    self.progress = *index as f64 / (legs.len() as f64 + 1.0);
-                    if *index == legs.len() {
-                        let _ = robot.stop();
-                        let after = after.clone();
-                        self.phase = match after {
-                            After::Nothing => {
-                                self.phase = Phase::Done;
-                                step.finished = Some(Finished::ok(None));
-                                return step;
-                            }
-                            After::LookAround { region } => Phase::LookAround {
-                                region,
-                                until: now + 2.0 * PI / 0.8,
-                                next_look: now,
-                                seen: Vec::new(),
-                            },
-                            After::Inspect { object, query } => {
-                                let target = map
-                                    .node(&object)
-                                    .map_or(pos, |n| [n.position.x, n.position.y]);
-                                let d = dist(pos, target);
-                                if d > INSPECT_RANGE_M {
-                                    let k = (d - INSPECT_STANDOFF_M) / d;
-                                    let goal = [
-                                        pos[0] + k * (target[0] - pos[0]),
-                                        pos[1] + k * (target[1] - pos[1]),
-                                    ];
-                                    Phase::Approach {
-                                        object,
-                                        query,
-                                        target,
-                                        goal,
-                                        started: false,
-                                        stuck_since: None,
-                                        until: now + 10.0 + 3.0 * d / ctx.nominal_speed.max(0.1),
-                                        from_m: d,
-                                    }
-                                } else {
-                                    Phase::Face {
-                                        object,
-                                        query,
-                                        target,
-                                        until: now + 15.0,
-                                    }
-                                }
-                            }
-                        };
-                    }
-                    return step;
-                }
-                if matches!(motion, Motion::Blocked { .. }) {
-                    blocked_since.get_or_insert(now);
-                } else {
-                    *blocked_since = None;
-                }
-                let expected = leg.length / ctx.nominal_speed.max(0.1);
-                // Straight for the target, the local planner may detour a good deal.
-                let (stretch, slack) = if *direct { (3.0, 15.0) } else { (2.0, 6.0) };
-                // The local planner gave up short of the goal (it went to the nearest free
-                // place: the goal is inside an obstacle) or found no path.
-                let blocked = motion == Motion::NoPath
-                    || motion == Motion::Arrived
-                    || blocked_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
-                    || *driven > stretch * leg.length + slack
-                    || elapsed > (stretch + 1.0) * expected + 20.0 + slack;
-                if blocked {
-                    let _ = robot.stop();
-                    if let Some(from) = &leg.from {
-                        step.ops.push(DeltaOp::RemoveConnections(vec![(
-                            from.clone(),
-                            leg.to.clone(),
-                        )]));
-                        removed.push((from.clone(), leg.to.clone()));
-                    }
-                    // Around it: on the graph without the blocked edges (an edge leg), else
-                    // straight for the target on the local planner (once).
-                    let reroute = if *direct {
-                        None
-                    } else if leg.from.is_some()
-                        && removed.len() <= MAX_REROUTES
-                        && let Some(avoid) = without_edges(map, removed)
-                        && let Ok(new) = Self::plan(&avoid, pos, target)
-                    {
-                        Some((new, false))
-                    } else {
-                        map.node(target).map(|n| {
-                            let goal = [n.position.x, n.position.y];
-                            let leg = Leg {
-                                from: None,
-                                to: target.clone(),
-                                goal,
-                                length: dist(pos, goal),
-                            };
-                            (vec![leg], true)
-                        })
-                    };
-                    if let Some((new, straight)) = reroute {
-                        *legs = new;
-                        *index = 0;
-                        *leg_started = None;
-                        *direct = straight;
-                        return step;
-                    }
-                    step.finished = Some(match removed.first() {
-                        Some((from, to)) => Finished::fail(
-                            FailureReason::Blocked {
-                                from: from.clone(),
-                                to: to.clone(),
-                            },
-                            None,
-                        ),
-                        None => Finished::fail(
-                            FailureReason::Unreachable {
-                                target: leg.to.clone(),
-                            },
-                            None,
-                        ),
-                    });
-                    self.phase = Phase::Done;
-                }
-            }
-            Phase::LookAround {
-                region,
-                until,
-                next_look,
-                seen,
-            } => {
-                if now >= *next_look {
-                    *next_look = now + 0.5;
-                    seen.extend(robot.detections());
-                    if let Some(f) = command(robot.set_velocity(0.0, 0.8)) {
-                        step.finished = Some(f);
-                        self.phase = Phase::Done;
-                        return step;
-                    }
-                }
-                if now >= *until {
-                    let _ = robot.stop();
-                    let (region, seen) = (region.clone(), std::mem::take(seen));
-                    let (ops, answer) = self.discover(map, ctx, &region, &seen, now);
-                    step.ops = ops;
-                    step.finished = Some(Finished::ok(Some(answer)));
-                    self.phase = Phase::Done;
-                }
-            }
-            Phase::Approach {
-                object,
-                query,
-                target,
-                goal,
-                started,
-                stuck_since,
-                until,
-                from_m,
-            } => {
-                // Closer to the object on the local planner; whatever stops it (or a detour
-                // that leads away from it), look from where it got to.
-                if !*started {
-                    *started = true;
-                    if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
-                        step.finished = Some(f);
-                        self.phase = Phase::Done;
-                    }
-                    return step;
-                }
-                let motion = robot.motion();
-                if matches!(motion, Motion::Blocked { .. }) {
-                    stuck_since.get_or_insert(now);
-                } else {
-                    *stuck_since = None;
-                }
-                let d = dist(pos, *target);
-                let done = d <= INSPECT_RANGE_M - 1.0
-                    || d > *from_m + 1.0
-                    || matches!(motion, Motion::Arrived | Motion::Idle | Motion::NoPath)
-                    || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
-                    || now >= *until;
-                if done {
-                    let _ = robot.stop();
-                    self.phase = Phase::Face {
-                        object: object.clone(),
-                        query: query.clone(),
-                        target: *target,
-                        until: now + 15.0,
-                    };
-                }
-            }
-            Phase::Face {
-                object,
-                query,
-                target,
-                until,
-            } => {
-                let heading = (target[1] - p.y).atan2(target[0] - p.x);
-                let err = wrap(heading - p.yaw);
-                if err.abs() > 0.15 && now < *until {
-                    let _ = robot.set_velocity(0.0, (1.5 * err).clamp(-1.0, 1.0));
-                    return step;
-                }
-                let _ = robot.stop();
-                let (object, query) = (object.clone(), query.clone());
+        if now >= *next_look {
+            *next_look = now + 0.5;
+            seen.extend(robot.detections());
+            if let Some(f) = command(robot.set_velocity(0.0, 0.8)) {
+                step.finished = Some(f);
                 self.phase = Phase::Done;
-                step.finished = Some(match robot.inspect(&object, &query) {
-                    Ok(o) if o.visible => Finished::ok(Some(o.answer)),
-                    Ok(o) => Finished::fail(
-                        FailureReason::Other {
-                            message: format!("{object} was not in view: {}", o.answer),
-                        },
-                        Some(o.answer),
-                    ),
-                    Err(crate::robot::RobotError::NoVlm { hint, .. }) => Finished::fail(
-                        FailureReason::NoVlm,
-                        Some(format!("no VLM configured to answer {query:?}: {hint}")),
-                    ),
-                    Err(e) => Finished::fail(
-                        FailureReason::Other {
-                            message: e.to_string(),
-                        },
-                        None,
-                    ),
-                });
+                return step;
             }
-            Phase::Travel {
-                goal,
-                tolerance,
-                initial,
-                started,
-                stuck_since,
-                frontier,
-                waypoint,
-                failed,
-            } => {
-                let (goal, tol) = (*goal, *tolerance);
-                let d = dist(pos, goal);
-                self.progress = 1.0 - d / *initial;
-                let mut next = None;
-                if !*started {
-                    *started = true;
-                    next = Some(if *frontier {
-                        frontier_waypoint(map, pos, goal, failed)
-                    } else {
-                        Some(goal)
-                    });
-                } else if d <= tol.min(2.0) {
-                    let _ = robot.stop();
+        }
+        if now >= *until {
+            let _ = robot.stop();
+            let (region, seen) = (region.clone(), std::mem::take(seen));
+            let (ops, answer) = self.discover(map, ctx, &region, &seen, now);
+            step.ops = ops;
+            step.finished = Some(Finished::ok(Some(answer)));
+            self.phase = Phase::Done;
+        }
+        step
+    }
+
+    /// Drives closer to the object on the local planner, then faces it.
+    fn step_approach(&mut self, robot: &mut dyn RobotInterface, now: f64, pos: [f64; 2]) -> Step {
+        let mut step = Step::default();
+        let Phase::Approach {
+            object,
+            query,
+            target,
+            goal,
+            started,
+            stuck_since,
+            until,
+            from_m,
+        } = &mut self.phase
+        else {
+            return step;
+        };
+        // Closer to the object on the local planner; whatever stops it (or a detour
+        // that leads away from it), look from where it got to.
+        if !*started {
+            *started = true;
+            if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
+                step.finished = Some(f);
+                self.phase = Phase::Done;
+            }
+            return step;
+        }
+        let motion = robot.motion();
+        if matches!(motion, Motion::Blocked { .. }) {
+            stuck_since.get_or_insert(now);
+        } else {
+            *stuck_since = None;
+        }
+        let d = dist(pos, *target);
+        let done = d <= INSPECT_RANGE_M - 1.0
+            || d > *from_m + 1.0
+            || matches!(motion, Motion::Arrived | Motion::Idle | Motion::NoPath)
+            || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S)
+            || now >= *until;
+        if done {
+            let _ = robot.stop();
+            self.phase = Phase::Face {
+                object: object.clone(),
+                query: query.clone(),
+                target: *target,
+                until: now + 15.0,
+            };
+        }
+        step
+    }
+
+    /// Turns toward the object, then asks the VLM about it.
+    fn step_face(&mut self, robot: &mut dyn RobotInterface, now: f64, p: Pose2) -> Step {
+        let mut step = Step::default();
+        let Phase::Face {
+            object,
+            query,
+            target,
+            until,
+        } = &mut self.phase
+        else {
+            return step;
+        };
+        let heading = (target[1] - p.y).atan2(target[0] - p.x);
+        let err = wrap(heading - p.yaw);
+        if err.abs() > 0.15 && now < *until {
+            let _ = robot.set_velocity(0.0, (1.5 * err).clamp(-1.0, 1.0));
+            return step;
+        }
+        let _ = robot.stop();
+        let (object, query) = (object.clone(), query.clone());
+        self.phase = Phase::Done;
+        step.finished = Some(match robot.inspect(&object, &query) {
+            Ok(o) if o.visible => Finished::ok(Some(o.answer)),
+            Ok(o) => Finished::fail(
+                FailureReason::Other {
+                    message: format!("{object} was not in view: {}", o.answer),
+                },
+                Some(o.answer),
+            ),
+            Err(crate::robot::RobotError::NoVlm { hint, .. }) => Finished::fail(
+                FailureReason::NoVlm,
+                Some(format!("no VLM configured to answer {query:?}: {hint}")),
+            ),
+            Err(e) => Finished::fail(
+                FailureReason::Other {
+                    message: e.to_string(),
+                },
+                None,
+            ),
+        });
+        step
+    }
+
+    /// Drives to a coordinate through intermediate goals (frontier-guided on the ground).
+    fn step_travel(
+        &mut self,
+        robot: &mut dyn RobotInterface,
+        map: &SemanticMap,
+        now: f64,
+        pos: [f64; 2],
+    ) -> Step {
+        let mut step = Step::default();
+        let Phase::Travel {
+            goal,
+            tolerance,
+            initial,
+            started,
+            stuck_since,
+            frontier,
+            waypoint,
+            failed,
+        } = &mut self.phase
+        else {
+            return step;
+        };
+        let (goal, tol) = (*goal, *tolerance);
+        let d = dist(pos, goal);
+        self.progress = 1.0 - d / *initial;
+        let mut next = None;
+        if !*started {
+            *started = true;
+            next = Some(if *frontier {
+                frontier_waypoint(map, pos, goal, failed)
+            } else {
+                Some(goal)
+            });
+        } else if d <= tol.min(2.0) {
+            let _ = robot.stop();
+            self.phase = Phase::Done;
+            step.finished = Some(Finished::ok(Some(format!("reached within {d:.1} m"))));
+            return step;
+        } else {
+            let motion = robot.motion();
+            if matches!(motion, Motion::Blocked { .. }) {
+                stuck_since.get_or_insert(now);
+            } else {
+                *stuck_since = None;
+            }
+            let stuck =
+                motion == Motion::NoPath || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S);
+            let at_goal = *waypoint == goal;
+            let reached = dist(pos, *waypoint) <= ARRIVE_TOLERANCE_M
+                || matches!(motion, Motion::Arrived | Motion::Idle);
+            if stuck && *frontier && failed.len() < FRONTIER_TRIES {
+                // This way is closed: try another frontier point.
+                failed.push(*waypoint);
+                next = Some(frontier_waypoint(map, pos, goal, failed));
+            } else if stuck || (reached && at_goal) {
+                next = Some(None);
+            } else if reached {
+                next = Some(frontier_waypoint(map, pos, goal, failed));
+            }
+        }
+        match next {
+            None => {}
+            Some(Some(w)) => {
+                *waypoint = w;
+                *stuck_since = None;
+                if let Some(f) = command(robot.go_to(w[0], w[1])) {
+                    step.finished = Some(f);
                     self.phase = Phase::Done;
-                    step.finished = Some(Finished::ok(Some(format!("reached within {d:.1} m"))));
-                    return step;
+                }
+            }
+            Some(None) => {
+                let _ = robot.stop();
+                self.phase = Phase::Done;
+                step.finished = Some(if d <= tol {
+                    Finished::ok(Some(format!("reached within {d:.1} m")))
                 } else {
-                    let motion = robot.motion();
-                    if matches!(motion, Motion::Blocked { .. }) {
-                        stuck_since.get_or_insert(now);
-                    } else {
-                        *stuck_since = None;
-                    }
-                    let stuck = motion == Motion::NoPath
-                        || stuck_since.is_some_and(|t| now - t > BLOCKED_FOR_S);
-                    let at_goal = *waypoint == goal;
-                    let reached = dist(pos, *waypoint) <= ARRIVE_TOLERANCE_M
-                        || matches!(motion, Motion::Arrived | Motion::Idle);
-                    if stuck && *frontier && failed.len() < FRONTIER_TRIES {
-                        // This way is closed: try another frontier point.
-                        failed.push(*waypoint);
-                        next = Some(frontier_waypoint(map, pos, goal, failed));
-                    } else if stuck || (reached && at_goal) {
-                        next = Some(None);
-                    } else if reached {
-                        next = Some(frontier_waypoint(map, pos, goal, failed));
-                    }
-                }
-                match next {
-                    None => {}
-                    Some(Some(w)) => {
-                        *waypoint = w;
-                        *stuck_since = None;
-                        if let Some(f) = command(robot.go_to(w[0], w[1])) {
-                            step.finished = Some(f);
-                            self.phase = Phase::Done;
-                        }
-                    }
-                    Some(None) => {
-                        let _ = robot.stop();
-                        self.phase = Phase::Done;
-                        step.finished = Some(if d <= tol {
-                            Finished::ok(Some(format!("reached within {d:.1} m")))
-                        } else {
-                            Finished::fail(FailureReason::NotReached { distance_m: d }, None)
-                        });
-                    }
-                }
+                    Finished::fail(FailureReason::NotReached { distance_m: d }, None)
+                });
             }
         }
         step

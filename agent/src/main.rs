@@ -1,5 +1,5 @@
 //! `agent --profile FILE [--zenoh-config FILE] [--sim WORLD]`: runs one robot's agent.
-//! With `--sim` the robot is simulated (issue F) in its own copy of the world; the prior map
+//! With `--sim` the robot is simulated (`sim`) in its own copy of the world; the prior map
 //! is `--map FILE` or the world's ground-truth map. Without `--sim` the robot is reached over
 //! ROS 2 (the profile's `topics`, `namespace` and `ros2` section); the prior map is `--map
 //! FILE` or empty.

@@ -1,5 +1,5 @@
 //! The robot interface the behaviors run on, and its simulator implementation
-//! ([`SimRobot`], issue F's `sim::World`). The ROS 2 implementation lives in [`crate::ros2`]
+//! ([`SimRobot`], on a `sim::World`). The ROS 2 implementation lives in [`crate::ros2`]
 //! when built with the `ros2` feature.
 
 use protocol::to_basestation::Pose2;
@@ -36,7 +36,9 @@ pub struct Detection {
     pub position: [f64; 2],
 }
 
-/// A planar laser scan with the sensor pose in the map frame.
+/// A LiDAR reading with the sensor pose in the map frame: a planar scan (`ranges`), or a 3D
+/// cloud (`cloud`, sensor frame, x forward and z up) that the free-space mapper's ground
+/// segmentation separates into ground and obstacles.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scan {
     /// Robot time, seconds.
@@ -53,8 +55,10 @@ pub struct Scan {
     pub range_min: f32,
     /// Longer ranges are no return.
     pub range_max: f32,
-    /// One range per beam.
+    /// One range per beam (empty for a cloud).
     pub ranges: Vec<f32>,
+    /// The points of a 3D cloud (empty for a planar scan).
+    pub cloud: Vec<[f32; 3]>,
 }
 
 /// One frame of a downward (overhead) camera, already segmented: a class index per pixel,
@@ -353,6 +357,7 @@ impl RobotInterface for SimRobot {
                     range_min: s.range_min,
                     range_max: s.range_max,
                     ranges: s.ranges,
+                    cloud: Vec::new(),
                 }),
                 _ => None,
             })

@@ -13,7 +13,7 @@ use std::time::Duration;
 use agent::ros2::Ros2Robot;
 use agent::ros2::msgs::{
     Header, Image, LaserScan, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult,
-    Odometry, Pose, PoseStamped, PoseWithCovariance, Quaternion, Time, Twist,
+    Odometry, Pose, PoseStamped, Time, Twist, quaternion_from_yaw,
 };
 use agent::{Agent, AgentProfile, Motion, RobotInterface, Timing};
 use protocol::to_agent::{self, Mode, Subtask};
@@ -247,12 +247,9 @@ fn fake_robot(domain: u16, offer: Offer) -> Fake {
                 let _ = odom.publish(Odometry {
                     header: header("map"),
                     child_frame_id: "base_link".into(),
-                    pose: PoseWithCovariance {
-                        pose: Pose {
-                            position: agent::ros2::msgs::Point { x, y, z: 0.0 },
-                            orientation: Quaternion::from_yaw(yaw),
-                        },
-                        ..Default::default()
+                    pose: Pose {
+                        position: agent::ros2::msgs::Point { x, y, z: 0.0 },
+                        orientation: quaternion_from_yaw(yaw),
                     },
                     ..Default::default()
                 });
@@ -288,7 +285,7 @@ fn fake_robot(domain: u16, offer: Offer) -> Fake {
                     encoding: "rgb8".into(),
                     is_bigendian: 0,
                     step: 12,
-                    data: (0..36).collect(),
+                    data: (0..36).collect::<Vec<u8>>().into(),
                 });
             }
             std::thread::sleep(Duration::from_secs_f64(dt));

@@ -1,4 +1,4 @@
-//! The UAV road-graph mapper on a simulated UAV (issue 8, build item 2): a flight over
+//! The UAV road-graph mapper on a simulated UAV: a flight over
 //! `triage_park` adds `_from_uav` road regions near the flown area, joined to the map, and
 //! the objects seen near the roads; missing or bad frames are skipped without a panic.
 

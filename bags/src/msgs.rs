@@ -1,11 +1,84 @@
 //! Typed ROS 2 messages as plain structs, converted from schema-decoded [`Struct`]s (so
 //! definition variants with extra fields or other numeric widths still convert) and encoded to
-//! CDR for writing.
+//! CDR for writing. They also derive serde in the field order of their `.msg` definitions
+//! (nested structs flattened where CDR lays them out the same), so a serde CDR codec (a DDS
+//! client such as `ros2-client`) publishes and takes them as they are.
 
 pub use bytes::Bytes;
+use serde::{Deserialize, Serialize};
 
 use crate::cdr::{CdrWriter, Struct, Value};
 use crate::error::DecodeError;
+
+/// Serde for `float64[36]` (fixed: no length on the wire, as CDR lays out arrays).
+mod fixed36 {
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::ser::SerializeTuple;
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64; 36], s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(36)?;
+        for x in v {
+            t.serialize_element(x)?;
+        }
+        t.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 36], D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = [f64; 36];
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("36 float64 values")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 36], A::Error> {
+                let mut out = [0.0; 36];
+                for (i, slot) in out.iter_mut().enumerate() {
+                    *slot = seq
+                        .next_element()?
+                        .ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_tuple(36, V)
+    }
+}
+
+/// Serde for `uint8[]` payloads as one byte string (CDR: a length, then the bytes).
+mod byte_seq {
+    use bytes::Bytes;
+    use serde::de::{SeqAccess, Visitor};
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &Bytes, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(v)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Bytes, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Bytes;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a byte sequence")
+            }
+            fn visit_bytes<E>(self, v: &[u8]) -> Result<Bytes, E> {
+                Ok(Bytes::copy_from_slice(v))
+            }
+            fn visit_byte_buf<E>(self, v: Vec<u8>) -> Result<Bytes, E> {
+                Ok(Bytes::from(v))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Bytes, A::Error> {
+                let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 24));
+                while let Some(b) = seq.next_element::<u8>()? {
+                    out.push(b);
+                }
+                Ok(Bytes::from(out))
+            }
+        }
+        d.deserialize_byte_buf(V)
+    }
+}
 
 /// A ROS 2 message type that converts from a decoded [`Struct`] and encodes to CDR.
 pub trait RosMessage: Sized {
@@ -197,7 +270,7 @@ macro_rules! message {
 }
 
 /// `builtin_interfaces/Time` (also used for `Duration`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct Time {
     /// Seconds.
     pub sec: i32,
@@ -246,7 +319,7 @@ impl Sub for Time {
 }
 
 /// `std_msgs/Header`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Header {
     /// Acquisition time.
     pub stamp: Time,
@@ -269,7 +342,7 @@ impl Sub for Header {
 }
 
 /// `geometry_msgs/Vector3` and `geometry_msgs/Point`.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Vector3 {
     /// x.
     pub x: f64,
@@ -299,7 +372,7 @@ impl Sub for Vector3 {
 pub type Point = Vector3;
 
 /// `geometry_msgs/Quaternion`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Quaternion {
     /// x.
     pub x: f64,
@@ -341,7 +414,7 @@ impl Sub for Quaternion {
 }
 
 /// `geometry_msgs/Pose`.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
     /// Position.
     pub position: Point,
@@ -364,7 +437,7 @@ impl Sub for Pose {
 }
 
 /// `geometry_msgs/PoseStamped`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PoseStamped {
     /// Header.
     pub header: Header,
@@ -388,7 +461,7 @@ impl Sub for PoseStamped {
 message!(PoseStamped, "geometry_msgs/msg/PoseStamped");
 
 /// `geometry_msgs/Twist`.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Twist {
     /// Linear velocity.
     pub linear: Vector3,
@@ -411,7 +484,7 @@ impl Sub for Twist {
 }
 
 /// `nav_msgs/Odometry`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Odometry {
     /// Header (`frame_id` is the parent frame, e.g. `odom`).
     pub header: Header,
@@ -420,10 +493,12 @@ pub struct Odometry {
     /// Pose of the child in the parent frame.
     pub pose: Pose,
     /// Row-major 6x6 pose covariance.
+    #[serde(with = "fixed36")]
     pub pose_covariance: [f64; 36],
     /// Twist in the child frame.
     pub twist: Twist,
     /// Row-major 6x6 twist covariance.
+    #[serde(with = "fixed36")]
     pub twist_covariance: [f64; 36],
 }
 
@@ -466,7 +541,7 @@ impl Sub for Odometry {
 message!(Odometry, "nav_msgs/msg/Odometry");
 
 /// `geometry_msgs/Transform`.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Transform {
     /// Translation.
     pub translation: Vector3,
@@ -490,7 +565,7 @@ impl Sub for Transform {
 
 /// `geometry_msgs/TransformStamped`: `header.frame_id` is the parent, the transform is
 /// `parent_from_child`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TransformStamped {
     /// Header (parent frame, stamp).
     pub header: Header,
@@ -518,7 +593,7 @@ impl Sub for TransformStamped {
 message!(TransformStamped, "geometry_msgs/msg/TransformStamped");
 
 /// `tf2_msgs/TFMessage` (`/tf`, `/tf_static`).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TfMessage {
     /// The transforms.
     pub transforms: Vec<TransformStamped>,
@@ -540,7 +615,7 @@ impl Sub for TfMessage {
 message!(TfMessage, "tf2_msgs/msg/TFMessage");
 
 /// `sensor_msgs/PointField`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PointField {
     /// Field name (`x`, `intensity`, …).
     pub name: String,
@@ -571,7 +646,7 @@ impl Sub for PointField {
 }
 
 /// `sensor_msgs/PointCloud2`; [`PointCloud2::points`] unpacks the binary data.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PointCloud2 {
     /// Header.
     pub header: Header,
@@ -588,6 +663,7 @@ pub struct PointCloud2 {
     /// Bytes per row.
     pub row_step: u32,
     /// The packed points.
+    #[serde(with = "byte_seq")]
     pub data: Bytes,
     /// True when no point is invalid.
     pub is_dense: bool,
@@ -626,7 +702,7 @@ impl Sub for PointCloud2 {
 message!(PointCloud2, "sensor_msgs/msg/PointCloud2");
 
 /// `sensor_msgs/LaserScan`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LaserScan {
     /// Header.
     pub header: Header,
@@ -686,7 +762,7 @@ impl Sub for LaserScan {
 message!(LaserScan, "sensor_msgs/msg/LaserScan");
 
 /// `sensor_msgs/Image`; [`Image::decode`] turns it into pixels.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Image {
     /// Header.
     pub header: Header,
@@ -701,6 +777,7 @@ pub struct Image {
     /// Bytes per row.
     pub step: u32,
     /// Pixel bytes.
+    #[serde(with = "byte_seq")]
     pub data: Bytes,
 }
 
@@ -730,13 +807,14 @@ impl Sub for Image {
 message!(Image, "sensor_msgs/msg/Image");
 
 /// `sensor_msgs/CompressedImage`; [`CompressedImage::decode`] decodes JPEG/PNG.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CompressedImage {
     /// Header.
     pub header: Header,
     /// `jpeg`, `png`, or e.g. `rgb8; jpeg compressed bgr8`.
     pub format: String,
     /// The compressed bytes.
+    #[serde(with = "byte_seq")]
     pub data: Bytes,
 }
 
@@ -758,7 +836,7 @@ impl Sub for CompressedImage {
 message!(CompressedImage, "sensor_msgs/msg/CompressedImage");
 
 /// `sensor_msgs/RegionOfInterest`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RegionOfInterest {
     /// Left column.
     pub x_offset: u32,
@@ -793,7 +871,7 @@ impl Sub for RegionOfInterest {
 }
 
 /// `sensor_msgs/CameraInfo`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CameraInfo {
     /// Header.
     pub header: Header,

@@ -7,13 +7,13 @@
 //! Robot time is wall-clock seconds since the interface was created; [`Ros2Robot::advance`]
 //! waits that long while it takes the messages that arrive.
 
-pub mod convert;
 pub mod msgs;
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
-use models::Vlm;
+use bags::Pixels;
+use models::{RgbImage, Vlm};
 use protocol::to_basestation::Pose2;
 use ros2_client::action::ActionClientQosPolicies;
 use ros2_client::action_msgs::GoalStatusEnum;
@@ -24,14 +24,20 @@ use ros2_client::{ActionTypeName, MessageTypeName, Name, NodeName, NodeOptions, 
 
 use crate::profile::{AgentProfile, Navigation, Ros2Settings, Topics};
 use crate::robot::{Detection, Motion, Observation, RobotError, RobotInterface, Scan};
-pub use convert::{cloud_to_scan, image_to_rgb};
 use msgs::{
     Header, Image, LaserScan, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult,
-    Odometry, PointCloud2, Pose, PoseStamped, Quaternion, Time, Twist,
+    Odometry, PointCloud2, Pose, PoseStamped, Twist, planar_twist, quaternion_from_yaw,
+    time_from_secs, yaw_of,
 };
 
 type NavClient = ActionClient<NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseFeedback>;
 type GoalId = ros2_client::action_msgs::GoalId;
+
+/// The `cmd_vel` controller's stop check on a cloud counts points from this height above
+/// the ground, metres (lower ones are the ground).
+const STOP_ABOVE_GROUND_M: f64 = 0.15;
+/// ... up to this height above the sensor, metres.
+const STOP_ABOVE_SENSOR_M: f64 = 0.5;
 
 /// Velocity commands are repeated at this period while one is active, seconds.
 const CMD_PERIOD_S: f64 = 0.1;
@@ -371,7 +377,7 @@ impl Ros2Robot {
     fn publish_twist(&mut self, v: f64, w: f64) -> Result<(), RobotError> {
         self.last_cmd = self.now();
         self.cmd_vel
-            .publish(Twist::planar(v, w))
+            .publish(planar_twist(v, w))
             .map_err(|e| RobotError::Transport {
                 robot: self.name.clone(),
                 problem: format!("publish on {}: {e:?}", self.names.cmd_vel),
@@ -393,12 +399,12 @@ impl Ros2Robot {
             .map_or(0.0, |d| d.as_secs_f64());
         PoseStamped {
             header: Header {
-                stamp: Time::from_secs(now),
+                stamp: time_from_secs(now),
                 frame_id: self.settings.frame_id.clone(),
             },
             pose: Pose {
                 position: msgs::Point { x, y, z: 0.0 },
-                orientation: Quaternion::from_yaw(yaw),
+                orientation: quaternion_from_yaw(yaw),
             },
         }
     }
@@ -409,11 +415,11 @@ impl Ros2Robot {
         loop {
             match self.odom.take() {
                 Ok(Some((o, _))) => {
-                    let p = o.pose.pose;
+                    let p = o.pose;
                     let pose = Pose2 {
                         x: p.position.x,
                         y: p.position.y,
-                        yaw: p.orientation.yaw(),
+                        yaw: yaw_of(&p.orientation),
                     };
                     if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
                         self.pose = Some(pose);
@@ -490,6 +496,7 @@ impl Ros2Robot {
                         range_min: s.range_min,
                         range_max: s.range_max,
                         ranges: s.ranges,
+                        cloud: Vec::new(),
                     });
                 }
                 Err(e) => {
@@ -499,18 +506,19 @@ impl Ros2Robot {
             }
         }
         for c in clouds {
-            match c.and_then(|c| cloud_to_scan(&c, height, 360)) {
-                Ok(planar) => {
+            match c.and_then(|c| cloud_points(&c)) {
+                Ok(cloud) => {
                     self.received.clouds += 1;
                     self.pending.push(Scan {
                         stamp: now,
                         pose,
                         height,
-                        angle_min: planar.angle_min,
-                        angle_increment: planar.angle_increment,
-                        range_min: planar.range_min,
-                        range_max: planar.range_max,
-                        ranges: planar.ranges,
+                        angle_min: 0.0,
+                        angle_increment: 0.0,
+                        range_min: 0.0,
+                        range_max: 0.0,
+                        ranges: Vec::new(),
+                        cloud,
                     });
                 }
                 Err(e) => {
@@ -525,21 +533,58 @@ impl Ros2Robot {
     }
 }
 
+/// The finite x/y/z points of a cloud (sensor frame); a cloud without them is an error.
+pub fn cloud_points(cloud: &PointCloud2) -> Result<Vec<[f32; 3]>, String> {
+    let table = cloud.points().map_err(|e| e.to_string())?;
+    for f in ["x", "y", "z"] {
+        if table.index(f).is_none() {
+            return Err(format!("no field {f:?} in the point cloud"));
+        }
+    }
+    Ok(table.xyz_finite())
+}
+
+/// An RGB image from a `sensor_msgs/Image` (`rgb8`, `bgr8`, `rgba8`, `bgra8`, `mono8`).
+pub fn image_to_rgb(image: &Image) -> Result<RgbImage, String> {
+    let decoded = image.decode().map_err(|e| e.to_string())?;
+    let (w, h) = (decoded.width, decoded.height);
+    let rgb = match decoded.pixels {
+        Pixels::Rgb8(p) => p,
+        Pixels::Mono8(p) => p.iter().flat_map(|v| [*v, *v, *v]).collect(),
+        _ => {
+            return Err(format!(
+                "encoding {:?} is not a colour image (rgb8, bgr8, rgba8, bgra8, mono8 are)",
+                image.encoding
+            ));
+        }
+    };
+    RgbImage::from_raw(w, h, rgb).ok_or_else(|| format!("{w}×{h} image buffer size"))
+}
+
 impl Ros2Robot {
     /// The nearest return ahead (±20°) closer than the stop distance, in the latest scan
     /// of the last second.
     fn obstacle_ahead(&self, now: f64) -> Option<String> {
         let s = self.latest_scan.as_ref().filter(|s| now - s.stamp <= 1.0)?;
-        let mut nearest: Option<f32> = None;
+        let stop = self.settings.stop_distance;
+        let ahead = |bearing: f64, r: f64| bearing.abs() <= 0.35 && r.is_finite() && r < stop;
+        let mut nearest: Option<f64> = None;
+        let mut keep = |r: f64| nearest = Some(nearest.map_or(r, |n: f64| n.min(r)));
         for (i, r) in s.ranges.iter().enumerate() {
-            let bearing = s.angle_min + i as f32 * s.angle_increment;
-            let bearing = wrap(bearing as f64);
-            if bearing.abs() <= 0.35
-                && r.is_finite()
-                && *r >= s.range_min
-                && (*r as f64) < self.settings.stop_distance
-            {
-                nearest = Some(nearest.map_or(*r, |n| n.min(*r)));
+            let bearing = wrap((s.angle_min + i as f32 * s.angle_increment) as f64);
+            if *r >= s.range_min && ahead(bearing, *r as f64) {
+                keep(*r as f64);
+            }
+        }
+        // A cloud: the points from a body's height above the ground (under the sensor) to
+        // just above the sensor, the only ones the robot could run into.
+        for p in &s.cloud {
+            let z = p[2] as f64;
+            if z > STOP_ABOVE_GROUND_M - s.height && z < STOP_ABOVE_SENSOR_M {
+                let (x, y) = (p[0] as f64, p[1] as f64);
+                if ahead(y.atan2(x), x.hypot(y)) {
+                    keep(x.hypot(y));
+                }
             }
         }
         nearest.map(|d| format!("a scan return {d:.2} m ahead"))
