@@ -41,8 +41,11 @@ impl CostMap {
                 }
             }
         }
-        // Chamfer distance (in cells) to the nearest blocked cell.
-        let dist = distance_transform(&blocked, w, h);
+        // Euclidean distance (in cells, centre to centre) to the nearest blocked cell.
+        let dist: Vec<f32> = raster::squared_distance_transform(|k| blocked[k], w, h)
+            .into_iter()
+            .map(f32::sqrt)
+            .collect();
         let clear = (profile.radius + 0.2) / cell;
         for k in 0..w * h {
             if blocked[k] || (dist[k] as f64) < clear {
@@ -350,52 +353,6 @@ impl PartialOrd for Entry {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
     }
-}
-
-/// Two-pass 3-4 chamfer distance to the nearest `true` cell, in cells.
-fn distance_transform(blocked: &[bool], w: usize, h: usize) -> Vec<f32> {
-    let big = 1e9f32;
-    let mut d: Vec<f32> = blocked.iter().map(|&b| if b { 0.0 } else { big }).collect();
-    let (a, b) = (1.0f32, std::f32::consts::SQRT_2);
-    for y in 0..h {
-        for x in 0..w {
-            let k = y * w + x;
-            let mut v = d[k];
-            if x > 0 {
-                v = v.min(d[k - 1] + a);
-            }
-            if y > 0 {
-                v = v.min(d[k - w] + a);
-                if x > 0 {
-                    v = v.min(d[k - w - 1] + b);
-                }
-                if x + 1 < w {
-                    v = v.min(d[k - w + 1] + b);
-                }
-            }
-            d[k] = v;
-        }
-    }
-    for y in (0..h).rev() {
-        for x in (0..w).rev() {
-            let k = y * w + x;
-            let mut v = d[k];
-            if x + 1 < w {
-                v = v.min(d[k + 1] + a);
-            }
-            if y + 1 < h {
-                v = v.min(d[k + w] + a);
-                if x + 1 < w {
-                    v = v.min(d[k + w + 1] + b);
-                }
-                if x > 0 {
-                    v = v.min(d[k + w - 1] + b);
-                }
-            }
-            d[k] = v;
-        }
-    }
-    d
 }
 
 #[cfg(test)]

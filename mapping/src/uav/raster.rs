@@ -1,8 +1,8 @@
 //! Binary masks and the raster operations the road graph needs: connected components,
-//! Euclidean distance transform, morphological closing, Zhang–Suen thinning.
+//! Euclidean distance transform (`raster`), morphological closing, Zhang–Suen thinning.
 
 use image::{GrayImage, Luma};
-use imageproc::distance_transform::{Norm, euclidean_squared_distance_transform};
+use imageproc::distance_transform::Norm;
 use models::LabelMap;
 
 use super::{Result, UavError};
@@ -181,8 +181,9 @@ impl BinaryMask {
         if !self.data.iter().any(|&b| b) {
             return None;
         }
-        let d = euclidean_squared_distance_transform(&self.to_gray());
-        Some(d.pixels().map(|p| p[0].sqrt()).collect())
+        let (w, h) = (self.width as usize, self.height as usize);
+        let d2 = raster::squared_distance_transform(|i| self.data[i], w, h);
+        Some(d2.into_iter().map(|d| (d as f64).sqrt()).collect())
     }
 
     /// Morphological closing (dilate then erode) with a square of half-size `radius`.
@@ -277,5 +278,73 @@ impl BinaryMask {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_mask(w: u32, h: u32, density: u64, seed: &mut u64) -> BinaryMask {
+        let mut m = BinaryMask::new(w, h);
+        for b in &mut m.data {
+            *seed ^= *seed << 13;
+            *seed ^= *seed >> 7;
+            *seed ^= *seed << 17;
+            *b = *seed % 100 < density;
+        }
+        m
+    }
+
+    /// Closing by its definition: dilate, then erode, each over the clipped square.
+    fn closed_brute_force(m: &BinaryMask, r: i64) -> BinaryMask {
+        let (w, h) = (m.width as i64, m.height as i64);
+        let square = |src: &BinaryMask, want: bool| {
+            let mut out = BinaryMask::new(m.width, m.height);
+            for y in 0..h {
+                for x in 0..w {
+                    let mut hit = false;
+                    for dy in -r..=r {
+                        for dx in -r..=r {
+                            let (u, v) = (x + dx, y + dy);
+                            if u >= 0 && v >= 0 && u < w && v < h {
+                                hit |= src.data[(v * w + u) as usize] == want;
+                            }
+                        }
+                    }
+                    // Dilation: any set pixel; erosion: no clear pixel.
+                    out.data[(y * w + x) as usize] = if want { hit } else { !hit };
+                }
+            }
+            out
+        };
+        square(&square(m, true), false)
+    }
+
+    #[test]
+    fn closing_equals_its_definition_on_random_masks() {
+        let mut seed = 0x51ed_2701_u64;
+        for case in 0..120 {
+            let (w, h) = (1 + (case * 7 % 23) as u32, 1 + (case * 5 % 19) as u32);
+            let m = random_mask(w, h, (case * 13 % 90) as u64, &mut seed);
+            let r = 1 + (case % 4) as u8;
+            assert_eq!(m.closed(r), closed_brute_force(&m, r as i64), "case {case}");
+        }
+    }
+
+    #[test]
+    fn distance_to_set_equals_brute_force() {
+        let mut seed = 0x0bad_cafe_u64;
+        let m = random_mask(31, 17, 4, &mut seed);
+        let d = m.distance_to_set().unwrap();
+        for (i, &got) in d.iter().enumerate() {
+            let (x, y) = ((i % 31) as f64, (i / 31) as f64);
+            let want = (0..m.data.len())
+                .filter(|&j| m.data[j])
+                .map(|j| ((j % 31) as f64 - x).hypot((j / 31) as f64 - y))
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(got, want, "pixel {i}");
+        }
+        assert_eq!(BinaryMask::new(4, 4).distance_to_set(), None);
     }
 }

@@ -17,6 +17,7 @@ use super::grid::OccupancyGrid;
 use super::ground::{GroundLabels, GroundSegmenter};
 use super::profile::RobotProfile;
 use super::regions::{PlacementParams, RegionGraph};
+use super::slam::{LoopClosure, Pose2, Slam2d, SlamParams, SlamStats};
 use semantic_map::delta::{Connection, DeltaBatch, DeltaOp, NodeUpdate};
 use semantic_map::map::SemanticMap;
 use semantic_map::node::{Node, NodeKind, Position};
@@ -125,6 +126,11 @@ pub struct MapperStats {
     /// Nodes the final pass removed because their component holds no node of the driven
     /// path and could not be joined to one (unreachable islands).
     pub islands_removed: usize,
+    /// Times an optimisation of the SLAM graph moved the map (grid rebuilt, regions and
+    /// path moved with their keyframes).
+    pub relocations: usize,
+    /// Region nodes merged into an older node at the same place after a relocation.
+    pub merged: usize,
 }
 
 /// A robot pose sample on the driven path.
@@ -132,8 +138,10 @@ pub struct MapperStats {
 pub struct PathSample {
     /// Time, s.
     pub stamp: f64,
-    /// Position in the odometry frame (jumps removed), m.
+    /// Position in the map frame (the odometry frame with jumps removed, or SLAM's), m.
     pub pos: (f64, f64),
+    /// Heading, rad.
+    pub yaw: f64,
 }
 
 /// The online mapper of one robot.
@@ -163,18 +171,40 @@ pub struct UgvMapper {
     repaired: usize,
     stats: MapperStats,
     bins: Vec<(f32, f32)>,
-    field: Option<Field>,
+    slam: Option<SlamState>,
 }
 
-/// A cached scan-matching likelihood window.
+/// The SLAM of planar scans and what the map keeps to follow its optimised poses.
 #[derive(Debug, Clone)]
-struct Field {
-    origin: (i32, i32),
-    n: usize,
-    values: Vec<f32>,
-    center: (f64, f64),
-    scans: usize,
-    max: f64,
+struct SlamState {
+    slam: Slam2d,
+    /// The keyframes' scans (the grid is rebuilt from them after an optimisation).
+    scans: Vec<KeptScan>,
+    /// Keyframe poses as the map last used them.
+    used: Vec<Pose2>,
+    /// Keyframe each region is anchored to (the robot's newest keyframe when it appeared).
+    anchors: std::collections::HashMap<u32, usize>,
+    /// Keyframe of each path sample.
+    path_keyframe: Vec<usize>,
+    /// Every integrated scan: stamp and front-end pose.
+    trajectory: Vec<(f64, Pose2)>,
+}
+
+/// What the SLAM made of one planar scan.
+struct SlamStep {
+    pose: Isometry3<f64>,
+    keyframe: bool,
+    optimized: bool,
+    matched: bool,
+}
+
+#[derive(Debug, Clone)]
+struct KeptScan {
+    angle_min: f32,
+    angle_increment: f32,
+    range_min: f32,
+    range_max: f32,
+    ranges: Vec<f32>,
 }
 
 const BINS: usize = 1440;
@@ -190,7 +220,8 @@ impl UgvMapper {
             origin: "profile".into(),
             problem,
         })?;
-        Ok(UgvMapper {
+        let slam = profile.scan_matching;
+        let mapper = UgvMapper {
             grid: OccupancyGrid::new(profile.cell_size, profile.tile_cells, profile.max_tiles),
             graph: RegionGraph::new(profile.node_spacing),
             ground: GroundSegmenter::new(profile.ground.clone()),
@@ -212,9 +243,60 @@ impl UgvMapper {
             repaired: 0,
             stats: MapperStats::default(),
             bins: vec![(f32::INFINITY, 0.0); BINS],
-            field: None,
+            slam: None,
             profile,
-        })
+        };
+        if slam {
+            mapper.with_slam(SlamParams::default())
+        } else {
+            Ok(mapper)
+        }
+    }
+
+    /// Maps planar scans with 2D SLAM (`params`): poses from scan-to-submap matching and
+    /// loop closure instead of the odometry; the grid, the driven path and the regions follow
+    /// each optimisation of the graph. Used when the profile asks for scan matching.
+    pub fn with_slam(mut self, params: SlamParams) -> Result<Self, UgvError> {
+        let slam = Slam2d::new(params).map_err(|e| UgvError::Profile {
+            origin: "slam".into(),
+            problem: e.to_string(),
+        })?;
+        self.slam = Some(SlamState {
+            slam,
+            scans: Vec::new(),
+            used: Vec::new(),
+            anchors: std::collections::HashMap::new(),
+            path_keyframe: Vec::new(),
+            trajectory: Vec::new(),
+        });
+        Ok(self)
+    }
+
+    /// The SLAM's counters, when it runs.
+    pub fn slam_stats(&self) -> Option<&SlamStats> {
+        self.slam.as_ref().map(|s| s.slam.stats())
+    }
+
+    /// Every loop closure that passed the scan checks (accepted or not), when SLAM runs.
+    pub fn loop_closures(&self) -> &[LoopClosure] {
+        self.slam.as_ref().map_or(&[], |s| s.slam.closures())
+    }
+
+    /// Every integrated scan's sensor pose (stamp, pose in the map frame), with SLAM's
+    /// latest optimisation applied; without SLAM, the driven path's samples.
+    pub fn trajectory(&self) -> Vec<(f64, Pose2)> {
+        match &self.slam {
+            Some(s) => s
+                .trajectory
+                .iter()
+                .map(|(t, local)| (*t, s.slam.optimized_pose(*t, local)))
+                .collect(),
+            None => self
+                .path
+                .iter()
+                .map(|p| (p.stamp, Pose2::new(p.pos.0, p.pos.1, p.yaw)))
+                .collect(),
+        }
     }
 
     /// The profile.
@@ -298,6 +380,7 @@ impl UgvMapper {
         self.last_raw = Some(*odom_from_sensor);
         self.last_stamp = Some(stamp);
         let mut pose = self.correction * odom_from_sensor;
+        let mut integrate = true;
         if let ScanData::Planar {
             angle_min,
             angle_increment,
@@ -305,23 +388,28 @@ impl UgvMapper {
             range_max,
             ranges,
         } = scan
-            && self.profile.scan_matching
-            && self.stats.scans >= 10
-            && let Some(delta) = self.match_planar(
+            && let Some(step) = self.slam_step(
+                stamp,
                 &pose,
-                angle_min,
-                angle_increment,
-                range_min,
-                range_max,
+                KeptScan {
+                    angle_min,
+                    angle_increment,
+                    range_min,
+                    range_max,
+                    ranges: Vec::new(),
+                },
                 ranges,
             )
         {
-            pose = delta * pose;
-            self.correction = delta * self.correction;
-            self.stats.matched += 1;
+            pose = step.pose;
+            self.stats.matched += usize::from(step.matched);
+            // Only keyframes are drawn (a robot standing still adds no evidence); after an
+            // optimisation the rebuilt grid holds this keyframe already.
+            integrate = step.keyframe && !(step.optimized && self.follow_optimisation());
         }
         let origin = (pose.translation.vector.x, pose.translation.vector.y);
         let used = match scan {
+            _ if !integrate => true,
             ScanData::Planar {
                 angle_min,
                 angle_increment,
@@ -358,7 +446,15 @@ impl UgvMapper {
                 .entry(key)
                 .or_default()
                 .push(self.path.len() as u32);
-            self.path.push(PathSample { stamp, pos: origin });
+            self.path.push(PathSample {
+                stamp,
+                pos: origin,
+                yaw: pose.rotation.euler_angles().2,
+            });
+            if let Some(st) = self.slam.as_mut() {
+                st.path_keyframe
+                    .push(st.slam.keyframes().len().saturating_sub(1));
+            }
         }
         self.grid.evict_far_from(origin.0, origin.1);
         self.stats.scans += 1;
@@ -367,6 +463,169 @@ impl UgvMapper {
             self.update_graph(stamp);
         }
         warnings
+    }
+
+    /// The SLAM's pose for a planar scan (`odom`: the odometry pose, jumps removed), and
+    /// whether it became a keyframe (its scan is kept) and moved the graph; `None` without
+    /// SLAM or when the SLAM failed (the odometry pose is used then).
+    fn slam_step(
+        &mut self,
+        stamp: f64,
+        odom: &Isometry3<f64>,
+        mut kept: KeptScan,
+        ranges: &[f32],
+    ) -> Option<SlamStep> {
+        let st = self.slam.as_mut()?;
+        if !(kept.angle_min.is_finite() && kept.angle_increment.is_finite()) {
+            return None;
+        }
+        let pts: Vec<(f64, f64)> = ranges
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.is_finite() && **r >= kept.range_min && **r < kept.range_max)
+            .map(|(k, &r)| {
+                let a = (kept.angle_min + kept.angle_increment * k as f32) as f64;
+                (r as f64 * a.cos(), r as f64 * a.sin())
+            })
+            .collect();
+        let matched_before = st.slam.stats().matched;
+        let u = st
+            .slam
+            .add_scan(stamp, Some(Pose2::from_isometry(odom)), &pts)
+            .ok()?;
+        st.trajectory.push((stamp, u.local));
+        if let Some(k) = u.keyframe {
+            kept.ranges = ranges.to_vec();
+            st.scans.push(kept);
+            st.used.push(st.slam.keyframe_poses()[k]);
+        }
+        let mut pose = u.pose.to_isometry();
+        pose.translation.vector.z = odom.translation.vector.z;
+        Some(SlamStep {
+            pose,
+            keyframe: u.keyframe.is_some(),
+            optimized: u.optimized,
+            matched: st.slam.stats().matched > matched_before,
+        })
+    }
+
+    /// Anchors the regions that have no keyframe yet to the newest one.
+    fn anchor_new_regions(&mut self) {
+        let Some(st) = self.slam.as_mut() else {
+            return;
+        };
+        let Some(k) = st.slam.keyframes().len().checked_sub(1) else {
+            return;
+        };
+        st.anchors
+            .retain(|id, _| self.graph.nodes().contains_key(id));
+        for id in self.graph.nodes().keys() {
+            st.anchors.entry(*id).or_insert(k);
+        }
+    }
+
+    /// Moves the map with the optimised keyframes: each path sample and region keeps its
+    /// offset from its keyframe, the grid is drawn again from the keyframes' scans, regions
+    /// brought together at one place merge, and what the new grid contradicts goes. Returns
+    /// `false` (nothing done) when no keyframe moved by half a cell.
+    fn follow_optimisation(&mut self) -> bool {
+        self.anchor_new_regions();
+        let Some(mut st) = self.slam.take() else {
+            return false;
+        };
+        let new = st.slam.keyframe_poses().to_vec();
+        let reach = self.profile.max_range;
+        let moved = st
+            .used
+            .iter()
+            .zip(&new)
+            .map(|(a, b)| a.dist(b) + reach * super::slam::pose::wrap(a.th - b.th).abs())
+            .fold(0.0f64, f64::max);
+        if moved < 0.5 * self.grid.cell_size() {
+            self.slam = Some(st);
+            return false;
+        }
+        let old = std::mem::replace(&mut st.used, new.clone());
+        let shift = |k: usize, p: (f64, f64)| new[k].apply(old[k].inverse().apply(p));
+        for (s, &k) in self.path.iter_mut().zip(&st.path_keyframe) {
+            s.pos = shift(k, s.pos);
+            s.yaw = super::slam::pose::wrap(s.yaw + new[k].th - old[k].th);
+        }
+        self.path_buckets.clear();
+        for (i, s) in self.path.iter().enumerate() {
+            let key = (s.pos.0.floor() as i32, s.pos.1.floor() as i32);
+            self.path_buckets.entry(key).or_default().push(i as u32);
+        }
+        let moves: Vec<(u32, (f64, f64))> = self
+            .graph
+            .nodes()
+            .iter()
+            .map(|(&id, r)| (id, shift(st.anchors.get(&id).copied().unwrap_or(0), r.pos)))
+            .collect();
+        self.stats.moved += self.graph.relocate(&moves);
+        // The grid again, from the keyframes at their new poses.
+        self.grid = OccupancyGrid::new(
+            self.profile.cell_size,
+            self.profile.tile_cells,
+            self.profile.max_tiles,
+        );
+        let mut ignored = Vec::new();
+        for (scan, pose) in st.scans.iter().zip(&new) {
+            self.integrate_planar(
+                &pose.to_isometry(),
+                scan.angle_min,
+                scan.angle_increment,
+                scan.range_min,
+                scan.range_max,
+                &scan.ranges,
+                &mut ignored,
+            );
+        }
+        let samples: Vec<(f64, f64)> = self.path.iter().map(|s| s.pos).collect();
+        for at in samples {
+            self.clear_footprint(at);
+        }
+        if let Some(last) = new.last() {
+            self.grid.evict_far_from(last.x, last.y);
+        }
+        self.slam = Some(st);
+        self.stats.relocations += 1;
+        self.settle_regions();
+        true
+    }
+
+    /// After a relocation, over the whole grid: regions closer than half the spacing with a
+    /// clear segment between them merge, then nodes in and edges across occupied cells go.
+    fn settle_regions(&mut self) {
+        let Some((lo, hi)) = self.grid.bounds() else {
+            return;
+        };
+        let (w, h) = ((hi.0 - lo.0 + 1) as usize, (hi.1 - lo.1 + 1) as usize);
+        if w * h > 16 << 20 {
+            return;
+        }
+        let view = self.grid.view(lo, w, h);
+        let p = self.placement();
+        let mut st = super::regions::UpdateStats::default();
+        let merged = self
+            .graph
+            .merge_close(&view, 0.5 * p.spacing, 0.5 * p.radius, &mut st);
+        self.stats.merged += merged.len();
+        let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
+        self.graph.check(&view, &ids, &p, true, &mut st);
+        self.stats.removed += st.removed;
+        if let Some(id) = self.robot_node {
+            if let Some(&(keep, _)) = merged.iter().find(|(_, gone)| *gone == id) {
+                self.robot_node = Some(keep);
+            }
+            if !self
+                .graph
+                .nodes()
+                .contains_key(&self.robot_node.unwrap_or(id))
+            {
+                self.robot_node = None;
+            }
+        }
     }
 
     fn skip(&mut self, warnings: Vec<MapWarning>) -> Vec<MapWarning> {
@@ -390,110 +649,6 @@ impl UgvMapper {
                 }
             }
         }
-    }
-
-    /// The correction (about the sensor) that best aligns the scan's hits with the grid's
-    /// obstacles, searched over ±0.15 m and ±2° then refined; `None` when the grid holds too
-    /// little to match against or no candidate is clearly better than no correction.
-    fn match_planar(
-        &mut self,
-        pose: &Isometry3<f64>,
-        angle_min: f32,
-        inc: f32,
-        range_min: f32,
-        range_max: f32,
-        ranges: &[f32],
-    ) -> Option<Isometry3<f64>> {
-        if !(angle_min.is_finite() && inc.is_finite()) {
-            return None;
-        }
-        let max = self.profile.max_range.min(range_max as f64);
-        let pts: Vec<(f64, f64)> = ranges
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| {
-                r.is_finite() && **r >= range_min && (**r as f64) < max && **r < range_max
-            })
-            .map(|(k, &r)| {
-                let a = (angle_min + inc * k as f32) as f64;
-                let v = pose.rotation * Vector3::new(r as f64 * a.cos(), r as f64 * a.sin(), 0.0);
-                (v.x, v.y)
-            })
-            .collect();
-        if pts.len() < 20 {
-            return None;
-        }
-        let c = self.grid.cell_size();
-        let o = (pose.translation.vector.x, pose.translation.vector.y);
-        // The likelihood field is rebuilt when the robot left its centre by a metre, or
-        // after 10 scans (it changes slowly).
-        let stale = self.field.as_ref().is_none_or(|f| {
-            f.scans >= 10 || (f.center.0 - o.0).hypot(f.center.1 - o.1) > 1.0 || f.max != max
-        });
-        if stale {
-            let half = max + 1.5;
-            let n = (2.0 * half / c).ceil() as usize;
-            let origin = self.grid.cell_of(o.0 - half, o.1 - half);
-            self.field = Some(Field {
-                origin,
-                n,
-                values: self.grid.likelihood(origin, n, n),
-                center: o,
-                scans: 0,
-                max,
-            });
-        }
-        let f = self.field.as_mut().expect("just built");
-        f.scans += 1;
-        let (origin, n, field) = (f.origin, f.n, &f.values);
-        let (x0, y0) = (origin.0 as f64 * c, origin.1 as f64 * c);
-        let score = |dx: f64, dy: f64, dth: f64| -> f64 {
-            let (s, co) = dth.sin_cos();
-            let mut sum = 0.0f32;
-            for &(px, py) in &pts {
-                let x = co * px - s * py + o.0 + dx;
-                let y = s * px + co * py + o.1 + dy;
-                let (i, j) = (((x - x0) / c) as isize, ((y - y0) / c) as isize);
-                if i >= 0 && j >= 0 && (i as usize) < n && (j as usize) < n {
-                    sum += field[j as usize * n + i as usize];
-                }
-            }
-            sum as f64
-        };
-        let base = score(0.0, 0.0, 0.0);
-        if base < 0.2 * pts.len() as f64 {
-            return None; // too little known around to match against
-        }
-        let mut best = (base, 0.0, 0.0, 0.0);
-        let search =
-            |best: &mut (f64, f64, f64, f64), step_xy: f64, k_xy: i32, step_th: f64, k_th: i32| {
-                let (_, bx, by, bt) = *best;
-                for it in -k_th..=k_th {
-                    for ix in -k_xy..=k_xy {
-                        for iy in -k_xy..=k_xy {
-                            let (dx, dy, dt) = (
-                                bx + ix as f64 * step_xy,
-                                by + iy as f64 * step_xy,
-                                bt + it as f64 * step_th,
-                            );
-                            let sc = score(dx, dy, dt);
-                            if sc > best.0 + 1e-9 {
-                                *best = (sc, dx, dy, dt);
-                            }
-                        }
-                    }
-                }
-            };
-        search(&mut best, 0.05, 3, 1f64.to_radians(), 2);
-        search(&mut best, 0.02, 1, 0.4f64.to_radians(), 1);
-        // Only a clear improvement moves the pose (corridors leave one direction free).
-        if best.0 < base + 0.03 * pts.len() as f64 {
-            return None;
-        }
-        let (_, dx, dy, dt) = best;
-        let about = Isometry3::translation(o.0, o.1, 0.0);
-        let rot = Isometry3::rotation(Vector3::new(0.0, 0.0, dt));
-        Some(Isometry3::translation(dx, dy, 0.0) * about * rot * about.inverse())
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -673,6 +828,7 @@ impl UgvMapper {
             &mut st,
         );
         self.repaired = self.path.len();
+        self.anchor_new_regions();
         self.stats.updates += 1;
         self.stats.placed += st.added;
         self.stats.moved += st.moved;
@@ -741,6 +897,7 @@ impl UgvMapper {
         {
             self.robot_node = None;
         }
+        self.anchor_new_regions();
     }
 
     /// The batch of changes since the last one, when `publish_period` has passed since it

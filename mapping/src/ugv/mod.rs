@@ -18,6 +18,7 @@ pub mod mapper;
 pub mod profile;
 pub mod regions;
 pub mod render;
+pub mod slam;
 
 pub use grid::{CellState, OccupancyGrid};
 pub use ground::{GroundLabels, GroundSegmenter};

@@ -285,6 +285,78 @@ impl RegionGraph {
         }
     }
 
+    /// Moves nodes to new positions (after the poses they were placed from were optimised).
+    /// Returns how many moved.
+    pub fn relocate(&mut self, moves: &[(u32, (f64, f64))]) -> usize {
+        let mut n = 0;
+        for &(id, pos) in moves {
+            if self.nodes.get(&id).is_some_and(|r| r.pos != pos) {
+                self.move_to(id, pos);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Merges nodes closer than `radius` whose segment `view` shows clear (two visits of one
+    /// place, brought together by a loop closure): the older node stays, takes the younger's
+    /// edges and, when either was on the driven path, that mark; the younger goes. Returns
+    /// `(kept, removed)` pairs.
+    pub fn merge_close(
+        &mut self,
+        view: &LocalView,
+        radius: f64,
+        clearance: f64,
+        st: &mut UpdateStats,
+    ) -> Vec<(u32, u32)> {
+        let mut merged = Vec::new();
+        let ids: Vec<u32> = self.nodes.keys().copied().collect();
+        for id in ids {
+            let Some(me) = self.nodes.get(&id).copied() else {
+                continue;
+            };
+            let partner = self
+                .within(me.pos, radius)
+                .into_iter()
+                .filter(|&(o, _)| o != id)
+                .map(|(o, _)| self.nodes[&o])
+                .find(|o| view.segment_clear(me.pos, o.pos, clearance, false));
+            let Some(other) = partner else {
+                continue;
+            };
+            let (keep, gone) = if (other.first_seen, other.id) < (me.first_seen, me.id) {
+                (other, me)
+            } else {
+                (me, other)
+            };
+            let neighbours: Vec<u32> = self
+                .adj
+                .get(&gone.id)
+                .map(|s| s.iter().copied().collect())
+                .unwrap_or_default();
+            for n in neighbours {
+                if n == keep.id || self.has_edge(keep.id, n) {
+                    continue;
+                }
+                if self.driven.contains(&(gone.id.min(n), gone.id.max(n))) {
+                    self.link_driven(keep.id, n);
+                } else {
+                    self.link(keep.id, n);
+                }
+                st.edges_added += 1;
+            }
+            if gone.on_path
+                && let Some(k) = self.nodes.get_mut(&keep.id)
+            {
+                k.on_path = true;
+            }
+            st.edges_removed += self.remove(gone.id);
+            st.removed += 1;
+            merged.push((keep.id, gone.id));
+        }
+        merged
+    }
+
     /// Rounds every node's position to `1 / per_metre` (the published precision: 100 for
     /// 1 cm), so that checks against the grid see the positions as published.
     pub fn round_positions(&mut self, per_metre: f64) {
@@ -915,4 +987,23 @@ impl RegionGraph {
         }
         (st, robot_node)
     }
+}
+
+/// Regions per visited cell: the number of `regions`, the number of `cell`-metre squares
+/// the driven `path` passes through, and the regions lying in those squares divided by that
+/// number (a corridor mapped twice over shows as a higher figure).
+pub fn regions_per_visited_cell(
+    regions: &[(f64, f64)],
+    path: &[(f64, f64)],
+    cell: f64,
+) -> (usize, usize, f64) {
+    let key = |p: &(f64, f64)| ((p.0 / cell).floor() as i64, (p.1 / cell).floor() as i64);
+    let visited: HashSet<(i64, i64)> = path.iter().map(key).collect();
+    let inside = regions.iter().filter(|r| visited.contains(&key(r))).count();
+    let per = if visited.is_empty() {
+        0.0
+    } else {
+        inside as f64 / visited.len() as f64
+    };
+    (regions.len(), visited.len(), per)
 }

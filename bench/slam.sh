@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# 2D SLAM benchmark, side by side in one run: the bags' raw odometry, `map-bag` before the
+# SLAM (a binary built from an earlier commit: SLAM_BEFORE_BIN, default
+# target/slam_before/mapping) and `map-bag` now, on aces.mcap (Freiburg relations: the
+# benchmark's translation/rotation error of each relative pose) and fr079.mcap (regions per
+# visited 5 m cell, map PNGs), with wall time, real-time factor and peak RSS of each run.
+#
+# Build the "before" binary once, e.g.:
+#   git archive <commit> | tar -x -C /tmp/before && (cd /tmp/before && \
+#     CARGO_TARGET_DIR=$PWD/target cargo build --release -p mapping --bin mapping) && \
+#     mkdir -p target/slam_before && cp target/release/mapping target/slam_before/mapping
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DATA=${SPINE_DATA:-../shared/data}
+BEFORE=${SLAM_BEFORE_BIN:-target/slam_before/mapping}
+OUT=${SLAM_BENCH_OUT:-target/slam_bench}
+cargo build --release -p mapping --bin mapping --example slam_relations
+NOW=target/release/mapping
+SCORE=target/release/examples/slam_relations
+mkdir -p "$OUT"
+run() { # label binary bag
+  local label=$1 bin=$2 bag=$3 dir="$OUT/$1/$3"
+  mkdir -p "$dir"
+  /usr/bin/time -f "%e s wall, %U s user, %M KB peak RSS" -o "$dir/time.txt" \
+    taskset -c 0 "$bin" map-bag "$DATA/bags/$bag.mcap" --out "$dir" --profile profiles/jackal.json \
+    > "$dir/stdout.txt" 2> "$dir/stderr.txt"
+  echo "$label $bag: $(cat "$dir/time.txt") | $(head -1 "$dir/stdout.txt")"
+}
+for bag in aces fr079; do
+  if [ -x "$BEFORE" ]; then run before "$BEFORE" $bag; else echo "no $BEFORE: before runs skipped"; fi
+  run now "$NOW" $bag
+done
+echo "--- ACES relations (Kümmerle et al. 2009), mean ± std"
+ARGS=(--relations "$DATA/bags/aces.relations.txt" --bag "$DATA/bags/aces.mcap" --odometry)
+[ -f "$OUT/before/aces/path.csv" ] && ARGS+=("map-bag before=$OUT/before/aces/path.csv")
+ARGS+=("map-bag now=$OUT/now/aces/path.csv")
+"$SCORE" "${ARGS[@]}"
+echo "--- regions per visited 5 m cell"
+for bag in aces fr079; do
+  D=()
+  [ -f "$OUT/before/$bag/map.json" ] && D+=(--density "before $bag=$OUT/before/$bag")
+  D+=(--density "now $bag=$OUT/now/$bag")
+  "$SCORE" "${D[@]}"
+done
+echo "--- loop closures (now)"
+for bag in aces fr079; do
+  python3 -c "import json,sys; s=json.load(open(sys.argv[1])); print(sys.argv[2], json.dumps(s.get('slam', {}).get('stats', 'no slam in summary.json')))" "$OUT/now/$bag/summary.json" $bag
+done
+echo "PNGs: $OUT/{before,now}/{aces,fr079}/map.png"

@@ -1,0 +1,792 @@
+//! 2D LiDAR SLAM: scan-to-submap matching for odometry, loop closure against earlier
+//! submaps, and a pose graph optimised as closures arrive.
+//!
+//! - **Front end.** Each scan is predicted from the wheel odometry (or held still without
+//!   it) and matched against the older of the two active submaps: a small correlative search
+//!   then Gauss–Newton on the submap's likelihood field, with a prior towards the prediction
+//!   ([`field::Field`]). A scan that moved `keyframe_distance` or turned `keyframe_angle`
+//!   since the last keyframe becomes a keyframe: a pose of the graph, joined to the previous
+//!   keyframe by the matched relative motion, and inserted into the active submaps. A submap
+//!   is anchored to (expressed in the frame of) its first keyframe and is finished after
+//!   `2 × submap_keyframes` keyframes; a new one starts every `submap_keyframes`.
+//! - **Loop closure.** Every `loop_every` keyframes the newest keyframe is searched for in
+//!   the finished submaps older than `loop_min_age` whose keyframes lie near its current
+//!   estimate. The search window grows with the pose uncertainty: `drift_per_metre` times
+//!   the distance driven since the submap (or since the last accepted closure, whichever is
+//!   shorter), plus `loop_window_min`, at most `loop_window_max`. The search is an exhaustive
+//!   branch and bound over the window ([`field::Pyramid`]); its best pose is refined and
+//!   kept only when the scan agrees with the submap (mean field `loop_min_score` and
+//!   `loop_min_agreement` of the points within about 1.5 σ of a hit).
+//! - **Back end.** An accepted closure is a constraint (with a Huber kernel) between the
+//!   submap's anchor and the keyframe; the graph is optimised ([`graph::PoseGraph`]) and a
+//!   closure whose error stays above `loop_max_error` after the optimisation disagrees with
+//!   the rest of the map: it is removed and the poses restored.
+//!
+//! Poses are those of the sensor; the map frame is the odometry frame of the first scan.
+
+pub mod field;
+pub mod graph;
+pub mod pose;
+pub mod relations;
+
+use std::collections::HashSet;
+
+use field::{Field, Pyramid};
+use graph::{Constraint, PoseGraph};
+pub use pose::Pose2;
+
+/// Errors of the SLAM module.
+#[derive(Debug, thiserror::Error)]
+pub enum SlamError {
+    /// A parameter out of range.
+    #[error("SLAM parameter {name}: {problem}")]
+    Param {
+        /// Which.
+        name: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A file that does not parse.
+    #[error("{origin} line {line}: {problem}")]
+    Parse {
+        /// Its path.
+        origin: String,
+        /// 1-based line (0: the file as a whole).
+        line: usize,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The sparse solver failed (the graph is left as it was).
+    #[error("pose-graph solver: {0}")]
+    Solver(String),
+}
+
+/// Settings of [`Slam2d`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SlamParams {
+    /// Cell size of the submaps' likelihood fields, m.
+    pub resolution: f64,
+    /// Standard deviation of a hit's spread in the field, m.
+    pub sigma: f64,
+    /// Hits farther than this are not matched, m.
+    pub max_range: f64,
+    /// A scan is a keyframe after this much motion, m ...
+    pub keyframe_distance: f64,
+    /// ... or this much turn, rad.
+    pub keyframe_angle: f64,
+    /// Keyframes between submap starts (each submap holds twice as many).
+    pub submap_keyframes: usize,
+    /// Front-end prior weights (translation per m², rotation per rad², per point).
+    pub prior_weights: (f64, f64),
+    /// Standard deviation of a keyframe-to-keyframe motion: fixed part (m, rad) ...
+    pub odom_sigma: (f64, f64),
+    /// ... plus this fraction of the motion.
+    pub odom_sigma_fraction: f64,
+    /// Loop-closure search on every n-th keyframe.
+    pub loop_every: usize,
+    /// Submaps finished less than this long ago (s) are not closure candidates.
+    pub loop_min_age: f64,
+    /// Closure candidates tried per search (nearest first).
+    pub loop_candidates: usize,
+    /// Search window: at least this, m ...
+    pub loop_window_min: f64,
+    /// ... growing by this much per metre driven ...
+    pub drift_per_metre: f64,
+    /// ... at most this, m.
+    pub loop_window_max: f64,
+    /// Heading window: at least this, rad, growing by `heading_drift_per_metre`, at most
+    /// `loop_heading_max`.
+    pub loop_heading_min: f64,
+    /// Heading window growth, rad per m.
+    pub heading_drift_per_metre: f64,
+    /// Heading window cap, rad.
+    pub loop_heading_max: f64,
+    /// A closure needs this mean field value under its points ...
+    pub loop_min_score: f64,
+    /// ... its points must pin the translation in both directions (smaller over larger
+    /// eigenvalue of the match's translation Hessian; a corridor's is near 0) ...
+    pub loop_min_constraint: f64,
+    /// ... and this fraction of its points on a submap hit.
+    pub loop_min_agreement: f64,
+    /// Standard deviation of a closure (m, rad).
+    pub loop_sigma: (f64, f64),
+    /// Huber threshold of closures (whitened).
+    pub loop_huber: f64,
+    /// A closure whose whitened error exceeds this after optimising is rejected.
+    pub loop_max_error: f64,
+    /// Optimiser iterations per closure.
+    pub iterations: usize,
+}
+
+impl Default for SlamParams {
+    fn default() -> Self {
+        SlamParams {
+            resolution: 0.05,
+            sigma: 0.08,
+            max_range: 15.0,
+            keyframe_distance: 0.2,
+            keyframe_angle: 4f64.to_radians(),
+            submap_keyframes: 30,
+            prior_weights: (1.0, 1.0),
+            odom_sigma: (0.02, 0.5f64.to_radians()),
+            odom_sigma_fraction: 0.02,
+            loop_every: 3,
+            loop_min_age: 30.0,
+            loop_candidates: 3,
+            loop_window_min: 0.5,
+            drift_per_metre: 0.05,
+            loop_window_max: 6.0,
+            loop_heading_min: 5f64.to_radians(),
+            heading_drift_per_metre: 0.5f64.to_radians(),
+            loop_heading_max: 25f64.to_radians(),
+            loop_min_score: 0.55,
+            loop_min_constraint: 0.1,
+            loop_min_agreement: 0.6,
+            loop_sigma: (0.05, 1f64.to_radians()),
+            loop_huber: 3.0,
+            loop_max_error: 5.0,
+            iterations: 10,
+        }
+    }
+}
+
+impl SlamParams {
+    /// Checks every value; the error names the first one out of range.
+    pub fn validate(&self) -> Result<(), SlamError> {
+        let positive = [
+            ("resolution", self.resolution),
+            ("sigma", self.sigma),
+            ("max_range", self.max_range),
+            ("keyframe_distance", self.keyframe_distance),
+            ("keyframe_angle", self.keyframe_angle),
+            ("loop_window_min", self.loop_window_min),
+            ("loop_window_max", self.loop_window_max),
+            ("loop_heading_min", self.loop_heading_min),
+            ("loop_heading_max", self.loop_heading_max),
+            ("loop_huber", self.loop_huber),
+            ("loop_max_error", self.loop_max_error),
+            ("odom_sigma.0", self.odom_sigma.0),
+            ("odom_sigma.1", self.odom_sigma.1),
+            ("loop_sigma.0", self.loop_sigma.0),
+            ("loop_sigma.1", self.loop_sigma.1),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SlamError::Param {
+                    name,
+                    problem: format!("{v} is not a positive number"),
+                });
+            }
+        }
+        let non_negative = [
+            ("prior_weights.0", self.prior_weights.0),
+            ("prior_weights.1", self.prior_weights.1),
+            ("odom_sigma_fraction", self.odom_sigma_fraction),
+            ("loop_min_age", self.loop_min_age),
+            ("drift_per_metre", self.drift_per_metre),
+            ("heading_drift_per_metre", self.heading_drift_per_metre),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SlamError::Param {
+                    name,
+                    problem: format!("{v} is not a number ≥ 0"),
+                });
+            }
+        }
+        for (name, v) in [
+            ("loop_min_score", self.loop_min_score),
+            ("loop_min_agreement", self.loop_min_agreement),
+            ("loop_min_constraint", self.loop_min_constraint),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(SlamError::Param {
+                    name,
+                    problem: format!("{v} is not in (0, 1]"),
+                });
+            }
+        }
+        if self.resolution > 0.5 || self.sigma < self.resolution * 0.5 {
+            return Err(SlamError::Param {
+                name: "resolution",
+                problem: format!(
+                    "{} m with sigma {} m: need resolution ≤ 0.5 m and sigma ≥ resolution / 2",
+                    self.resolution, self.sigma
+                ),
+            });
+        }
+        for (name, v) in [
+            ("submap_keyframes", self.submap_keyframes),
+            ("loop_every", self.loop_every),
+            ("loop_candidates", self.loop_candidates),
+            ("iterations", self.iterations),
+        ] {
+            if v == 0 {
+                return Err(SlamError::Param {
+                    name,
+                    problem: "must be at least 1".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One loop closure that passed the scan checks.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LoopClosure {
+    /// Stamp of the keyframe, s.
+    pub stamp: f64,
+    /// The keyframe.
+    pub keyframe: usize,
+    /// The submap it was found in.
+    pub submap: usize,
+    /// The submap's anchor keyframe.
+    pub anchor: usize,
+    /// Mean field value under the scan's points.
+    pub score: f64,
+    /// Fraction of points on a submap hit.
+    pub agreement: f64,
+    /// How well the points pin the translation (see `SlamParams::loop_min_constraint`).
+    pub constraint: f64,
+    /// How far the match put the keyframe from its estimate, m.
+    pub correction_m: f64,
+    /// Kept after the optimisation (`false`: it disagreed with the rest of the graph).
+    pub accepted: bool,
+    /// Its whitened error after the optimisation.
+    pub error: f64,
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct SlamStats {
+    /// Scans given.
+    pub scans: usize,
+    /// Scans matched against a submap.
+    pub matched: usize,
+    /// Keyframes.
+    pub keyframes: usize,
+    /// Submaps started.
+    pub submaps: usize,
+    /// Closure searches (one submap each).
+    pub searches: usize,
+    /// Searches that found a pose above `loop_min_score`.
+    pub found: usize,
+    /// Found closures rejected by the agreement check.
+    pub rejected_agreement: usize,
+    /// Found closures rejected because the scan leaves the translation free (a corridor).
+    pub rejected_degenerate: usize,
+    /// Closures rejected after the optimisation (inconsistent with the graph).
+    pub rejected_inconsistent: usize,
+    /// Closures kept.
+    pub accepted: usize,
+    /// Optimisations run.
+    pub optimizations: usize,
+    /// Optimisations the solver failed (their closures were dropped, the poses kept).
+    pub solver_failures: usize,
+}
+
+impl Keyframe {
+    /// Its pose in the front end's frame.
+    pub fn local(&self) -> Pose2 {
+        self.local
+    }
+    /// Its hits (sensor frame, within `max_range`).
+    pub fn points(&self) -> &[(f64, f64)] {
+        &self.points
+    }
+}
+
+/// A keyframe: a pose of the graph.
+#[derive(Debug, Clone)]
+pub struct Keyframe {
+    /// Stamp, s.
+    pub stamp: f64,
+    /// Pose in the front end's (never corrected) frame.
+    local: Pose2,
+    /// Hits within `max_range`, sensor frame.
+    points: Vec<(f64, f64)>,
+    /// Path length driven up to here, m.
+    travelled: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Submap {
+    anchor: usize,
+    keyframes: usize,
+    /// Live while active; dropped when finished (rebuilt from `hits` for a search).
+    field: Option<Field>,
+    /// Distinct hits to a quarter cell, in the submap's frame (for rebuilding the field).
+    hits: HashSet<(i32, i32)>,
+    /// Keyframe positions in the submap's frame: sum (for the centre) and list (radius).
+    positions: Vec<(f64, f64)>,
+    finished_stamp: Option<f64>,
+    last_keyframe: usize,
+}
+
+/// A closure added to the graph, before the optimisation judges it.
+struct Added {
+    constraint: usize,
+    submap: usize,
+    anchor: usize,
+    score: f64,
+    agreement: f64,
+    constraint_ratio: f64,
+    correction_m: f64,
+}
+
+/// What one scan did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlamUpdate {
+    /// The scan's pose in the map frame.
+    pub pose: Pose2,
+    /// Its pose in the front end's frame (see [`Slam2d::optimized_pose`]).
+    pub local: Pose2,
+    /// The keyframe it became, if it did.
+    pub keyframe: Option<usize>,
+    /// `true` when an optimisation moved the keyframes.
+    pub optimized: bool,
+}
+
+/// The 2D SLAM of one robot.
+#[derive(Debug, Clone)]
+pub struct Slam2d {
+    params: SlamParams,
+    graph: PoseGraph,
+    keyframes: Vec<Keyframe>,
+    submaps: Vec<Submap>,
+    /// Indices of the active submaps (oldest first).
+    active: Vec<usize>,
+    local: Pose2,
+    last_odom: Option<Pose2>,
+    travelled: f64,
+    last_closure_travelled: Option<f64>,
+    closures: Vec<LoopClosure>,
+    stats: SlamStats,
+    /// Pyramids of recently searched submaps.
+    cache: Vec<(usize, Pyramid)>,
+    /// The last solver failure.
+    last_error: Option<String>,
+}
+
+impl Slam2d {
+    /// A SLAM with `params` (validated).
+    pub fn new(params: SlamParams) -> Result<Self, SlamError> {
+        params.validate()?;
+        Ok(Slam2d {
+            params,
+            graph: PoseGraph::default(),
+            keyframes: Vec::new(),
+            submaps: Vec::new(),
+            active: Vec::new(),
+            local: Pose2::default(),
+            last_odom: None,
+            travelled: 0.0,
+            last_closure_travelled: None,
+            closures: Vec::new(),
+            stats: SlamStats::default(),
+            cache: Vec::new(),
+            last_error: None,
+        })
+    }
+
+    /// The last solver failure, if any (its closures were dropped).
+    pub fn last_error(&self) -> Option<&str> {
+        self.last_error.as_deref()
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &SlamParams {
+        &self.params
+    }
+    /// Counters.
+    pub fn stats(&self) -> &SlamStats {
+        &self.stats
+    }
+    /// Every closure that passed the scan checks (accepted or rejected by the graph).
+    pub fn closures(&self) -> &[LoopClosure] {
+        &self.closures
+    }
+    /// The keyframes' poses in the map frame (optimised).
+    pub fn keyframe_poses(&self) -> &[Pose2] {
+        &self.graph.poses
+    }
+    /// The keyframes.
+    pub fn keyframes(&self) -> &[Keyframe] {
+        &self.keyframes
+    }
+    /// The map-frame pose now of a scan taken at `stamp` with front-end pose `local`: it keeps
+    /// its offset from the last keyframe at or before it, which the optimisation moved.
+    pub fn optimized_pose(&self, stamp: f64, local: &Pose2) -> Pose2 {
+        let k = self.keyframes.partition_point(|k| k.stamp <= stamp);
+        if k == 0 {
+            return self.correction_at(0).compose(local);
+        }
+        self.correction_at(k - 1).compose(local)
+    }
+
+    /// The map frame from the front end's frame at keyframe `k` (identity without keyframes).
+    fn correction_at(&self, k: usize) -> Pose2 {
+        match (self.keyframes.get(k), self.graph.poses.get(k)) {
+            (Some(kf), Some(g)) => g.compose(&kf.local.inverse()),
+            _ => Pose2::default(),
+        }
+    }
+
+    /// Bytes held by fields, pyramids and keyframes (approximate).
+    pub fn memory_bytes(&self) -> usize {
+        let fields: usize = self
+            .submaps
+            .iter()
+            .map(|s| s.field.as_ref().map_or(0, Field::memory_bytes) + s.hits.capacity() * 12)
+            .sum();
+        let pyramids: usize = self.cache.iter().map(|(_, p)| p.memory_bytes()).sum();
+        let kf: usize = self
+            .keyframes
+            .iter()
+            .map(|k| k.points.capacity() * 16)
+            .sum();
+        fields + pyramids + kf
+    }
+
+    /// The map frame from the front end's frame, from the newest keyframe.
+    fn correction(&self) -> Pose2 {
+        match (self.keyframes.last(), self.graph.poses.last()) {
+            (Some(k), Some(g)) => g.compose(&k.local.inverse()),
+            _ => Pose2::default(),
+        }
+    }
+
+    /// Integrates a scan at `stamp` (s) taken at odometry pose `odom` (the sensor's, `None`
+    /// without odometry) with hits `points` (sensor frame, finite). Returns its pose.
+    pub fn add_scan(
+        &mut self,
+        stamp: f64,
+        odom: Option<Pose2>,
+        points: &[(f64, f64)],
+    ) -> Result<SlamUpdate, SlamError> {
+        self.stats.scans += 1;
+        let max2 = self.params.max_range * self.params.max_range;
+        let pts: Vec<(f64, f64)> = points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite() && p.0 * p.0 + p.1 * p.1 <= max2)
+            .collect();
+        let step = match (self.last_odom, odom) {
+            (Some(a), Some(b)) => a.between(&b),
+            _ => Pose2::default(),
+        };
+        if odom.is_some() {
+            self.last_odom = odom;
+        }
+        let predicted = self.local.compose(&step);
+        let matched = self.match_local(&predicted, &pts);
+        let before = self.local;
+        self.local = matched.unwrap_or(predicted);
+        self.travelled += before.dist(&self.local);
+        let is_keyframe = self.keyframes.last().is_none_or(|k| {
+            let d = k.local.between(&self.local);
+            d.x.hypot(d.y) >= self.params.keyframe_distance
+                || d.th.abs() >= self.params.keyframe_angle
+        });
+        let mut update = SlamUpdate {
+            pose: self.correction().compose(&self.local),
+            local: self.local,
+            keyframe: None,
+            optimized: false,
+        };
+        if !is_keyframe || pts.len() < 10 {
+            return Ok(update);
+        }
+        let id = self.add_keyframe(stamp, pts);
+        update.keyframe = Some(id);
+        if id.is_multiple_of(self.params.loop_every) {
+            update.optimized = self.close_loops(id)?;
+        }
+        update.pose = self.graph.poses[id];
+        Ok(update)
+    }
+
+    /// The scan matched against the older active submap, in the front end's frame.
+    fn match_local(&mut self, predicted: &Pose2, pts: &[(f64, f64)]) -> Option<Pose2> {
+        let &s = self.active.first()?;
+        let sub = &self.submaps[s];
+        let field = sub.field.as_ref()?;
+        if sub.keyframes < 3 || pts.len() < 10 {
+            return None;
+        }
+        let anchor = self.keyframes[sub.anchor].local;
+        let p0 = anchor.between(predicted);
+        // From the prediction first; a poor fit tries a small window around it.
+        let (mut fine, mut score) = field.refine(&p0, &p0, pts, self.params.prior_weights);
+        if score < 0.5 {
+            let (coarse, _) = field.grid_search(
+                &p0,
+                pts,
+                (self.params.resolution, 2),
+                (0.5f64.to_radians(), 4),
+            );
+            let (f2, s2) = field.refine(&coarse, &p0, pts, self.params.prior_weights);
+            if s2 > score {
+                (fine, score) = (f2, s2);
+            }
+        }
+        if !(fine.is_finite() && score > 0.2) || fine.dist(&p0) > 0.5 {
+            return None;
+        }
+        self.stats.matched += 1;
+        Some(anchor.compose(&fine))
+    }
+
+    fn add_keyframe(&mut self, stamp: f64, pts: Vec<(f64, f64)>) -> usize {
+        let id = self.keyframes.len();
+        let global = self.correction().compose(&self.local);
+        if let Some(prev) = self.keyframes.last() {
+            let z = prev.local.between(&self.local);
+            let (st, sr) = self.params.odom_sigma;
+            let f = self.params.odom_sigma_fraction;
+            let d = z.x.hypot(z.y);
+            let sig_t = st + f * d;
+            let sig_r = sr + f * z.th.abs() + 0.1 * f * d;
+            self.graph.constraints.push(Constraint {
+                a: id - 1,
+                b: id,
+                z,
+                info: [
+                    1.0 / (sig_t * sig_t),
+                    1.0 / (sig_t * sig_t),
+                    1.0 / (sig_r * sig_r),
+                ],
+                huber: None,
+            });
+        }
+        self.graph.poses.push(global);
+        self.keyframes.push(Keyframe {
+            stamp,
+            local: self.local,
+            points: pts,
+            travelled: self.travelled,
+        });
+        self.stats.keyframes += 1;
+        // Submaps: start one every `submap_keyframes`, finish at twice that.
+        let n = self.params.submap_keyframes;
+        if self
+            .active
+            .last()
+            .is_none_or(|&s| self.submaps[s].keyframes >= n)
+        {
+            self.submaps.push(Submap {
+                anchor: id,
+                keyframes: 0,
+                field: Some(Field::new(self.params.resolution, self.params.sigma)),
+                hits: HashSet::new(),
+                positions: Vec::new(),
+                finished_stamp: None,
+                last_keyframe: id,
+            });
+            self.active.push(self.submaps.len() - 1);
+            self.stats.submaps += 1;
+        }
+        let kf = &self.keyframes[id];
+        for &s in &self.active {
+            let sub = &mut self.submaps[s];
+            let rel = self.keyframes[sub.anchor].local.between(&kf.local);
+            let hits: Vec<(f64, f64)> = kf.points.iter().map(|&p| rel.apply(p)).collect();
+            if let Some(f) = sub.field.as_mut() {
+                f.insert(&hits);
+                sub.hits.extend(hits.iter().map(|&p| f.fine_of(p)));
+            }
+            sub.positions.push((rel.x, rel.y));
+            sub.keyframes += 1;
+            sub.last_keyframe = id;
+        }
+        if let Some(&s) = self.active.first()
+            && self.submaps[s].keyframes >= 2 * n
+        {
+            self.active.remove(0);
+            let sub = &mut self.submaps[s];
+            sub.field = None;
+            sub.finished_stamp = Some(stamp);
+        }
+        id
+    }
+
+    /// The pyramid of finished submap `s`, from the cache or rebuilt from its hits.
+    fn pyramid(&mut self, s: usize) -> &Pyramid {
+        if let Some(i) = self.cache.iter().position(|(id, _)| *id == s) {
+            let entry = self.cache.remove(i);
+            self.cache.push(entry);
+        } else {
+            let mut f = Field::new(self.params.resolution, self.params.sigma);
+            let pts: Vec<(f64, f64)> = self.submaps[s]
+                .hits
+                .iter()
+                .map(|&h| f.fine_center(h))
+                .collect();
+            f.insert(&pts);
+            // Levels up to ~3 m squares.
+            let depth = ((3.0f64 / self.params.resolution).log2().floor() as usize + 1).clamp(1, 8);
+            if self.cache.len() >= 2 {
+                self.cache.remove(0);
+            }
+            self.cache.push((s, Pyramid::new(&f, depth)));
+        }
+        &self.cache.last().expect("just pushed").1
+    }
+
+    /// Searches keyframe `id` in the finished submaps near it; adds and optimises the
+    /// closures found. Returns whether the poses moved.
+    fn close_loops(&mut self, id: usize) -> Result<bool, SlamError> {
+        let kf_pose = self.graph.poses[id];
+        let stamp = self.keyframes[id].stamp;
+        let travelled = self.keyframes[id].travelled;
+        let since_closure = self
+            .last_closure_travelled
+            .map_or(f64::INFINITY, |t| travelled - t);
+        let mut candidates: Vec<(f64, usize)> = Vec::new();
+        for (s, sub) in self.submaps.iter().enumerate() {
+            let Some(done) = sub.finished_stamp else {
+                continue;
+            };
+            if stamp - done < self.params.loop_min_age {
+                continue;
+            }
+            let driven = (travelled - self.keyframes[sub.last_keyframe].travelled)
+                .min(since_closure)
+                .max(0.0);
+            let window = (self.params.loop_window_min + self.params.drift_per_metre * driven)
+                .min(self.params.loop_window_max);
+            let rel = self.graph.poses[sub.anchor].between(&kf_pose);
+            let near = sub
+                .positions
+                .iter()
+                .map(|p| (p.0 - rel.x).hypot(p.1 - rel.y))
+                .fold(f64::INFINITY, f64::min);
+            if near <= window + 1.0 {
+                candidates.push((near, s));
+            }
+        }
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        candidates.truncate(self.params.loop_candidates);
+        let mut added = Vec::new();
+        for (_, s) in candidates {
+            self.stats.searches += 1;
+            let sub = &self.submaps[s];
+            let anchor = sub.anchor;
+            let driven = (travelled - self.keyframes[sub.last_keyframe].travelled)
+                .min(since_closure)
+                .max(0.0);
+            let p = &self.params;
+            let window = (p.loop_window_min + p.drift_per_metre * driven).min(p.loop_window_max);
+            let heading =
+                (p.loop_heading_min + p.heading_drift_per_metre * driven).min(p.loop_heading_max);
+            let (min_score, min_agree, sigma) = (p.loop_min_score, p.loop_min_agreement, p.sigma);
+            let rel = self.graph.poses[anchor].between(&kf_pose);
+            let points = std::mem::take(&mut self.keyframes[id].points);
+            let found = self
+                .pyramid(s)
+                .search(&rel, &points, window, heading, min_score);
+            let result = found.map(|(coarse, _)| {
+                let mut f = Field::new(self.params.resolution, sigma);
+                let hits: Vec<(f64, f64)> = self.submaps[s]
+                    .hits
+                    .iter()
+                    .map(|&h| f.fine_center(h))
+                    .collect();
+                f.insert(&hits);
+                let (fine, score) = f.refine(&coarse, &coarse, &points, (0.0, 0.0));
+                // "On a hit": within about 1.5 σ.
+                let agreement = f.agreement(&fine, &points, (-1.125f64).exp());
+                let constraint = f.translation_constraint(&fine, &points);
+                (fine, score, agreement, constraint)
+            });
+            self.keyframes[id].points = points;
+            let Some((fine, score, agreement, constraint)) = result else {
+                continue;
+            };
+            self.stats.found += 1;
+            if score < min_score || agreement < min_agree {
+                self.stats.rejected_agreement += 1;
+                continue;
+            }
+            if constraint < self.params.loop_min_constraint {
+                self.stats.rejected_degenerate += 1;
+                continue;
+            }
+            let (st, sr) = self.params.loop_sigma;
+            self.graph.constraints.push(Constraint {
+                a: anchor,
+                b: id,
+                z: fine,
+                info: [1.0 / (st * st), 1.0 / (st * st), 1.0 / (sr * sr)],
+                huber: Some(self.params.loop_huber),
+            });
+            added.push(Added {
+                constraint: self.graph.constraints.len() - 1,
+                submap: s,
+                anchor,
+                score,
+                agreement,
+                constraint_ratio: constraint,
+                correction_m: fine.dist(&rel),
+            });
+        }
+        if added.is_empty() {
+            return Ok(false);
+        }
+        let saved = self.graph.poses.clone();
+        self.stats.optimizations += 1;
+        if let Err(e) = self.graph.optimize(self.params.iterations) {
+            // The graph as it was: the closures of this keyframe are dropped.
+            self.graph.constraints.truncate(added[0].constraint);
+            self.graph.poses = saved;
+            self.stats.solver_failures += 1;
+            self.last_error = Some(e.to_string());
+            return Ok(false);
+        }
+        let mut rejected = Vec::new();
+        for a in &added {
+            let error = self.graph.constraints[a.constraint].whitened_error(&self.graph.poses);
+            let accepted = error <= self.params.loop_max_error;
+            if !accepted {
+                rejected.push(a.constraint);
+            }
+            self.closures.push(LoopClosure {
+                stamp,
+                keyframe: id,
+                submap: a.submap,
+                anchor: a.anchor,
+                score: a.score,
+                agreement: a.agreement,
+                constraint: a.constraint_ratio,
+                correction_m: a.correction_m,
+                accepted,
+                error,
+            });
+        }
+        if !rejected.is_empty() {
+            self.stats.rejected_inconsistent += rejected.len();
+            for &ci in rejected.iter().rev() {
+                self.graph.constraints.remove(ci);
+            }
+            self.graph.poses = saved.clone();
+            if rejected.len() < added.len() {
+                self.stats.optimizations += 1;
+                if let Err(e) = self.graph.optimize(self.params.iterations) {
+                    self.graph.constraints.truncate(added[0].constraint);
+                    self.graph.poses = saved;
+                    self.stats.solver_failures += 1;
+                    self.last_error = Some(e.to_string());
+                    return Ok(false);
+                }
+            }
+        }
+        let kept = added.len() - rejected.len();
+        self.stats.accepted += kept;
+        if kept > 0 {
+            self.last_closure_travelled = Some(travelled);
+        }
+        Ok(kept > 0)
+    }
+}
