@@ -81,200 +81,273 @@ fn path_length(p: &[[f64; 2]]) -> f64 {
 
 /// Extracts the skeleton graph of a road mask; `m_per_px` converts the metre settings.
 pub fn skeleton_graph(road: &BinaryMask, m_per_px: f64, params: &SkeletonParams) -> ImageGraph {
-    let px = |m: f64| m / m_per_px;
     let min_area = (params.min_area_m2 / (m_per_px * m_per_px)).ceil() as usize;
     let max_hole = (params.max_hole_m2 / (m_per_px * m_per_px)) as usize;
-    let skel = road
-        .closed(params.close_px)
-        .with_holes_filled(max_hole)
-        .without_small_components(min_area.max(1))
-        .thinned();
-    let (w, h) = (skel.width as i64, skel.height as i64);
-    let idx = |x: i64, y: i64| (y * w + x) as usize;
-    let neighbours = |i: usize| {
+    let skel = Skeleton(
+        road.closed(params.close_px)
+            .with_holes_filled(max_hole)
+            .without_small_components(min_area.max(1))
+            .thinned(),
+    );
+    let px = |m: f64| m / m_per_px;
+    let mut graph = skel.trace();
+    graph.drop_short_loops(px(params.spur_m));
+    let (w, h) = (skel.0.width as f64, skel.0.height as f64);
+    let near_border = |p: [f64; 2]| {
+        p[0] < params.border_px
+            || p[1] < params.border_px
+            || p[0] > w - params.border_px
+            || p[1] > h - params.border_px
+    };
+    graph.prune_spurs(px(params.spur_m), near_border);
+    graph.contract_junctions(px(params.contract_m));
+    graph.join_through_degree_two();
+    graph.into_image_graph(px(params.simplify_m), px(params.spacing_m))
+}
+
+/// A thinned road mask: one-pixel-wide lines.
+struct Skeleton(BinaryMask);
+
+impl Skeleton {
+    fn width(&self) -> i64 {
+        self.0.width as i64
+    }
+
+    /// The skeleton pixels among the 8 neighbours of pixel `i` (the first `n` of the array).
+    fn neighbours(&self, i: usize) -> ([usize; 8], usize) {
+        let w = self.width();
         let (x, y) = ((i as i64) % w, (i as i64) / w);
         let mut out = [usize::MAX; 8];
         let mut n = 0;
         for dy in -1..=1 {
             for dx in -1..=1 {
-                if (dx, dy) != (0, 0) && skel.get(x + dx, y + dy) {
-                    out[n] = idx(x + dx, y + dy);
+                if (dx, dy) != (0, 0) && self.0.get(x + dx, y + dy) {
+                    out[n] = ((y + dy) * w + x + dx) as usize;
                     n += 1;
                 }
             }
         }
         (out, n)
-    };
-    let on: Vec<usize> = (0..skel.data.len()).filter(|&i| skel.data[i]).collect();
-    // Node pixels: neighbour count other than 2; clustered 8-connected.
-    let mut cluster = vec![usize::MAX; skel.data.len()];
-    let mut clusters: Vec<Vec<usize>> = Vec::new();
-    let is_node = |i: usize| neighbours(i).1 != 2;
-    let mut node_pixel = vec![false; skel.data.len()];
-    for &i in &on {
-        node_pixel[i] = is_node(i);
     }
-    let mut make_cluster = |start: usize, cluster: &mut Vec<usize>, node_pixel: &Vec<bool>| {
-        let c = clusters.len();
+
+    /// The centre of pixel `i`, continuous pixel coordinates.
+    fn centre(&self, i: usize) -> [f64; 2] {
+        let w = self.width();
+        [(i as i64 % w) as f64 + 0.5, (i as i64 / w) as f64 + 0.5]
+    }
+
+    /// The pixel graph: node pixels (neighbour count other than 2) clustered 8-connected into
+    /// nodes at their clusters' centroids, and the pixel paths between them as edges; a pure
+    /// loop gets one of its pixels as a node.
+    fn trace(&self) -> PixGraph {
+        let len = self.0.data.len();
+        let on: Vec<usize> = (0..len).filter(|&i| self.0.data[i]).collect();
+        let mut node_pixel = vec![false; len];
+        for &i in &on {
+            node_pixel[i] = self.neighbours(i).1 != 2;
+        }
+        let mut tracer = Tracer {
+            cluster: vec![usize::MAX; len],
+            clusters: Vec::new(),
+            visited: vec![false; len],
+            edges: Vec::new(),
+        };
+        for &i in &on {
+            if node_pixel[i] && tracer.cluster[i] == usize::MAX {
+                tracer.cluster_from(self, i, &node_pixel);
+            }
+        }
+        for c in 0..tracer.clusters.len() {
+            tracer.trace_from(self, c);
+        }
+        for &i in &on {
+            if !tracer.visited[i] && tracer.cluster[i] == usize::MAX {
+                let c = tracer.clusters.len();
+                tracer.cluster[i] = c;
+                tracer.clusters.push(vec![i]);
+                tracer.visited[i] = true;
+                tracer.trace_from(self, c);
+            }
+        }
+        let pos: Vec<[f64; 2]> = tracer
+            .clusters
+            .iter()
+            .map(|m| {
+                let n = m.len() as f64;
+                let s = m.iter().fold([0.0, 0.0], |s, &i| {
+                    let c = self.centre(i);
+                    [s[0] + c[0], s[1] + c[1]]
+                });
+                [s[0] / n, s[1] / n]
+            })
+            .collect();
+        let edges = tracer
+            .edges
+            .into_iter()
+            .map(|mut e| {
+                e.path.insert(0, pos[e.a]);
+                e.path.push(pos[e.b]);
+                Some(e)
+            })
+            .collect();
+        PixGraph { pos, edges }
+    }
+}
+
+/// The state of tracing a skeleton: node clusters, visited path pixels, edges found.
+struct Tracer {
+    /// Cluster of each node pixel (`usize::MAX`: not a node pixel).
+    cluster: Vec<usize>,
+    /// Member pixels of each cluster.
+    clusters: Vec<Vec<usize>>,
+    /// Path pixels already on an edge.
+    visited: Vec<bool>,
+    /// Edges between clusters, paths without their end nodes.
+    edges: Vec<PixEdge>,
+}
+
+impl Tracer {
+    /// Grows a new cluster from node pixel `start` over 8-connected node pixels.
+    fn cluster_from(&mut self, skel: &Skeleton, start: usize, node_pixel: &[bool]) {
+        let c = self.clusters.len();
         let mut members = vec![start];
-        cluster[start] = c;
+        self.cluster[start] = c;
         let mut k = 0;
         while k < members.len() {
-            let (nb, n) = neighbours(members[k]);
+            let (nb, n) = skel.neighbours(members[k]);
             k += 1;
             for &j in &nb[..n] {
-                if node_pixel[j] && cluster[j] == usize::MAX {
-                    cluster[j] = c;
+                if node_pixel[j] && self.cluster[j] == usize::MAX {
+                    self.cluster[j] = c;
                     members.push(j);
                 }
             }
         }
-        clusters.push(members);
-    };
-    for &i in &on {
-        if node_pixel[i] && cluster[i] == usize::MAX {
-            make_cluster(i, &mut cluster, &node_pixel);
-        }
+        self.clusters.push(members);
     }
-    let centre = |i: usize| [(i as i64 % w) as f64 + 0.5, (i as i64 / w) as f64 + 0.5];
-    let mut visited = vec![false; skel.data.len()];
-    let mut edges: Vec<PixEdge> = Vec::new();
-    let trace = |c: usize,
-                 clusters: &Vec<Vec<usize>>,
-                 cluster: &Vec<usize>,
-                 visited: &mut Vec<bool>,
-                 edges: &mut Vec<PixEdge>| {
-        for &p in &clusters[c] {
-            let (nb, n) = neighbours(p);
+
+    /// Follows every unvisited path leaving cluster `c` to the cluster it ends at.
+    fn trace_from(&mut self, skel: &Skeleton, c: usize) {
+        for pi in 0..self.clusters[c].len() {
+            let p = self.clusters[c][pi];
+            let (nb, n) = skel.neighbours(p);
             for &q in &nb[..n] {
-                if cluster[q] != usize::MAX || visited[q] {
+                if self.cluster[q] != usize::MAX || self.visited[q] {
                     continue;
                 }
-                visited[q] = true;
-                let mut path = vec![centre(q)];
-                let (mut prev, mut cur) = (p, q);
-                let end = loop {
-                    let (nb2, n2) = neighbours(cur);
-                    let mut next = None;
-                    let mut end = None;
-                    for &r in &nb2[..n2] {
-                        if r == prev {
-                            continue;
-                        }
-                        if cluster[r] != usize::MAX {
-                            end = Some(cluster[r]);
-                        } else if !visited[r] {
-                            next = Some(r);
-                        }
-                    }
-                    if let Some(e) = end {
-                        break Some(e);
-                    }
-                    match next {
-                        Some(r) => {
-                            visited[r] = true;
-                            path.push(centre(r));
-                            prev = cur;
-                            cur = r;
-                        }
-                        None => break None,
-                    }
-                };
-                if let Some(e) = end {
-                    edges.push(PixEdge { a: c, b: e, path });
+                self.visited[q] = true;
+                let mut path = vec![skel.centre(q)];
+                if let Some(e) = self.follow(skel, p, q, &mut path) {
+                    self.edges.push(PixEdge { a: c, b: e, path });
                 }
             }
         }
-    };
-    for c in 0..clusters.len() {
-        trace(c, &clusters, &cluster, &mut visited, &mut edges);
     }
-    // Pure loops (no node pixel): make one pixel a node and trace from it.
-    for &i in &on {
-        if !visited[i] && cluster[i] == usize::MAX {
-            let c = clusters.len();
-            cluster[i] = c;
-            clusters.push(vec![i]);
-            visited[i] = true;
-            trace(c, &clusters, &cluster, &mut visited, &mut edges);
+
+    /// Walks the path from `prev` → `cur` until it meets a cluster (returned) or stops.
+    fn follow(
+        &mut self,
+        skel: &Skeleton,
+        mut prev: usize,
+        mut cur: usize,
+        path: &mut Vec<[f64; 2]>,
+    ) -> Option<usize> {
+        loop {
+            let (nb, n) = skel.neighbours(cur);
+            let mut next = None;
+            let mut end = None;
+            for &r in &nb[..n] {
+                if r == prev {
+                    continue;
+                }
+                if self.cluster[r] != usize::MAX {
+                    end = Some(self.cluster[r]);
+                } else if !self.visited[r] {
+                    next = Some(r);
+                }
+            }
+            if end.is_some() {
+                return end;
+            }
+            let r = next?;
+            self.visited[r] = true;
+            path.push(skel.centre(r));
+            prev = cur;
+            cur = r;
         }
     }
-    let mut pos: Vec<[f64; 2]> = clusters
-        .iter()
-        .map(|m| {
-            let n = m.len() as f64;
-            let s = m.iter().fold([0.0, 0.0], |s, &i| {
-                let c = centre(i);
-                [s[0] + c[0], s[1] + c[1]]
-            });
-            [s[0] / n, s[1] / n]
-        })
-        .collect();
-    let mut edges: Vec<Option<PixEdge>> = edges
-        .into_iter()
-        .map(|mut e| {
-            e.path.insert(0, pos[e.a]);
-            e.path.push(pos[e.b]);
-            e
-        })
-        .filter(|e| !(e.a == e.b && path_length(&e.path) < px(params.spur_m)))
-        .map(Some)
-        .collect();
-    let near_border = |p: [f64; 2]| {
-        p[0] < params.border_px
-            || p[1] < params.border_px
-            || p[0] > w as f64 - params.border_px
-            || p[1] > h as f64 - params.border_px
-    };
-    let degrees = |edges: &Vec<Option<PixEdge>>, n: usize| {
-        let mut d = vec![0usize; n];
-        for e in edges.iter().flatten() {
+}
+
+/// The road graph in pixels while it is cleaned: node positions and edges (`None`: removed).
+struct PixGraph {
+    pos: Vec<[f64; 2]>,
+    edges: Vec<Option<PixEdge>>,
+}
+
+impl PixGraph {
+    fn degrees(&self) -> Vec<usize> {
+        let mut d = vec![0usize; self.pos.len()];
+        for e in self.edges.iter().flatten() {
             d[e.a] += 1;
             d[e.b] += 1;
         }
         d
-    };
-    // Prune spurs: dead-end branches off a junction, shorter than spur_m, not at the border;
-    // and isolated short pieces.
-    for _ in 0..3 {
-        let d = degrees(&edges, pos.len());
-        let mut changed = false;
-        for slot in edges.iter_mut() {
-            let Some(e) = slot else { continue };
-            let len = path_length(&e.path);
-            if len >= px(params.spur_m) || e.a == e.b {
-                continue;
-            }
-            let dead = |n: usize| d[n] == 1 && !near_border(pos[n]);
-            let spur = (dead(e.a) && d[e.b] >= 3) || (dead(e.b) && d[e.a] >= 3);
-            let isolated = d[e.a] == 1 && d[e.b] == 1;
-            if spur || isolated {
-                *slot = None;
-                changed = true;
-            }
-        }
-        if !changed {
-            break;
-        }
     }
-    // Contract short edges between junctions (one junction split in two by thinning).
-    let mut parent: Vec<usize> = (0..pos.len()).collect();
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    {
-        let d = degrees(&edges, pos.len());
-        for slot in edges.iter_mut() {
-            let Some(e) = slot else { continue };
-            if e.a != e.b
-                && d[e.a] >= 3
-                && d[e.b] >= 3
-                && path_length(&e.path) < px(params.contract_m)
+
+    /// Drops loops from a node back to itself shorter than `spur` pixels.
+    fn drop_short_loops(&mut self, spur: f64) {
+        for slot in self.edges.iter_mut() {
+            if slot
+                .as_ref()
+                .is_some_and(|e| e.a == e.b && path_length(&e.path) < spur)
             {
+                *slot = None;
+            }
+        }
+        self.edges.retain(Option::is_some);
+    }
+
+    /// Prunes spurs (dead-end branches off a junction, shorter than `spur` pixels, not ending
+    /// near the border) and isolated short pieces, up to three rounds.
+    fn prune_spurs(&mut self, spur: f64, near_border: impl Fn([f64; 2]) -> bool) {
+        for _ in 0..3 {
+            let d = self.degrees();
+            let mut changed = false;
+            for slot in self.edges.iter_mut() {
+                let Some(e) = slot else { continue };
+                if path_length(&e.path) >= spur || e.a == e.b {
+                    continue;
+                }
+                let dead = |n: usize| d[n] == 1 && !near_border(self.pos[n]);
+                let spur = (dead(e.a) && d[e.b] >= 3) || (dead(e.b) && d[e.a] >= 3);
+                let isolated = d[e.a] == 1 && d[e.b] == 1;
+                if spur || isolated {
+                    *slot = None;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+
+    /// Contracts edges shorter than `contract` pixels between two junctions (one junction
+    /// split in two by thinning) into one node at their midpoint.
+    fn contract_junctions(&mut self, contract: f64) {
+        fn find(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut parent: Vec<usize> = (0..self.pos.len()).collect();
+        let d = self.degrees();
+        let pos = &mut self.pos;
+        for slot in self.edges.iter_mut() {
+            let Some(e) = slot else { continue };
+            if e.a != e.b && d[e.a] >= 3 && d[e.b] >= 3 && path_length(&e.path) < contract {
                 let (ra, rb) = (find(&mut parent, e.a), find(&mut parent, e.b));
                 if ra != rb {
                     let m = [
@@ -287,95 +360,99 @@ pub fn skeleton_graph(road: &BinaryMask, m_per_px: f64, params: &SkeletonParams)
                 *slot = None;
             }
         }
-        for slot in edges.iter_mut().flatten() {
-            slot.a = find(&mut parent, slot.a);
-            slot.b = find(&mut parent, slot.b);
-            let (pa, pb) = (pos[slot.a], pos[slot.b]);
-            slot.path[0] = pa;
-            *slot.path.last_mut().expect("path has ends") = pb;
+        for e in self.edges.iter_mut().flatten() {
+            e.a = find(&mut parent, e.a);
+            e.b = find(&mut parent, e.b);
+            e.path[0] = pos[e.a];
+            *e.path.last_mut().expect("path has ends") = pos[e.b];
         }
     }
-    // Join paths through degree-2 nodes.
-    loop {
-        let d = degrees(&edges, pos.len());
-        let mut at: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-        for (k, e) in edges.iter().enumerate() {
-            if let Some(e) = e {
-                at.entry(e.a).or_default().push(k);
-                at.entry(e.b).or_default().push(k);
+
+    /// Joins the two paths through every node of degree 2 into one edge.
+    fn join_through_degree_two(&mut self) {
+        loop {
+            let d = self.degrees();
+            let mut at: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+            for (k, e) in self.edges.iter().enumerate() {
+                if let Some(e) = e {
+                    at.entry(e.a).or_default().push(k);
+                    at.entry(e.b).or_default().push(k);
+                }
             }
-        }
-        let Some((&n, ks)) = at
-            .iter()
-            .find(|(n, ks)| d[**n] == 2 && ks.len() == 2 && ks[0] != ks[1])
-        else {
-            break;
-        };
-        let (k1, k2) = (ks[0], ks[1]);
-        let mut e1 = edges[k1].take().expect("live edge");
-        let mut e2 = edges[k2].take().expect("live edge");
-        if e1.b != n {
-            e1.path.reverse();
-            std::mem::swap(&mut e1.a, &mut e1.b);
-        }
-        if e2.a != n {
-            e2.path.reverse();
-            std::mem::swap(&mut e2.a, &mut e2.b);
-        }
-        e1.path.extend_from_slice(&e2.path[1..]);
-        edges[k1] = Some(PixEdge {
-            a: e1.a,
-            b: e2.b,
-            path: e1.path,
-        });
-    }
-    // Output: live nodes, simplified and cut paths.
-    let d = degrees(&edges, pos.len());
-    let mut out = ImageGraph::default();
-    let mut id = vec![usize::MAX; pos.len()];
-    let mut vertex = |out: &mut ImageGraph, n: usize| {
-        if id[n] == usize::MAX {
-            id[n] = out.vertices.len();
-            out.vertices.push(pos[n]);
-            out.kinds.push(match d[n] {
-                0 | 1 => RoadNodeKind::End,
-                2 => RoadNodeKind::Road,
-                _ => RoadNodeKind::Junction,
+            let Some((&n, ks)) = at
+                .iter()
+                .find(|(n, ks)| d[**n] == 2 && ks.len() == 2 && ks[0] != ks[1])
+            else {
+                break;
+            };
+            let (k1, k2) = (ks[0], ks[1]);
+            let mut e1 = self.edges[k1].take().expect("live edge");
+            let mut e2 = self.edges[k2].take().expect("live edge");
+            if e1.b != n {
+                e1.path.reverse();
+                std::mem::swap(&mut e1.a, &mut e1.b);
+            }
+            if e2.a != n {
+                e2.path.reverse();
+                std::mem::swap(&mut e2.a, &mut e2.b);
+            }
+            e1.path.extend_from_slice(&e2.path[1..]);
+            self.edges[k1] = Some(PixEdge {
+                a: e1.a,
+                b: e2.b,
+                path: e1.path,
             });
         }
-        id[n]
-    };
-    for e in edges.iter().flatten() {
-        let a = vertex(&mut out, e.a);
-        let b = vertex(&mut out, e.b);
-        let simplified = simplify(&e.path, px(params.simplify_m));
-        let mut chain = vec![a];
-        for seg in simplified.windows(2) {
-            let n = (dist(seg[0], seg[1]) / px(params.spacing_m))
-                .ceil()
-                .max(1.0) as usize;
-            for k in 1..=n {
-                let t = k as f64 / n as f64;
-                let p = [
-                    seg[0][0] + t * (seg[1][0] - seg[0][0]),
-                    seg[0][1] + t * (seg[1][1] - seg[0][1]),
-                ];
-                chain.push(out.vertices.len());
-                out.vertices.push(p);
-                out.kinds.push(RoadNodeKind::Road);
-            }
-        }
-        // The chain's last vertex is the end node itself: replace the interpolated copy.
-        out.vertices.pop();
-        out.kinds.pop();
-        *chain.last_mut().expect("chain") = b;
-        for pair in chain.windows(2) {
-            if pair[0] != pair[1] {
-                out.edges.push((pair[0], pair[1]));
-            }
-        }
     }
-    out
+
+    /// The live nodes, with each edge's path simplified (tolerance `simplify` pixels) and cut
+    /// into pieces of at most `spacing` pixels.
+    fn into_image_graph(self, simplify_px: f64, spacing: f64) -> ImageGraph {
+        let d = self.degrees();
+        let mut out = ImageGraph::default();
+        let mut id = vec![usize::MAX; self.pos.len()];
+        let mut vertex = |out: &mut ImageGraph, n: usize| {
+            if id[n] == usize::MAX {
+                id[n] = out.vertices.len();
+                out.vertices.push(self.pos[n]);
+                out.kinds.push(match d[n] {
+                    0 | 1 => RoadNodeKind::End,
+                    2 => RoadNodeKind::Road,
+                    _ => RoadNodeKind::Junction,
+                });
+            }
+            id[n]
+        };
+        for e in self.edges.iter().flatten() {
+            let a = vertex(&mut out, e.a);
+            let b = vertex(&mut out, e.b);
+            let simplified = simplify(&e.path, simplify_px);
+            let mut chain = vec![a];
+            for seg in simplified.windows(2) {
+                let n = (dist(seg[0], seg[1]) / spacing).ceil().max(1.0) as usize;
+                for k in 1..=n {
+                    let t = k as f64 / n as f64;
+                    let p = [
+                        seg[0][0] + t * (seg[1][0] - seg[0][0]),
+                        seg[0][1] + t * (seg[1][1] - seg[0][1]),
+                    ];
+                    chain.push(out.vertices.len());
+                    out.vertices.push(p);
+                    out.kinds.push(RoadNodeKind::Road);
+                }
+            }
+            // The chain's last vertex is the end node itself: replace the interpolated copy.
+            out.vertices.pop();
+            out.kinds.pop();
+            *chain.last_mut().expect("chain") = b;
+            for pair in chain.windows(2) {
+                if pair[0] != pair[1] {
+                    out.edges.push((pair[0], pair[1]));
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Douglas–Peucker simplification (a closed path keeps its farthest point).
