@@ -1,4 +1,4 @@
-//! Image helpers shared by the backends: decoding, bilinear resizing, letterboxing and
+//! Image helpers shared by the backends: decoding (JPEG as libjpeg-turbo decodes it), bilinear resizing, letterboxing and
 //! conversion to planar float tensors.
 
 use std::path::Path;
@@ -16,13 +16,59 @@ pub fn load_image(path: &Path) -> Result<RgbImage> {
     decode_image(&bytes, path)
 }
 
-/// Decodes an encoded image held in memory; `name` is used in errors.
+/// Decodes an encoded image held in memory; `name` is used in errors. JPEGs go through
+/// libjpeg-turbo's decoder ([`decode_jpeg`]), so the pixels are the ones OpenCV and Pillow
+/// give; other formats through the `image` crate.
 pub fn decode_image(bytes: &[u8], name: &Path) -> Result<RgbImage> {
+    if bytes.starts_with(&[0xff, 0xd8]) {
+        return decode_jpeg(bytes, name);
+    }
     let img = image::load_from_memory(bytes).map_err(|e| ModelError::ImageDecode {
         path: name.to_path_buf(),
         message: e.to_string(),
     })?;
     Ok(img.to_rgb8())
+}
+
+/// Decodes a JPEG to 8-bit RGB with libjpeg-turbo's decoder (through `mozjpeg`, whose
+/// decoder is libjpeg-turbo's) at its defaults, the ones OpenCV's `imdecode` and Pillow use:
+/// the accurate integer IDCT and "fancy" (triangle-filter) chroma upsampling. The `image`
+/// crate's decoder rounds its chroma upsampling and colour conversion differently (pixels
+/// up to 4 levels apart on 4:2:0 camera frames), which moves detector scores.
+pub fn decode_jpeg(bytes: &[u8], name: &Path) -> Result<RgbImage> {
+    let fail = |message: String| ModelError::ImageDecode {
+        path: name.to_path_buf(),
+        message,
+    };
+    // libjpeg reports fatal errors by unwinding; the closure keeps them inside.
+    let decoded = std::panic::catch_unwind(|| -> std::io::Result<(usize, usize, Vec<u8>)> {
+        let d = mozjpeg::Decompress::new_mem(bytes)?;
+        let mut d = d.rgb()?;
+        let (w, h) = (d.width(), d.height());
+        let px: Vec<[u8; 3]> = d.read_scanlines()?;
+        d.finish()?;
+        Ok((w, h, px.concat()))
+    });
+    let (w, h, data) = match decoded {
+        Ok(Ok(v)) => v,
+        Ok(Err(e)) => return Err(fail(format!("JPEG: {e}"))),
+        Err(p) => {
+            let why = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "libjpeg failed".into());
+            return Err(fail(format!("JPEG: {why}")));
+        }
+    };
+    if data.len() != w * h * 3 {
+        return Err(fail(format!(
+            "JPEG: {w}x{h} image gave {} bytes of RGB (truncated data)",
+            data.len()
+        )));
+    }
+    RgbImage::from_raw(w as u32, h as u32, data)
+        .ok_or_else(|| fail("JPEG: pixel buffer does not match the image size".into()))
 }
 
 /// Builds an RGB image from a raw interleaved buffer, checking its length.
