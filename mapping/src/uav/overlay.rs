@@ -3,11 +3,6 @@
 //! nodes as dots (red road, blue junction, orange end) and objects as magenta squares.
 
 use image::{Rgb, RgbImage};
-use imageproc::drawing::{
-    draw_filled_circle_mut, draw_filled_rect_mut, draw_hollow_polygon_mut, draw_line_segment_mut,
-};
-use imageproc::point::Point;
-use imageproc::rect::Rect;
 
 use super::graph::{RoadGraph, RoadNodeKind};
 use super::raster::BinaryMask;
@@ -53,23 +48,19 @@ pub fn overlay(
     }
     let px = |p: [f64; 2]| ((p[0] / gsd) as f32, (-p[1] / gsd) as f32);
     for fp in &layers.footprints {
-        let pts: Vec<Point<f32>> = fp
-            .iter()
-            .map(|&c| {
-                let (x, y) = px(c);
-                Point::new(x, y)
-            })
-            .collect();
-        draw_hollow_polygon_mut(&mut img, &pts, Rgb([0, 200, 220]));
+        for k in 0..fp.len() {
+            let (a, b) = (px(fp[k]), px(fp[(k + 1) % fp.len()]));
+            draw_segment(&mut img, a, b, Rgb([0, 200, 220]));
+        }
     }
     for line in layers.truth {
         for seg in line.windows(2) {
-            draw_line_segment_mut(&mut img, px(seg[0]), px(seg[1]), Rgb([0, 230, 0]));
+            draw_segment(&mut img, px(seg[0]), px(seg[1]), Rgb([0, 230, 0]));
         }
     }
     let thick = |img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>| {
         for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)] {
-            draw_line_segment_mut(img, (a.0 + dx, a.1 + dy), (b.0 + dx, b.1 + dy), c);
+            draw_segment(img, (a.0 + dx, a.1 + dy), (b.0 + dx, b.1 + dy), c);
         }
     };
     for (a, b) in graph.segments() {
@@ -82,17 +73,62 @@ pub fn overlay(
             RoadNodeKind::Junction => (6, Rgb([40, 90, 255])),
             RoadNodeKind::End => (4, Rgb([255, 140, 0])),
         };
-        draw_filled_circle_mut(&mut img, (x as i32, y as i32), r, c);
+        fill_disc(&mut img, (x as i32, y as i32), r, c);
     }
     for o in &graph.objects {
         let (x, y) = px(o.xy);
         let (rx, ry) = px(graph.nodes[o.region].xy);
-        draw_line_segment_mut(&mut img, (x, y), (rx, ry), Rgb([255, 0, 255]));
-        draw_filled_rect_mut(
-            &mut img,
-            Rect::at(x as i32 - 4, y as i32 - 4).of_size(9, 9),
-            Rgb([255, 0, 255]),
-        );
+        draw_segment(&mut img, (x, y), (rx, ry), Rgb([255, 0, 255]));
+        fill_square(&mut img, (x as i32, y as i32), 4, Rgb([255, 0, 255]));
     }
     img
+}
+
+/// Colours pixel `(x, y)` if it lies in the image.
+fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
+    if x >= 0 && y >= 0 && x < img.width() as i64 && y < img.height() as i64 {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+/// The segment a–b (pixel coordinates), one pixel wide: one pixel per step along its longer
+/// axis.
+fn draw_segment(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>) {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let steps = dx.abs().max(dy.abs()).ceil();
+    if !steps.is_finite() || steps > 1e6 {
+        return;
+    }
+    let n = steps as i64;
+    for i in 0..=n {
+        let t = if n == 0 { 0.0 } else { i as f32 / n as f32 };
+        put(
+            img,
+            (a.0 + t * dx).round() as i64,
+            (a.1 + t * dy).round() as i64,
+            c,
+        );
+    }
+}
+
+/// A filled disc of radius `r` pixels around `center`.
+fn fill_disc(img: &mut RgbImage, center: (i32, i32), r: i32, c: Rgb<u8>) {
+    let (cx, cy, r) = (center.0 as i64, center.1 as i64, r as i64);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            if dx * dx + dy * dy <= r * r + r {
+                put(img, cx + dx, cy + dy, c);
+            }
+        }
+    }
+}
+
+/// A filled square of half-size `half` pixels around `center`.
+fn fill_square(img: &mut RgbImage, center: (i32, i32), half: i32, c: Rgb<u8>) {
+    let (cx, cy, h) = (center.0 as i64, center.1 as i64, half as i64);
+    for y in cy - h..=cy + h {
+        for x in cx - h..=cx + h {
+            put(img, x, y, c);
+        }
+    }
 }

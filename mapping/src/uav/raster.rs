@@ -1,8 +1,6 @@
 //! Binary masks and the raster operations the road graph needs: connected components,
 //! Euclidean distance transform (`raster`), morphological closing, Zhang–Suen thinning.
 
-use image::{GrayImage, Luma};
-use imageproc::distance_transform::Norm;
 use models::LabelMap;
 
 use super::{Result, UavError};
@@ -157,24 +155,6 @@ impl BinaryMask {
         out
     }
 
-    fn to_gray(&self) -> GrayImage {
-        GrayImage::from_fn(self.width, self.height, |x, y| {
-            Luma([if self.data[(y * self.width + x) as usize] {
-                255
-            } else {
-                0
-            }])
-        })
-    }
-
-    fn from_gray(g: &GrayImage) -> BinaryMask {
-        BinaryMask {
-            width: g.width(),
-            height: g.height(),
-            data: g.pixels().map(|p| p[0] > 0).collect(),
-        }
-    }
-
     /// Euclidean distance (pixels) from every pixel to the nearest set pixel; `None` when no
     /// pixel is set.
     pub fn distance_to_set(&self) -> Option<Vec<f64>> {
@@ -186,16 +166,35 @@ impl BinaryMask {
         Some(d2.into_iter().map(|d| (d as f64).sqrt()).collect())
     }
 
-    /// Morphological closing (dilate then erode) with a square of half-size `radius`.
+    /// Morphological closing (dilate then erode) with a square of half-size `radius`; the
+    /// square is clipped at the image border, which neither sets nor clears pixels.
     pub fn closed(&self, radius: u8) -> BinaryMask {
         if radius == 0 {
             return self.clone();
         }
-        Self::from_gray(&imageproc::morphology::close(
-            &self.to_gray(),
-            Norm::LInf,
-            radius,
-        ))
+        let dilated = self.dilated(radius as usize);
+        // Erosion is the complement of the complement's dilation.
+        let mut holes = dilated.clone();
+        holes.data.iter_mut().for_each(|b| *b = !*b);
+        let mut out = holes.dilated(radius as usize);
+        out.data.iter_mut().for_each(|b| *b = !*b);
+        out
+    }
+
+    /// Sets every pixel with a set pixel within the `(2r + 1)²` square around it: a sliding
+    /// count along the rows, then along the columns.
+    fn dilated(&self, r: usize) -> BinaryMask {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut rows = vec![false; w * h];
+        for y in 0..h {
+            let line = &self.data[y * w..(y + 1) * w];
+            any_within(r, w, |x| line[x], |x, v| rows[y * w + x] = v);
+        }
+        let mut out = BinaryMask::new(self.width, self.height);
+        for x in 0..w {
+            any_within(r, h, |y| rows[y * w + x], |y, v| out.data[y * w + x] = v);
+        }
+        out
     }
 
     /// The pixels set in `self` but not in `other` (same size).
@@ -278,6 +277,22 @@ impl BinaryMask {
             }
         }
         out
+    }
+}
+
+/// For each of `n` positions on a line, whether any of `get` within `r` of it (clipped to the
+/// line) holds, written through `set`.
+fn any_within(r: usize, n: usize, get: impl Fn(usize) -> bool, mut set: impl FnMut(usize, bool)) {
+    // Set positions in the window [q - r, q + r], kept as the window slides.
+    let mut count = (0..r.min(n)).filter(|&p| get(p)).count();
+    for q in 0..n {
+        if q + r < n && get(q + r) {
+            count += 1;
+        }
+        if q > r && get(q - r - 1) {
+            count -= 1;
+        }
+        set(q, count > 0);
     }
 }
 
