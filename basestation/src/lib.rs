@@ -9,6 +9,7 @@ pub mod llm;
 pub mod mission;
 pub mod offline;
 pub mod plan;
+pub mod planner;
 pub mod prompt;
 pub mod report;
 pub mod suite;

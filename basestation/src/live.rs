@@ -28,13 +28,11 @@ use protocol::{Topic, to_agent};
 use semantic_map::SemanticMap;
 use zenoh::Wait;
 
-use crate::llm::{OpenAiChat, OpenAiConfig, generate};
-use crate::mission::{Mission, MissionConfig, PlanRequest, Planner, SubtaskState};
+use crate::mission::{Mission, MissionConfig, SubtaskState};
 use crate::offline::OfflinePlanner;
-use crate::plan::PlannerOutput;
-use crate::prompt::{PromptInput, build, count_tokens};
+use crate::planner::MissionPlanner;
 use crate::report::{
-    AssignmentReport, MissionReport, RobotReport, RunRecorder, SubtaskReport, TokenReport,
+    AssignmentReport, MissionReport, RobotReport, RunRecorder, SubtaskReport,
     map_counts, render_png,
 };
 use crate::team::{TeamMember, parse_team};
@@ -42,15 +40,7 @@ use crate::team::{TeamMember, parse_team};
 /// The endpoint the basestation listens on by default (agents connect there by default).
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
-/// Which subtask generator plans the rounds.
-#[derive(Debug, Clone)]
-pub enum PlannerChoice {
-    /// The built-in offline planner.
-    Offline,
-    /// An OpenAI-compatible endpoint (falls back to the offline planner for a round whose
-    /// call fails, with a warning).
-    OpenAi(OpenAiConfig),
-}
+pub use crate::planner::PlannerChoice;
 
 /// Everything a live mission needs.
 pub struct LiveOptions {
@@ -127,95 +117,6 @@ impl LiveOptions {
 /// endpoints only), connecting nowhere, multicast scouting and gossip off.
 pub fn default_listen_config(listen: &[String]) -> Result<zenoh::Config> {
     agent::link::default_config(&[], listen).map_err(anyhow::Error::from)
-}
-
-/// The planner with token accounting (offline: what an LLM call would be sent).
-struct CountingPlanner {
-    offline: OfflinePlanner,
-    chat: Option<OpenAiChat>,
-    tokens: TokenReport,
-    warnings: Vec<String>,
-    team_text: String,
-}
-
-impl CountingPlanner {
-    fn new(choice: &PlannerChoice, team_text: &str) -> Self {
-        let (chat, planner) = match choice {
-            PlannerChoice::Offline => (None, "offline"),
-            PlannerChoice::OpenAi(config) => (Some(OpenAiChat::new(config.clone())), "openai"),
-        };
-        CountingPlanner {
-            offline: OfflinePlanner::default(),
-            chat,
-            tokens: TokenReport {
-                planner: planner.into(),
-                ..TokenReport::default()
-            },
-            warnings: Vec::new(),
-            team_text: team_text.to_string(),
-        }
-    }
-}
-
-fn robot_lines(r: &PlanRequest) -> Vec<String> {
-    r.team
-        .iter()
-        .map(|m| {
-            let at = r
-                .locations
-                .get(&m.robot.name)
-                .map(String::as_str)
-                .or_else(|| r.map.init_location())
-                .unwrap_or("unknown");
-            let failed = if r.unavailable.contains(&m.robot.name) {
-                " (presumed failed: silent since its last subtask; give it no work)"
-            } else {
-                ""
-            };
-            format!("{} ({}) at {at}{failed}", m.robot.name, m.robot.platform)
-        })
-        .collect()
-}
-
-impl Planner for CountingPlanner {
-    fn plan(&mut self, r: &PlanRequest) -> PlannerOutput {
-        let input = PromptInput {
-            mission: r.mission,
-            team: &self.team_text,
-            robots: robot_lines(r),
-            map: Some(r.map),
-            updates: r.updates.clone(),
-            completed: r.outcomes.clone(),
-            previous_tasks: r.planned.clone(),
-            feedback: Vec::new(),
-        };
-        if let Some(chat) = &mut self.chat {
-            match generate(chat, &input, r.team, r.locations, r.map, 3) {
-                Ok(g) => {
-                    self.tokens.prompt_total += g.prompt_tokens.iter().sum::<usize>();
-                    self.tokens.prompt_per_call.extend(&g.prompt_tokens);
-                    self.tokens.completion_total += g.completion_tokens;
-                    if g.plan.is_some() {
-                        return g.output;
-                    }
-                    self.warnings.push(format!(
-                        "LLM plan of round {} still invalid after {} calls; the offline planner plans this round",
-                        r.round + 1,
-                        g.iterations
-                    ));
-                }
-                Err(e) => self.warnings.push(format!(
-                    "LLM call of round {} failed ({e}); the offline planner plans this round",
-                    r.round + 1
-                )),
-            }
-        }
-        let (system, user) = build(&input);
-        let n = count_tokens(&system) + count_tokens(&user);
-        self.tokens.prompt_per_call.push(n);
-        self.tokens.prompt_total += n;
-        Planner::plan(&mut self.offline, r)
-    }
 }
 
 #[derive(Default)]
@@ -405,10 +306,7 @@ impl Live {
         say(format!(
             "basestation: team {} · planner {} · state {}{}",
             names.iter().cloned().collect::<Vec<_>>().join(", "),
-            match o.planner {
-                PlannerChoice::Offline => "offline",
-                PlannerChoice::OpenAi(_) => "openai",
-            },
+            o.planner.name(),
             o.state.display(),
             if resuming {
                 format!(
@@ -434,7 +332,9 @@ impl Live {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh: put {key}: {e}"))
         };
-        let mut planner = CountingPlanner::new(&o.planner, &o.team);
+        // The live layer plans with names and descriptions (no text embedder).
+        let mut planner = MissionPlanner::from_choice(&o.planner, OfflinePlanner::default());
+        planner.begin(&o.team);
         let mut recorder = if o.record_mcap {
             Some(RunRecorder::create(&o.out.join("run.mcap"))?)
         } else {
@@ -609,7 +509,7 @@ impl Live {
             if planning {
                 let round_before = mission.round();
                 let sent = mission.step(now(), &mut planner)?;
-                for w in planner.warnings.drain(..) {
+                for w in planner.take_warnings() {
                     *warnings.entry("planner".into()).or_default() += 1;
                     say(format!("warning: {w}"));
                 }
@@ -891,7 +791,7 @@ impl Live {
             completed: mission.answer().is_some(),
             rounds: mission.round(),
             assignments,
-            tokens: planner.tokens.clone(),
+            tokens: planner.tokens().clone(),
             map: map_counts(mission.map()),
             mission_s: now(),
             wall_s: started.elapsed().as_secs_f64(),

@@ -1,11 +1,13 @@
-//! LLM subtask generation: a chat backend (any OpenAI-compatible endpoint) and the
-//! generate → parse → validate → feedback loop of the paper, up to an iteration limit.
+//! LLM subtask generation: a chat backend (any OpenAI-compatible endpoint, through the
+//! models crate's one chat client) and the generate → parse → validate → feedback loop of
+//! the paper, up to an iteration limit.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
 
+use models::openai::{ChatClient, ChatEndpoint, ChatError};
 use semantic_map::SemanticMap;
-use serde_json::{Value, json};
+use serde_json::json;
 use thiserror::Error;
 
 use crate::plan::{Plan, PlannerOutput, parse_reply};
@@ -32,16 +34,9 @@ pub enum LlmError {
         "no LLM endpoint configured: set SPINE_LLM_BASE_URL (and SPINE_LLM_MODEL, SPINE_LLM_API_KEY), or use --llm offline"
     )]
     NotConfigured,
-    /// The request failed after all retries.
-    #[error("LLM request to {url} failed after {attempts} attempts: {message}")]
-    Request {
-        /// The endpoint.
-        url: String,
-        /// Attempts made.
-        attempts: usize,
-        /// The last error.
-        message: String,
-    },
+    /// The endpoint gave no usable completion.
+    #[error("LLM {0}")]
+    Chat(#[from] ChatError),
 }
 
 /// Something that answers a system + user message pair.
@@ -87,121 +82,45 @@ impl OpenAiConfig {
     }
 }
 
-/// A chat client for OpenAI-compatible `/chat/completions` (JSON mode, temperature 0).
+/// The planner's chat backend: [`models::openai::ChatClient`] asked for a JSON object at
+/// temperature 0; token counts are the server's, or tiktoken's where it reports none.
 pub struct OpenAiChat {
-    config: OpenAiConfig,
-    agent: ureq::Agent,
+    model: String,
+    client: ChatClient,
 }
 
 impl OpenAiChat {
     /// A client; nothing is sent until [`ChatBackend::complete`].
     pub fn new(config: OpenAiConfig) -> Self {
-        let local = config.base_url.contains("://127.") || config.base_url.contains("://localhost");
-        let mut builder = ureq::Agent::config_builder()
-            .timeout_global(Some(config.timeout))
-            .http_status_as_error(false);
-        if local {
-            builder = builder.proxy(None);
-        }
         OpenAiChat {
-            agent: ureq::Agent::new_with_config(builder.build()),
-            config,
+            client: ChatClient::new(ChatEndpoint {
+                base_url: config.base_url,
+                api_key: config.api_key,
+                timeout: config.timeout,
+                attempts: config.attempts,
+            }),
+            model: config.model,
         }
-    }
-
-    fn endpoint(&self) -> String {
-        format!(
-            "{}/chat/completions",
-            self.config.base_url.trim_end_matches('/')
-        )
-    }
-
-    fn once(&self, body: &Value) -> Result<Value, (bool, String)> {
-        let mut request = self
-            .agent
-            .post(&self.endpoint())
-            .header("Content-Type", "application/json");
-        if let Some(key) = &self.config.api_key {
-            request = request.header("Authorization", &format!("Bearer {key}"));
-        }
-        let mut response = request.send_json(body).map_err(|e| (true, e.to_string()))?;
-        let status = response.status().as_u16();
-        let text = response
-            .body_mut()
-            .read_to_string()
-            .map_err(|e| (true, e.to_string()))?;
-        if status == 429 || status >= 500 {
-            return Err((
-                true,
-                format!(
-                    "HTTP {status}: {}",
-                    text.chars().take(200).collect::<String>()
-                ),
-            ));
-        }
-        if status >= 400 {
-            return Err((
-                false,
-                format!(
-                    "HTTP {status}: {}",
-                    text.chars().take(200).collect::<String>()
-                ),
-            ));
-        }
-        serde_json::from_str(&text).map_err(|e| (true, format!("response is not JSON: {e}")))
     }
 }
 
 impl ChatBackend for OpenAiChat {
     fn complete(&mut self, system: &str, user: &str) -> Result<ChatReply, LlmError> {
         let body = json!({
-            "model": self.config.model,
+            "model": self.model,
             "messages": [{"role": "system", "content": system}, {"role": "user", "content": user}],
             "response_format": {"type": "json_object"},
             "temperature": 0,
         });
-        let mut last = String::new();
-        let attempts = self.config.attempts.max(1);
-        for attempt in 0..attempts {
-            if attempt > 0 {
-                std::thread::sleep(Duration::from_millis(500 << (attempt - 1).min(5)));
-            }
-            match self.once(&body) {
-                Ok(value) => {
-                    let content = models::vlm::parse_chat_response(&value).map_err(|message| {
-                        LlmError::Request {
-                            url: self.endpoint(),
-                            attempts: attempt + 1,
-                            message,
-                        }
-                    })?;
-                    let usage = |key: &str| {
-                        value
-                            .get("usage")
-                            .and_then(|u| u.get(key))
-                            .and_then(Value::as_u64)
-                            .map(|n| n as usize)
-                    };
-                    return Ok(ChatReply {
-                        prompt_tokens: usage("prompt_tokens")
-                            .unwrap_or_else(|| count_tokens(system) + count_tokens(user)),
-                        completion_tokens: usage("completion_tokens")
-                            .unwrap_or_else(|| count_tokens(&content)),
-                        content,
-                    });
-                }
-                Err((retry, message)) => {
-                    last = message;
-                    if !retry {
-                        break;
-                    }
-                }
-            }
-        }
-        Err(LlmError::Request {
-            url: self.endpoint(),
-            attempts,
-            message: last,
+        let answer = self.client.complete(&body)?;
+        Ok(ChatReply {
+            prompt_tokens: answer
+                .prompt_tokens
+                .unwrap_or_else(|| count_tokens(system) + count_tokens(user)),
+            completion_tokens: answer
+                .completion_tokens
+                .unwrap_or_else(|| count_tokens(&answer.content)),
+            content: answer.content,
         })
     }
 }

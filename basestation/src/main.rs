@@ -5,12 +5,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 
 use basestation::demo::{DemoOptions, run_demo};
-use basestation::live::{Live, LiveOptions, PlannerChoice, default_listen_config};
+use basestation::live::{Live, LiveOptions, PlannerChoice, default_listen_config, text_or_file};
 use basestation::llm::{OpenAiChat, OpenAiConfig, generate};
 use basestation::offline::{OfflinePlanner, PlanningState};
 use basestation::plan::plan_from_output;
@@ -199,15 +199,6 @@ fn run(
     };
     options.planner = planner_choice(llm)?;
     Ok(options)
-}
-
-/// A text argument, or the contents of the file it names.
-fn text_or_file(value: &str) -> Result<String> {
-    let path = std::path::Path::new(value);
-    if value.len() < 4096 && path.is_file() {
-        return std::fs::read_to_string(path).with_context(|| format!("reading {value}"));
-    }
-    Ok(value.to_string())
 }
 
 fn plan(mission: &str, team: &str, prior: &Path, llm: Llm, as_json: bool) -> Result<ExitCode> {

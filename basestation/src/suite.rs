@@ -16,10 +16,9 @@ use protocol::{to_agent, to_basestation};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::mission::{Mission, MissionConfig, PlanRequest, Planner, SubtaskState};
+use crate::mission::{Mission, MissionConfig, SubtaskState};
 use crate::offline::OfflinePlanner;
-use crate::plan::PlannerOutput;
-use crate::prompt::{PromptInput, build, count_tokens};
+use crate::planner::{MissionPlanner, PlannerChoice};
 use crate::team::{TeamMember, parse_team};
 
 /// Why the suite could not run a mission.
@@ -285,80 +284,6 @@ pub struct MissionResult {
     pub subtask_log: Vec<SubtaskRecord>,
 }
 
-/// Which subtask generator the suite runs.
-pub enum Backend {
-    /// The offline planner.
-    Offline(OfflinePlanner),
-    /// An OpenAI-compatible endpoint, with validation and feedback (up to 3 calls a round).
-    Openai(crate::llm::OpenAiChat),
-}
-
-/// A planner that records the tokens of each generation call: for the offline planner the
-/// tokens the same call would send an LLM (the prompt built from the request), for the LLM
-/// what it used.
-struct Counting<'a> {
-    backend: &'a mut Backend,
-    team_text: String,
-    tokens: Vec<usize>,
-    errors: Vec<String>,
-}
-
-fn prompt_input<'a>(r: &'a PlanRequest, team_text: &'a str) -> PromptInput<'a> {
-    let robots = r
-        .team
-        .iter()
-        .map(|m| {
-            format!(
-                "{} ({}) at {}",
-                m.robot.name,
-                m.robot.platform,
-                r.locations
-                    .get(&m.robot.name)
-                    .map(String::as_str)
-                    .or(r.map.init_location())
-                    .unwrap_or("unknown")
-            )
-        })
-        .collect();
-    PromptInput {
-        mission: r.mission,
-        team: team_text,
-        robots,
-        map: Some(r.map),
-        updates: r.updates.clone(),
-        completed: r.outcomes.clone(),
-        previous_tasks: r.planned.clone(),
-        feedback: Vec::new(),
-    }
-}
-
-impl Planner for Counting<'_> {
-    fn plan(&mut self, r: &PlanRequest) -> PlannerOutput {
-        let input = prompt_input(r, &self.team_text);
-        match self.backend {
-            Backend::Offline(planner) => {
-                let (system, user) = build(&input);
-                self.tokens
-                    .push(count_tokens(&system) + count_tokens(&user));
-                Planner::plan(planner, r)
-            }
-            Backend::Openai(chat) => {
-                match crate::llm::generate(chat, &input, r.team, r.locations, r.map, 3) {
-                    Ok(g) => {
-                        self.tokens
-                            .push(g.prompt_tokens.iter().sum::<usize>() + g.completion_tokens);
-                        g.output
-                    }
-                    Err(e) => {
-                        self.errors.push(e.to_string());
-                        PlannerOutput::default()
-                    }
-                }
-            }
-        }
-    }
-}
-
 /// `selector` (a name, platform, capability, `carrier`, `any`; `a|b`) matches `member`.
 pub fn robot_matches(selector: &str, member: &TeamMember) -> bool {
     selector.split('|').any(|s| match s.trim() {
@@ -412,7 +337,7 @@ fn profile_of(member: &TeamMember, state: &Path) -> Result<AgentProfile, String>
 /// Runs one mission in closed loop.
 pub fn run_mission(
     m: &SuiteMission,
-    backend: &mut Backend,
+    planner: &mut MissionPlanner,
     opts: &SuiteOptions,
 ) -> Result<MissionResult, SuiteError> {
     let setup = |problem: String| SuiteError::Setup {
@@ -455,12 +380,8 @@ pub fn run_mission(
     config.deadline_s = 600.0;
     config.silence_s = 30.0;
     let mut mission = Mission::new(config, team.clone(), prior.clone(), None);
-    let mut planner = Counting {
-        backend,
-        team_text: m.team.clone(),
-        tokens: Vec::new(),
-        errors: Vec::new(),
-    };
+    planner.begin(&m.team);
+    let mut generation_failures = Vec::new();
     let mut now = 0.0;
     let mut next_step = 0.0;
     let mut inbox: Vec<(String, to_agent::Message)> = Vec::new();
@@ -469,9 +390,10 @@ pub fn run_mission(
             next_step += opts.basestation_dt;
             inbox.extend(
                 mission
-                    .step(now, &mut planner)
+                    .step(now, planner)
                     .map_err(|e| setup(e.to_string()))?,
             );
+            generation_failures.extend(planner.take_warnings());
             if mission.answer().is_some() {
                 break;
             }
@@ -501,7 +423,18 @@ pub fn run_mission(
         deliver(&mut robots, &mission, &mut inbox, opts.verbose, now);
         now += opts.agent_dt;
     }
-    let result = evaluate(m, &mission, &robots, &spec, &planner, now, wall.elapsed());
+    let result = evaluate(
+        m,
+        &mission,
+        &robots,
+        &spec,
+        Generation {
+            round_tokens: planner.round_tokens(),
+            failures: &generation_failures,
+        },
+        now,
+        wall.elapsed(),
+    );
     let _ = std::fs::remove_dir_all(&state_root);
     Ok(result)
 }
@@ -534,6 +467,13 @@ fn deliver(
     }
 }
 
+/// What the planner did over a mission: each round's tokens, and the rounds its LLM did not
+/// plan (the offline planner did).
+struct Generation<'a> {
+    round_tokens: &'a [usize],
+    failures: &'a [String],
+}
+
 /// A test on a finished subtask: its call, robot and answer.
 type SubtaskTest<'a> = dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool + 'a;
 /// Whether some successful subtask passes a test.
@@ -544,7 +484,7 @@ fn evaluate(
     mission: &Mission,
     robots: &[Robot],
     spec: &sim::WorldSpec,
-    planner: &Counting,
+    generation: Generation,
     now: f64,
     wall: std::time::Duration,
 ) -> MissionResult {
@@ -736,11 +676,11 @@ fn evaluate(
             "the planner never declared the mission complete (round limit)".to_string()
         });
     }
-    for e in &planner.errors {
+    for e in generation.failures {
         failed_goals.push(format!("generation failed: {e}"));
     }
-    let rounds = planner.tokens.len();
-    let tokens_total: usize = planner.tokens.iter().sum();
+    let rounds = generation.round_tokens.len();
+    let tokens_total: usize = generation.round_tokens.iter().sum();
     MissionResult {
         name: m.name.clone(),
         category: m.category.clone(),
@@ -944,14 +884,14 @@ pub fn run_command(args: &SuiteArgs) -> anyhow::Result<(String, Vec<MissionResul
             args.only
         );
     }
-    let mut backend = match args.llm {
-        SuiteLlm::Offline => Backend::Offline(OfflinePlanner::with_similarity(
-            crate::offline::default_similarity(),
-        )),
-        SuiteLlm::Openai => Backend::Openai(crate::llm::OpenAiChat::new(
-            crate::llm::OpenAiConfig::from_env()?,
-        )),
+    let choice = match args.llm {
+        SuiteLlm::Offline => PlannerChoice::Offline,
+        SuiteLlm::Openai => PlannerChoice::OpenAi(crate::llm::OpenAiConfig::from_env()?),
     };
+    let mut planner = MissionPlanner::from_choice(
+        &choice,
+        OfflinePlanner::with_similarity(crate::offline::default_similarity()),
+    );
     let opts = SuiteOptions {
         max_sim_s: args.max_sim_s,
         verbose: args.verbose,
@@ -962,7 +902,7 @@ pub fn run_command(args: &SuiteArgs) -> anyhow::Result<(String, Vec<MissionResul
         if args.verbose || !args.json {
             eprintln!("mission {} ({}, {})", m.name, m.category, m.table);
         }
-        let r = run_mission(m, &mut backend, &opts)?;
+        let r = run_mission(m, &mut planner, &opts)?;
         eprintln!(
             "  {} in {:.0} sim s ({:.1} s wall): ST {:.2}, Opt. {}, {} tokens/call{}",
             if r.success { "success" } else { "FAILED" },

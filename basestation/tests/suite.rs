@@ -4,9 +4,9 @@
 //! (`cargo run --release -p basestation -- suite`, docs/suite.md).
 
 use basestation::offline::OfflinePlanner;
+use basestation::planner::MissionPlanner;
 use basestation::suite::{
-    Backend, SuiteOptions, missions, robot_matches, run_mission, select, summary_json,
-    target_matches,
+    SuiteOptions, missions, robot_matches, run_mission, select, summary_json, target_matches,
 };
 use basestation::team::parse_team;
 
@@ -44,14 +44,14 @@ fn a_short_subset_succeeds_in_closed_loop() {
         ],
     );
     assert_eq!(chosen.len(), 2);
-    let mut backend = Backend::Offline(OfflinePlanner::default());
+    let mut planner = MissionPlanner::new(OfflinePlanner::default(), None);
     let opts = SuiteOptions {
         max_sim_s: 600.0,
         ..SuiteOptions::default()
     };
     let mut results = Vec::new();
     for m in &chosen {
-        let r = run_mission(m, &mut backend, &opts).unwrap();
+        let r = run_mission(m, &mut planner, &opts).unwrap();
         println!(
             "{}: success {} ST {:.2} Opt {:?} tokens {} in {:.0} sim s, {:.1} s wall; {:?}",
             r.name,

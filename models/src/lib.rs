@@ -14,6 +14,8 @@
 //! - 3D localisation ([`localize`]): position of a box from depth (or LiDAR) + intrinsics + pose, with a
 //!   robust foreground depth statistic.
 //! - Vision-language ([`Vlm`]): [`OpenAiVlm`] for OpenAI-compatible endpoints, [`NoVlm`] when none is configured.
+//! - [`openai::ChatClient`]: the one OpenAI-compatible chat client (the VLM's and the
+//!   basestation planner's), with one loopback/proxy and retry rule.
 
 #![warn(missing_docs)]
 
@@ -23,6 +25,7 @@ pub mod error;
 pub mod grounding_dino;
 pub mod imaging;
 pub mod localize;
+pub mod openai;
 pub mod openvocab;
 pub mod owlvit;
 pub mod runtime;

@@ -4,8 +4,9 @@
 //! Settings come from explicit configuration first, then from the environment:
 //! `SPINE_VLM_BASE_URL` (else `OPENAI_BASE_URL`), `SPINE_VLM_MODEL`, `SPINE_VLM_API_KEY`
 //! (else `OPENAI_API_KEY`; optional). Without a base URL and a model the outcome is
-//! [`ModelError::VlmNotConfigured`]. Plain `http://` works out of the box; `https://` needs the
-//! crate feature `vlm-tls`.
+//! [`ModelError::VlmNotConfigured`]. Requests go through [`crate::openai::ChatClient`]: plain
+//! `http://` works out of the box, `https://` needs the crate feature `vlm-tls`, a loopback
+//! endpoint is never reached through a proxy.
 
 use std::io::Cursor;
 use std::time::Duration;
@@ -15,6 +16,8 @@ use image::RgbImage;
 use serde_json::{Value, json};
 
 use crate::error::{ModelError, Result};
+pub use crate::openai::parse_chat_response;
+use crate::openai::{ChatClient, ChatEndpoint, ChatError};
 
 /// Environment variable for the endpoint base URL (e.g. `http://127.0.0.1:8000/v1`).
 pub const ENV_BASE_URL: &str = "SPINE_VLM_BASE_URL";
@@ -122,7 +125,13 @@ impl VlmConfig {
 
     /// The chat-completions URL.
     pub fn endpoint(&self) -> String {
-        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+        ChatEndpoint {
+            base_url: self.base_url.clone(),
+            api_key: None,
+            timeout: self.timeout,
+            attempts: 1,
+        }
+        .url()
     }
 }
 
@@ -152,30 +161,23 @@ pub fn image_data_url(image: &RgbImage, max_side: u32) -> Result<String> {
     ))
 }
 
-/// Client for an OpenAI-compatible vision chat endpoint.
+/// Client for an OpenAI-compatible vision chat endpoint (one request per question, through
+/// [`ChatClient`]).
 pub struct OpenAiVlm {
     config: VlmConfig,
-    agent: ureq::Agent,
-}
-
-fn is_loopback(url: &str) -> bool {
-    let rest = url.split("://").nth(1).unwrap_or("");
-    let host = rest.split('/').next().unwrap_or("");
-    host.starts_with("127.") || host.starts_with("localhost") || host.starts_with("[::1]")
+    client: ChatClient,
 }
 
 impl OpenAiVlm {
     /// Creates a client (no request is sent until [`Vlm::ask`]).
     pub fn new(config: VlmConfig) -> Self {
-        let mut b = ureq::Agent::config_builder()
-            .timeout_global(Some(config.timeout))
-            .http_status_as_error(false);
-        if is_loopback(&config.base_url) {
-            // A local server must never be reached through a proxy.
-            b = b.proxy(None);
-        }
-        let agent = ureq::Agent::new_with_config(b.build());
-        Self { config, agent }
+        let client = ChatClient::new(ChatEndpoint {
+            base_url: config.base_url.clone(),
+            api_key: config.api_key.clone(),
+            timeout: config.timeout,
+            attempts: 1,
+        });
+        Self { config, client }
     }
 
     /// Client from the environment, or [`ModelError::VlmNotConfigured`].
@@ -206,79 +208,21 @@ impl OpenAiVlm {
     }
 }
 
-/// Extracts the answer text from a chat-completions response.
-pub fn parse_chat_response(v: &Value) -> std::result::Result<String, String> {
-    if let Some(err) = v.get("error") {
-        let msg = err
-            .get("message")
-            .and_then(Value::as_str)
-            .map(str::to_string);
-        return Err(format!(
-            "endpoint error: {}",
-            msg.unwrap_or_else(|| err.to_string())
-        ));
-    }
-    let content = v
-        .get("choices")
-        .and_then(|c| c.get(0))
-        .and_then(|c| c.get("message"))
-        .and_then(|m| m.get("content"))
-        .ok_or("no choices[0].message.content")?;
-    match content {
-        Value::String(s) => Ok(s.clone()),
-        Value::Array(parts) => Ok(parts
-            .iter()
-            .filter_map(|p| p.get("text").and_then(Value::as_str))
-            .collect::<Vec<_>>()
-            .join("")),
-        other => Err(format!("content is neither text nor parts: {other}")),
-    }
-}
-
 impl Vlm for OpenAiVlm {
     fn ask(&mut self, image: &RgbImage, question: &str) -> Result<String> {
         if question.trim().is_empty() {
             return Err(ModelError::InvalidInput("empty VLM question".into()));
         }
         let body = self.request_body(image, question)?;
-        let url = self.config.endpoint();
-        if url.starts_with("https://") && !cfg!(feature = "vlm-tls") {
-            return Err(ModelError::VlmRequest {
-                url,
-                message: "https needs the `vlm-tls` feature of the models crate".into(),
-            });
+        match self.client.complete(&body) {
+            Ok(answer) => Ok(answer.content),
+            Err(ChatError::Request { url, message, .. }) => {
+                Err(ModelError::VlmRequest { url, message })
+            }
+            Err(ChatError::Response { url, message }) => {
+                Err(ModelError::VlmResponse { url, message })
+            }
         }
-        let mut req = self
-            .agent
-            .post(&url)
-            .header("Content-Type", "application/json");
-        if let Some(k) = &self.config.api_key {
-            req = req.header("Authorization", &format!("Bearer {k}"));
-        }
-        let mut resp = req.send_json(&body).map_err(|e| ModelError::VlmRequest {
-            url: url.clone(),
-            message: e.to_string(),
-        })?;
-        let status = resp.status();
-        let text = resp
-            .body_mut()
-            .read_to_string()
-            .map_err(|e| ModelError::VlmRequest {
-                url: url.clone(),
-                message: format!("reading the response body: {e}"),
-            })?;
-        if !status.is_success() {
-            let detail: String = text.chars().take(300).collect();
-            return Err(ModelError::VlmRequest {
-                url,
-                message: format!("HTTP {status}: {detail}"),
-            });
-        }
-        let v: Value = serde_json::from_str(&text).map_err(|e| ModelError::VlmResponse {
-            url: url.clone(),
-            message: format!("not JSON ({e})"),
-        })?;
-        parse_chat_response(&v).map_err(|message| ModelError::VlmResponse { url, message })
     }
 }
 
