@@ -423,11 +423,14 @@ pub fn run_mission(
         deliver(&mut robots, &mission, &mut inbox, opts.verbose, now);
         now += opts.agent_dt;
     }
+    let ending = Ending {
+        mission: &mission,
+        robots: &robots,
+        spec: &spec,
+    };
     let result = evaluate(
         m,
-        &mission,
-        &robots,
-        &spec,
+        &ending,
         Generation {
             round_tokens: planner.round_tokens(),
             failures: &generation_failures,
@@ -476,184 +479,44 @@ struct Generation<'a> {
 
 /// A test on a finished subtask: its call, robot and answer.
 type SubtaskTest<'a> = dyn Fn(&BehaviorCall, &str, Option<&str>) -> bool + 'a;
-/// Whether some successful subtask passes a test.
-type Succeeded<'a> = dyn Fn(&SubtaskTest) -> bool + 'a;
 
-fn evaluate(
-    m: &SuiteMission,
-    mission: &Mission,
-    robots: &[Robot],
-    spec: &sim::WorldSpec,
-    generation: Generation,
-    now: f64,
-    wall: std::time::Duration,
-) -> MissionResult {
-    let member = |name: &str| robots.iter().find(|r| r.member.robot.name == name);
-    let mut log = Vec::new();
-    let (mut matched, mut optimal) = (0usize, 0usize);
-    for s in mission.subtasks() {
-        let (robot, outcome) = match &s.state {
-            SubtaskState::Pending => (String::new(), "pending".to_string()),
-            SubtaskState::Dispatched { robot, .. } => (robot.clone(), "running".to_string()),
-            SubtaskState::Done(o) => (
-                o.robot.clone(),
-                if o.success {
-                    "success".to_string()
-                } else {
-                    format!(
-                        "failure: {}",
-                        o.reason.as_ref().map(|r| r.to_string()).unwrap_or_default()
-                    )
-                },
-            ),
-        };
-        let steps: Vec<&ExpertStep> = m
-            .expert
-            .iter()
-            .filter(|e| {
-                e.behavior == s.call.name() && target_matches(&e.target, s.call.target_node())
-            })
-            .collect();
-        let is_optimal = (!steps.is_empty() && !robot.is_empty()).then(|| {
-            member(&robot).is_some_and(|r| steps.iter().any(|e| robot_matches(&e.robot, &r.member)))
-        });
-        if let Some(ok) = is_optimal {
-            matched += 1;
-            optimal += usize::from(ok);
-        }
-        log.push(SubtaskRecord {
-            call: s.call.to_string(),
-            robot,
-            outcome,
-            expert_step: !steps.is_empty(),
-            optimal: is_optimal,
-        });
-    }
-    let succeeded = |pred: &SubtaskTest| {
-        mission.subtasks().iter().any(|s| match &s.state {
-            SubtaskState::Done(o) if o.success => pred(&s.call, &o.robot, o.answer.as_deref()),
+/// What a mission ended with, as the goals are checked against it.
+struct Ending<'a> {
+    mission: &'a Mission,
+    robots: &'a [Robot],
+    spec: &'a sim::WorldSpec,
+}
+
+impl Ending<'_> {
+    /// Whether some successful subtask passes `test`.
+    fn succeeded(&self, test: &SubtaskTest) -> bool {
+        self.mission.subtasks().iter().any(|s| match &s.state {
+            SubtaskState::Done(o) if o.success => test(&s.call, &o.robot, o.answer.as_deref()),
             _ => false,
         })
-    };
-    fn check(
-        goal: &Goal,
-        mission: &Mission,
-        robots: &[Robot],
-        spec: &sim::WorldSpec,
-        succeeded: &Succeeded,
-    ) -> Result<(), String> {
-        let member_ok = |name: &str, selector: &str| {
-            robots
-                .iter()
-                .any(|r| r.member.robot.name == name && robot_matches(selector, &r.member))
-        };
+    }
+
+    /// Whether the robot `name` matches `selector`.
+    fn member_ok(&self, name: &str, selector: &str) -> bool {
+        self.robots
+            .iter()
+            .any(|r| r.member.robot.name == name && robot_matches(selector, &r.member))
+    }
+
+    /// Whether `goal` holds, or what is missing.
+    fn check(&self, goal: &Goal) -> Result<(), String> {
         match goal {
-            Goal::Inspected { objects, mentions } => {
-                let ok = succeeded(&|call, _, answer| {
-                    matches!(call, BehaviorCall::UgvInspect { .. })
-                        && target_matches(&objects.join("|"), call.target_node())
-                        && mentions.iter().any(|w| {
-                            answer
-                                .unwrap_or("")
-                                .to_lowercase()
-                                .contains(&w.to_lowercase())
-                        })
-                });
-                if ok {
-                    Ok(())
-                } else {
-                    Err(format!(
-                        "no successful inspection of {} mentioning {}",
-                        objects.join("/"),
-                        mentions.join("/")
-                    ))
-                }
-            }
-            Goal::Reached { regions, robot } => {
-                // A region, or an object seen from it (an inspection goes there).
-                let map = mission.map();
-                let ok = succeeded(&|call, who, _| {
-                    call.target_node().is_some_and(|t| {
-                        regions.iter().any(|r| {
-                            r == t
-                                || map
-                                    .regions_seeing(t)
-                                    .is_ok_and(|rs| rs.iter().any(|n| n.name == *r))
-                        })
-                    }) && member_ok(who, robot)
-                });
-                if ok {
-                    Ok(())
-                } else {
-                    Err(format!("no {robot} robot reached {}", regions.join("/")))
-                }
-            }
-            Goal::Mapped { regions, count } => {
-                let mut done: Vec<String> = mission
-                    .subtasks()
-                    .iter()
-                    .filter(|s| matches!(&s.state, SubtaskState::Done(o) if o.success))
-                    .filter(|s| matches!(s.call, BehaviorCall::UgvMapRegion { .. }))
-                    .filter_map(|s| s.call.target_node().map(str::to_string))
-                    .filter(|t| regions.iter().any(|r| r == "*" || r == t))
-                    .collect();
-                done.sort();
-                done.dedup();
-                if done.len() >= *count {
-                    Ok(())
-                } else {
-                    Err(format!(
-                        "{} of {count} regions mapped ({})",
-                        done.len(),
-                        regions.join("/")
-                    ))
-                }
-            }
+            Goal::Inspected { objects, mentions } => self.inspected(objects, mentions),
+            Goal::Reached { regions, robot } => self.reached(regions, robot),
+            Goal::Mapped { regions, count } => self.mapped(regions, *count),
             Goal::Near {
                 object,
                 robot,
                 within_m,
-            } => {
-                let Some(o) = spec.object(object) else {
-                    return Err(format!("no object {object} in the world"));
-                };
-                let best = robots
-                    .iter()
-                    .filter(|r| robot_matches(robot, &r.member))
-                    .filter_map(|r| r.sim.pose())
-                    .map(|p| (p.x - o.position[0]).hypot(p.y - o.position[1]))
-                    .fold(f64::INFINITY, f64::min);
-                if best <= *within_m {
-                    Ok(())
-                } else {
-                    Err(format!(
-                        "the {robot} robot ended {best:.0} m from {object} (goal ≤ {within_m} m)"
-                    ))
-                }
-            }
-            Goal::Succeeded { calls } => {
-                let missing: Vec<&String> = calls
-                    .iter()
-                    .filter(|c| !succeeded(&|call, _, _| call.to_string() == **c))
-                    .collect();
-                if missing.is_empty() {
-                    Ok(())
-                } else {
-                    Err(format!(
-                        "not done: {}",
-                        missing
-                            .iter()
-                            .map(|s| s.as_str())
-                            .collect::<Vec<_>>()
-                            .join("; ")
-                    ))
-                }
-            }
+            } => self.near(object, robot, *within_m),
+            Goal::Succeeded { calls } => self.all_succeeded(calls),
             Goal::Any { of } => {
-                let errors: Vec<String> = of
-                    .iter()
-                    .filter_map(|g| check(g, mission, robots, spec, succeeded).err())
-                    .collect();
+                let errors: Vec<String> = of.iter().filter_map(|g| self.check(g).err()).collect();
                 if errors.len() < of.len() {
                     Ok(())
                 } else {
@@ -662,20 +525,182 @@ fn evaluate(
             }
         }
     }
+
+    fn inspected(&self, objects: &[String], mentions: &[String]) -> Result<(), String> {
+        let ok = self.succeeded(&|call, _, answer| {
+            matches!(call, BehaviorCall::UgvInspect { .. })
+                && target_matches(&objects.join("|"), call.target_node())
+                && mentions.iter().any(|w| {
+                    answer
+                        .unwrap_or("")
+                        .to_lowercase()
+                        .contains(&w.to_lowercase())
+                })
+        });
+        if ok {
+            Ok(())
+        } else {
+            Err(format!(
+                "no successful inspection of {} mentioning {}",
+                objects.join("/"),
+                mentions.join("/")
+            ))
+        }
+    }
+
+    /// A region reached, or an object seen from it (an inspection goes there).
+    fn reached(&self, regions: &[String], robot: &str) -> Result<(), String> {
+        let map = self.mission.map();
+        let ok = self.succeeded(&|call, who, _| {
+            call.target_node().is_some_and(|t| {
+                regions.iter().any(|r| {
+                    r == t
+                        || map
+                            .regions_seeing(t)
+                            .is_ok_and(|rs| rs.iter().any(|n| n.name == *r))
+                })
+            }) && self.member_ok(who, robot)
+        });
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("no {robot} robot reached {}", regions.join("/")))
+        }
+    }
+
+    fn mapped(&self, regions: &[String], count: usize) -> Result<(), String> {
+        let mut done: Vec<String> = self
+            .mission
+            .subtasks()
+            .iter()
+            .filter(|s| matches!(&s.state, SubtaskState::Done(o) if o.success))
+            .filter(|s| matches!(s.call, BehaviorCall::UgvMapRegion { .. }))
+            .filter_map(|s| s.call.target_node().map(str::to_string))
+            .filter(|t| regions.iter().any(|r| r == "*" || r == t))
+            .collect();
+        done.sort();
+        done.dedup();
+        if done.len() >= count {
+            Ok(())
+        } else {
+            Err(format!(
+                "{} of {count} regions mapped ({})",
+                done.len(),
+                regions.join("/")
+            ))
+        }
+    }
+
+    fn near(&self, object: &str, robot: &str, within_m: f64) -> Result<(), String> {
+        let Some(o) = self.spec.object(object) else {
+            return Err(format!("no object {object} in the world"));
+        };
+        let best = self
+            .robots
+            .iter()
+            .filter(|r| robot_matches(robot, &r.member))
+            .filter_map(|r| r.sim.pose())
+            .map(|p| (p.x - o.position[0]).hypot(p.y - o.position[1]))
+            .fold(f64::INFINITY, f64::min);
+        if best <= within_m {
+            Ok(())
+        } else {
+            Err(format!(
+                "the {robot} robot ended {best:.0} m from {object} (goal ≤ {within_m} m)"
+            ))
+        }
+    }
+
+    fn all_succeeded(&self, calls: &[String]) -> Result<(), String> {
+        let missing: Vec<&str> = calls
+            .iter()
+            .filter(|c| !self.succeeded(&|call, _, _| call.to_string() == **c))
+            .map(String::as_str)
+            .collect();
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(format!("not done: {}", missing.join("; ")))
+        }
+    }
+}
+
+/// A subtask as the suite logs it, and whether its robot is one the expert would pick
+/// (`None` for a subtask that matches no expert step or was never dispatched).
+fn subtask_record(
+    m: &SuiteMission,
+    s: &crate::mission::Subtask,
+    robots: &[Robot],
+) -> SubtaskRecord {
+    let (robot, outcome) = match &s.state {
+        SubtaskState::Pending => (String::new(), "pending".to_string()),
+        SubtaskState::Dispatched { robot, .. } => (robot.clone(), "running".to_string()),
+        SubtaskState::Done(o) if o.success => (o.robot.clone(), "success".to_string()),
+        SubtaskState::Done(o) => (
+            o.robot.clone(),
+            format!(
+                "failure: {}",
+                o.reason.as_ref().map(|r| r.to_string()).unwrap_or_default()
+            ),
+        ),
+    };
+    let steps: Vec<&ExpertStep> = m
+        .expert
+        .iter()
+        .filter(|e| e.behavior == s.call.name() && target_matches(&e.target, s.call.target_node()))
+        .collect();
+    let optimal = (!steps.is_empty() && !robot.is_empty()).then(|| {
+        robots
+            .iter()
+            .find(|r| r.member.robot.name == robot)
+            .is_some_and(|r| steps.iter().any(|e| robot_matches(&e.robot, &r.member)))
+    });
+    SubtaskRecord {
+        call: s.call.to_string(),
+        robot,
+        outcome,
+        expert_step: !steps.is_empty(),
+        optimal,
+    }
+}
+
+/// Why a mission that did not end by itself failed (`None` when the planner answered).
+fn not_ended(answer: &str, now: f64) -> Option<String> {
+    if answer.is_empty() {
+        Some(format!(
+            "the mission did not end within {now:.0} s of sim time"
+        ))
+    } else if answer.starts_with("Stopped after") {
+        Some("the planner never declared the mission complete (round limit)".to_string())
+    } else {
+        None
+    }
+}
+
+/// The mission's result: its subtasks against the expert plan, its goals, whether it ended
+/// by itself, and the planner's tokens and failures.
+fn evaluate(
+    m: &SuiteMission,
+    ending: &Ending,
+    generation: Generation,
+    now: f64,
+    wall: std::time::Duration,
+) -> MissionResult {
+    let mission = ending.mission;
+    let log: Vec<SubtaskRecord> = mission
+        .subtasks()
+        .iter()
+        .map(|s| subtask_record(m, s, ending.robots))
+        .collect();
+    let matched = log.iter().filter(|r| r.optimal.is_some()).count();
+    let optimal = log.iter().filter(|r| r.optimal == Some(true)).count();
     let mut failed_goals: Vec<String> = m
         .goals
         .iter()
-        .filter_map(|g| check(g, mission, robots, spec, &succeeded).err())
+        .filter_map(|g| ending.check(g).err())
         .collect();
     let answer = mission.answer().unwrap_or("").to_string();
-    let ended = !answer.is_empty() && !answer.starts_with("Stopped after");
-    if !ended {
-        failed_goals.push(if answer.is_empty() {
-            format!("the mission did not end within {now:.0} s of sim time")
-        } else {
-            "the planner never declared the mission complete (round limit)".to_string()
-        });
-    }
+    failed_goals.extend(not_ended(&answer, now));
     for e in generation.failures {
         failed_goals.push(format!("generation failed: {e}"));
     }
