@@ -260,176 +260,216 @@ impl<'a> Parser<'a> {
     }
 }
 
+/// A `ParseError` about `call`.
+fn parse_error(call: &str, message: String) -> ParseError {
+    ParseError {
+        call: call.to_string(),
+        message,
+    }
+}
+
+/// The syntax of a call: its canonical behavior name and its arguments, each matched to the
+/// behavior's parameter it fills (by name, or by position).
+fn parse_syntax(call: &str) -> Result<(&'static str, Vec<(&'static str, Value)>), ParseError> {
+    let fail = |message: String| parse_error(call, message);
+    let mut p = Parser { text: call, at: 0 };
+    let name = p
+        .ident()
+        .ok_or_else(|| fail("expected a behavior name".to_string()))?;
+    let behavior = canonical_name(name).ok_or_else(|| {
+        fail(format!(
+            "unknown behavior \"{name}\" (known: {})",
+            BEHAVIOR_NAMES.join(", ")
+        ))
+    })?;
+    if !p.eat('(') {
+        return Err(fail(format!("expected '(' after {name}")));
+    }
+    let params = parameters(behavior);
+    let mut args: Vec<(&'static str, Value)> = Vec::new();
+    if !p.eat(')') {
+        loop {
+            let save = p.at;
+            let key = match p.ident() {
+                Some(key) if p.eat('=') => Some(key),
+                _ => {
+                    p.at = save;
+                    None
+                }
+            };
+            let value = p.value(0).map_err(&fail)?;
+            let param = match key {
+                Some(key) => {
+                    let key = parameter_alias(behavior, key);
+                    *params.iter().find(|p| **p == key).ok_or_else(|| {
+                        fail(format!(
+                            "{behavior} has no argument \"{key}\" (it takes {})",
+                            params.join(", ")
+                        ))
+                    })?
+                }
+                None => *params.get(args.len()).ok_or_else(|| {
+                    fail(format!(
+                        "{behavior} takes at most {} arguments",
+                        params.len()
+                    ))
+                })?,
+            };
+            if args.iter().any(|(k, _)| *k == param) {
+                return Err(fail(format!("argument \"{param}\" given twice")));
+            }
+            args.push((param, value));
+            if p.eat(')') {
+                break;
+            }
+            if !p.eat(',') {
+                return Err(fail(format!("expected ',' or ')' at byte {}", p.at)));
+            }
+        }
+    }
+    p.skip_space();
+    if p.at != call.len() {
+        return Err(fail(format!(
+            "unexpected text after the call: `{}`",
+            &call[p.at..]
+        )));
+    }
+    Ok((behavior, args))
+}
+
+/// The parameter a named argument means: `robot_name`/`robot` is `ugv_type`, except for
+/// `set_labels`, whose `robot_name`/`ugv_type` is `robot`.
+fn parameter_alias<'k>(behavior: &str, key: &'k str) -> &'k str {
+    match (behavior, key) {
+        ("set_labels", "robot_name" | "ugv_type") => "robot",
+        ("set_labels", key) => key,
+        (_, "robot_name" | "robot") => "ugv_type",
+        (_, key) => key,
+    }
+}
+
+/// A call's arguments by parameter, read as the types the behavior's fields need.
+struct Arguments<'a> {
+    call: &'a str,
+    args: Vec<(&'static str, Value)>,
+}
+
+impl Arguments<'_> {
+    fn fail(&self, message: String) -> ParseError {
+        parse_error(self.call, message)
+    }
+
+    fn get(&self, key: &str) -> Option<&Value> {
+        self.args.iter().find(|(k, _)| *k == key).map(|(_, v)| v)
+    }
+
+    /// A non-empty string (a number is taken as its text).
+    fn text(&self, key: &str) -> Result<String, ParseError> {
+        match self.get(key) {
+            Some(Value::Text(s)) if !s.trim().is_empty() => Ok(s.trim().to_string()),
+            Some(Value::Text(_)) => Err(self.fail(format!("argument \"{key}\" is empty"))),
+            Some(Value::Number(x)) => Ok(x.to_string()),
+            Some(Value::List(_)) => {
+                Err(self.fail(format!("argument \"{key}\" must be a string, not a list")))
+            }
+            None => Err(self.fail(format!("missing argument \"{key}\""))),
+        }
+    }
+
+    /// A finite number (a string holding one is read).
+    fn number(&self, key: &str) -> Result<f64, ParseError> {
+        let x = match self.get(key) {
+            Some(Value::Number(x)) => *x,
+            Some(Value::Text(s)) => s.trim().parse::<f64>().map_err(|_| {
+                self.fail(format!(
+                    "argument \"{key}\" must be a number, found \"{s}\""
+                ))
+            })?,
+            Some(Value::List(_)) => {
+                return Err(self.fail(format!("argument \"{key}\" must be a number, not a list")));
+            }
+            None => return Err(self.fail(format!("missing argument \"{key}\""))),
+        };
+        if !x.is_finite() {
+            return Err(self.fail(format!("argument \"{key}\" must be finite")));
+        }
+        Ok(x)
+    }
+
+    /// A robot selector; any robot when absent.
+    fn selector(&self, key: &str) -> Result<RobotSelector, ParseError> {
+        match self.get(key) {
+            None => Ok(RobotSelector::Any),
+            Some(Value::List(_)) => {
+                Err(self.fail(format!("argument \"{key}\" must name one robot type")))
+            }
+            Some(_) => Ok(RobotSelector::parse(&self.text(key)?)),
+        }
+    }
+
+    /// A list of non-empty labels, given as a list or as comma-separated text.
+    fn labels(&self, key: &str) -> Result<Vec<String>, ParseError> {
+        match self.get(key) {
+            Some(Value::List(items)) => items
+                .iter()
+                .map(|v| match v {
+                    Value::Text(s) if !s.trim().is_empty() => Ok(s.trim().to_string()),
+                    _ => Err(self.fail("labels must be non-empty strings".to_string())),
+                })
+                .collect(),
+            Some(Value::Text(s)) => Ok(s
+                .split(',')
+                .map(|l| l.trim().to_string())
+                .filter(|l| !l.is_empty())
+                .collect()),
+            Some(Value::Number(_)) => {
+                Err(self.fail("labels must be a list of strings".to_string()))
+            }
+            None => Err(self.fail(format!("missing argument \"{key}\""))),
+        }
+    }
+}
+
 impl BehaviorCall {
     /// Parses a call string; named (`x=1.0`) and positional arguments, quoted or bare
     /// strings, numbers, lists; `robot_name=` is read as `ugv_type=`.
     pub fn parse(call: &str) -> Result<BehaviorCall, ParseError> {
-        let fail = |message: String| ParseError {
-            call: call.to_string(),
-            message,
-        };
-        let mut p = Parser { text: call, at: 0 };
-        let name = p
-            .ident()
-            .ok_or_else(|| fail("expected a behavior name".to_string()))?;
-        let behavior = canonical_name(name).ok_or_else(|| {
-            fail(format!(
-                "unknown behavior \"{name}\" (known: {})",
-                BEHAVIOR_NAMES.join(", ")
-            ))
-        })?;
-        if !p.eat('(') {
-            return Err(fail(format!("expected '(' after {name}")));
-        }
-        let params = parameters(behavior);
-        let mut args: Vec<(&'static str, Value)> = Vec::new();
-        if !p.eat(')') {
-            loop {
-                let save = p.at;
-                let key = match p.ident() {
-                    Some(key) if p.eat('=') => Some(key),
-                    _ => {
-                        p.at = save;
-                        None
-                    }
-                };
-                let value = p.value(0).map_err(&fail)?;
-                let param = match key {
-                    Some(key) => {
-                        let key = match (behavior, key) {
-                            ("set_labels", "robot_name" | "ugv_type") => "robot",
-                            ("set_labels", key) => key,
-                            (_, "robot_name" | "robot") => "ugv_type",
-                            (_, key) => key,
-                        };
-                        *params.iter().find(|p| **p == key).ok_or_else(|| {
-                            fail(format!(
-                                "{behavior} has no argument \"{key}\" (it takes {})",
-                                params.join(", ")
-                            ))
-                        })?
-                    }
-                    None => *params.get(args.len()).ok_or_else(|| {
-                        fail(format!(
-                            "{behavior} takes at most {} arguments",
-                            params.len()
-                        ))
-                    })?,
-                };
-                if args.iter().any(|(k, _)| *k == param) {
-                    return Err(fail(format!("argument \"{param}\" given twice")));
-                }
-                args.push((param, value));
-                if p.eat(')') {
-                    break;
-                }
-                if !p.eat(',') {
-                    return Err(fail(format!("expected ',' or ')' at byte {}", p.at)));
-                }
-            }
-        }
-        p.skip_space();
-        if p.at != call.len() {
-            return Err(fail(format!(
-                "unexpected text after the call: `{}`",
-                &call[p.at..]
-            )));
-        }
-        let get = |key: &str| args.iter().find(|(k, _)| *k == key).map(|(_, v)| v);
-        let text = |key: &str| -> Result<String, ParseError> {
-            match get(key) {
-                Some(Value::Text(s)) if !s.trim().is_empty() => Ok(s.trim().to_string()),
-                Some(Value::Text(_)) => Err(fail(format!("argument \"{key}\" is empty"))),
-                Some(Value::Number(x)) => Ok(x.to_string()),
-                Some(Value::List(_)) => Err(fail(format!(
-                    "argument \"{key}\" must be a string, not a list"
-                ))),
-                None => Err(fail(format!("missing argument \"{key}\""))),
-            }
-        };
-        let number = |key: &str| -> Result<f64, ParseError> {
-            let x = match get(key) {
-                Some(Value::Number(x)) => *x,
-                Some(Value::Text(s)) => s.trim().parse::<f64>().map_err(|_| {
-                    fail(format!(
-                        "argument \"{key}\" must be a number, found \"{s}\""
-                    ))
-                })?,
-                Some(Value::List(_)) => {
-                    return Err(fail(format!(
-                        "argument \"{key}\" must be a number, not a list"
-                    )));
-                }
-                None => return Err(fail(format!("missing argument \"{key}\""))),
-            };
-            if !x.is_finite() {
-                return Err(fail(format!("argument \"{key}\" must be finite")));
-            }
-            Ok(x)
-        };
-        let selector = |key: &str| -> Result<RobotSelector, ParseError> {
-            match get(key) {
-                None => Ok(RobotSelector::Any),
-                Some(Value::List(_)) => {
-                    Err(fail(format!("argument \"{key}\" must name one robot type")))
-                }
-                Some(_) => Ok(RobotSelector::parse(&text(key)?)),
-            }
-        };
+        let (behavior, args) = parse_syntax(call)?;
+        let args = Arguments { call, args };
         Ok(match behavior {
             "ugv_navigate" => BehaviorCall::UgvNavigate {
-                region_node: text("region_node")?,
-                ugv_type: selector("ugv_type")?,
+                region_node: args.text("region_node")?,
+                ugv_type: args.selector("ugv_type")?,
             },
             "ugv_inspect" => BehaviorCall::UgvInspect {
-                object_node: text("object_node")?,
-                query: text("query")?,
-                ugv_type: selector("ugv_type")?,
+                object_node: args.text("object_node")?,
+                query: args.text("query")?,
+                ugv_type: args.selector("ugv_type")?,
             },
             "ugv_map_region" => BehaviorCall::UgvMapRegion {
-                region_node: text("region_node")?,
-                ugv_type: selector("ugv_type")?,
+                region_node: args.text("region_node")?,
+                ugv_type: args.selector("ugv_type")?,
             },
             "ugv_explore_to_coord" => BehaviorCall::UgvExploreToCoord {
-                x: number("x")?,
-                y: number("y")?,
-                ugv_type: selector("ugv_type")?,
+                x: args.number("x")?,
+                y: args.number("y")?,
+                ugv_type: args.selector("ugv_type")?,
             },
             "ugv_explore_to_node" => BehaviorCall::UgvExploreToNode {
-                region_node: text("region_node")?,
-                ugv_type: selector("ugv_type")?,
+                region_node: args.text("region_node")?,
+                ugv_type: args.selector("ugv_type")?,
             },
             "uav_map" => BehaviorCall::UavMap {
-                region_node: text("region_node")?,
+                region_node: args.text("region_node")?,
             },
             "uav_explore_to" => BehaviorCall::UavExploreTo {
-                x: number("x")?,
-                y: number("y")?,
+                x: args.number("x")?,
+                y: args.number("y")?,
             },
-            _ => {
-                let labels = match get("labels") {
-                    Some(Value::List(items)) => items
-                        .iter()
-                        .map(|v| match v {
-                            Value::Text(s) if !s.trim().is_empty() => Ok(s.trim().to_string()),
-                            _ => Err(fail("labels must be non-empty strings".to_string())),
-                        })
-                        .collect::<Result<Vec<_>, _>>()?,
-                    Some(Value::Text(s)) => s
-                        .split(',')
-                        .map(|l| l.trim().to_string())
-                        .filter(|l| !l.is_empty())
-                        .collect(),
-                    Some(Value::Number(_)) => {
-                        return Err(fail("labels must be a list of strings".to_string()));
-                    }
-                    None => return Err(fail("missing argument \"labels\"".to_string())),
-                };
-                BehaviorCall::SetLabels {
-                    labels,
-                    robot: selector("robot")?,
-                }
-            }
+            _ => BehaviorCall::SetLabels {
+                labels: args.labels("labels")?,
+                robot: args.selector("robot")?,
+            },
         })
     }
 
