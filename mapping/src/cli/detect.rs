@@ -51,7 +51,8 @@ pub struct Args {
     json: bool,
 }
 
-fn models_dir(arg: Option<PathBuf>) -> PathBuf {
+/// The models folder: `arg`, else $SPINE_MODELS_DIR, else ../shared/data/models.
+pub fn models_dir(arg: Option<PathBuf>) -> PathBuf {
     if let Some(d) = arg {
         return d;
     }

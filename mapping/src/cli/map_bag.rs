@@ -1,9 +1,13 @@
-//! `mapping map-bag BAG --out DIR [--profile FILE] [--scan-topic T] [--odom-topic T]`: runs
-//! the UGV free-space mapper over a bag's LiDAR (PointCloud2 or LaserScan) and odometry
-//! (Odometry or TF) and writes `map.json` (prior-map format), `deltas.jsonl` (one batch a
-//! line), `map.png` (grid, path and graph), `map.mcap` (the map growing, for Foxglove) and
-//! `path.csv` (the driven path, jumps removed) and `summary.json` (counts, speed, stream size,
-//! the map checks).
+//! `mapping map-bag BAG --out DIR [--profile FILE] [--scan-topic T] [--odom-topic T]
+//! [--labels a,b,c]`: runs the onboard pipeline ([`mapping::pipeline::OnboardPipeline`]) over
+//! a bag: free space from its LiDAR (PointCloud2 or LaserScan) or, without one, from its depth
+//! image; object nodes from its camera (colour + depth, or colour + LiDAR through TF) with the
+//! YOLOX open-vocabulary detector; poses from odometry or TF. Writes `map.json` (prior-map
+//! format), `deltas.jsonl` (one batch a line), `map.png` (grid, path, graph and objects),
+//! `map.mcap` (the map growing, for Foxglove), `path.csv` (the driven path, jumps removed)
+//! `observations.jsonl` (every localised detection: stamp, label, score, odometry-frame
+//! position) and `summary.json` (counts, speed, stream size, the map checks, frames, detections,
+//! tracks and objects).
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, IsTerminal, Write};
@@ -11,21 +15,26 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use nalgebra::Isometry3;
 
 use bags::{
-    Bag, ColorRgba, Header, LaserScan, Marker, MarkerArray, McapWriter, MessageFilter, Odometry,
-    Point, PointCloud2, TfBuffer, TfMessage, Time, TransformStamped, Vector3,
+    Bag, CameraInfo, ColorRgba, CompressedImage, Header, Image, LaserScan, Marker, MarkerArray,
+    McapWriter, MessageFilter, MessageRef, Odometry, Point, PointCloud2, TfMessage, Time,
+    TransformStamped, Vector3,
 };
+use mapping::pipeline::{OnboardPipeline, Output, PipelineConfig, PipelineWarning, SensorMessage};
 use mapping::ugv::eval::{MapEvaluation, evaluate};
-use mapping::ugv::{MapWarning, RobotProfile, ScanData, UgvMapper};
+use mapping::ugv::{RobotProfile, UgvMapper};
 use mapping::viz::{MAP_MARKERS_TOPIC, VizStyle, map_markers};
-use semantic_map::{DeltaBatch, write_prior_map};
+use models::{DetectOptions, Detector, MiniLmEmbedder, OpenVocabYolox, SessionOptions, Yolox};
+use semantic_map::{DeltaBatch, NodeKind, write_prior_map};
 
 const LASER: &str = "sensor_msgs/msg/LaserScan";
 const CLOUD: &str = "sensor_msgs/msg/PointCloud2";
 const ODOM: &str = "nav_msgs/msg/Odometry";
 const TF: &str = "tf2_msgs/msg/TFMessage";
+const IMAGE: &str = "sensor_msgs/msg/Image";
+const COMPRESSED: &str = "sensor_msgs/msg/CompressedImage";
+const INFO: &str = "sensor_msgs/msg/CameraInfo";
 /// Topic of the occupied-cells marker in `map.mcap`.
 pub const GRID_TOPIC: &str = "/ugv/occupied_cells";
 
@@ -46,7 +55,7 @@ pub struct Args {
     /// Odometry topic; default: the bag's nav_msgs/Odometry topic, else TF.
     #[arg(long)]
     odom_topic: Option<String>,
-    /// Stop after this many scans.
+    /// Stop after this many scans (LiDAR messages, or depth images without a LiDAR).
     #[arg(long)]
     max_scans: Option<usize>,
     /// Seconds of bag time between map snapshots in `map.mcap`.
@@ -55,144 +64,294 @@ pub struct Args {
     /// Seconds of bag time between occupied-cell snapshots in `map.mcap`.
     #[arg(long, default_value_t = 60.0)]
     grid_period: f64,
+    /// Comma-separated object labels (open vocabulary); default: a general indoor/outdoor set.
+    #[arg(long)]
+    labels: Option<String>,
+    /// Colour camera topic (Image or CompressedImage); default: the bag's non-depth image topic.
+    #[arg(long)]
+    camera_topic: Option<String>,
+    /// Depth image topic; default: the bag's Image topic with "depth" in its name.
+    #[arg(long)]
+    depth_topic: Option<String>,
+    /// Map free space and regions only (no detector).
+    #[arg(long)]
+    no_objects: bool,
+    /// Seconds of bag time between frames given to the detector (0: every frame).
+    #[arg(long, default_value_t = 0.0)]
+    detection_period: f64,
+    /// Minimum detection score.
+    #[arg(long, default_value_t = 0.35)]
+    min_score: f32,
+    /// Height of the floor in the odometry frame, for free space from depth (default: the
+    /// base frame's origin, or z = 0 when the base frame is the camera itself).
+    #[arg(long)]
+    floor_z: Option<f64>,
+    /// Folder holding `yolox/` and `minilm/` (default: $SPINE_MODELS_DIR, else
+    /// ../shared/data/models).
+    #[arg(long)]
+    models_dir: Option<PathBuf>,
 }
 
-/// Where poses come from.
-struct Poses {
-    tf: TfBuffer,
-    /// The fixed (odometry) frame, or `None` when the bag has no odometry at all.
-    odom_frame: Option<String>,
-    base_frame: Option<String>,
-    source: String,
+/// The bag's topics in their pipeline roles.
+#[derive(Debug, Default)]
+struct Topics {
+    /// LiDAR `(name, type)`.
+    scan: Option<(String, String)>,
+    odom: Option<String>,
+    tf: Vec<String>,
+    /// Colour camera `(name, type)`.
+    color: Option<(String, String)>,
+    color_info: Option<String>,
+    depth: Option<String>,
+    depth_info: Option<String>,
 }
 
-fn transform_from_odom(o: &Odometry) -> TransformStamped {
-    TransformStamped {
-        header: o.header.clone(),
-        child_frame_id: o.child_frame_id.clone(),
-        transform: bags::Transform {
-            translation: Vector3 {
-                x: o.pose.position.x,
-                y: o.pose.position.y,
-                z: o.pose.position.z,
-            },
-            rotation: o.pose.orientation,
-        },
+impl Topics {
+    fn sensors(&self) -> Vec<&str> {
+        let mut v: Vec<&str> = Vec::new();
+        v.extend(self.scan.as_ref().map(|s| s.0.as_str()));
+        v.extend(self.color.as_ref().map(|s| s.0.as_str()));
+        v.extend(self.color_info.as_deref());
+        v.extend(self.depth.as_deref());
+        v.extend(self.depth_info.as_deref());
+        v
+    }
+    fn has_camera(&self) -> bool {
+        self.color.is_some() && (self.depth.is_some() || self.scan.is_some())
     }
 }
 
-fn load_poses(bag: &Bag, odom_topic: Option<&str>, warn: &mut dyn FnMut(String)) -> Result<Poses> {
-    let mut tf = TfBuffer::new(500_000_000);
-    let tf_topics: Vec<&str> = bag
+fn typed_topic(bag: &Bag, flag: &str, t: &str, types: &[&str]) -> Result<String> {
+    let info = bag
+        .topic(t)
+        .with_context(|| format!("{flag} {t}: not in the bag"))?;
+    if !types.contains(&info.type_name.as_str()) {
+        bail!(
+            "{flag} {t}: type is {}, not {}",
+            info.type_name,
+            types.join(" or ")
+        );
+    }
+    Ok(info.type_name.clone())
+}
+
+fn most_messages<'a>(
+    bag: &'a Bag,
+    pred: impl Fn(&bags::TopicInfo) -> bool,
+) -> Option<&'a bags::TopicInfo> {
+    bag.topics()
+        .iter()
+        .filter(|t| pred(t))
+        .max_by_key(|t| t.count)
+}
+
+/// The CameraInfo topic sharing the longest name prefix with `image`.
+fn info_for(bag: &Bag, image: &str) -> Option<String> {
+    let common = |a: &str| {
+        a.chars()
+            .zip(image.chars())
+            .take_while(|(x, y)| x == y)
+            .count()
+    };
+    bag.topics()
+        .iter()
+        .filter(|t| t.type_name == INFO)
+        .max_by_key(|t| common(&t.name))
+        .map(|t| t.name.clone())
+}
+
+fn pick_topics(bag: &Bag, args: &Args) -> Result<Topics> {
+    let mut t = Topics::default();
+    t.scan = match &args.scan_topic {
+        Some(s) => Some((
+            s.clone(),
+            typed_topic(bag, "--scan-topic", s, &[LASER, CLOUD])?,
+        )),
+        None => most_messages(bag, |t| t.type_name == LASER || t.type_name == CLOUD)
+            .map(|t| (t.name.clone(), t.type_name.clone())),
+    };
+    t.odom = match &args.odom_topic {
+        Some(o) => {
+            typed_topic(bag, "--odom-topic", o, &[ODOM])?;
+            Some(o.clone())
+        }
+        None => most_messages(bag, |t| t.type_name == ODOM).map(|t| t.name.clone()),
+    };
+    t.tf = bag
         .topics()
         .iter()
         .filter(|t| t.type_name == TF)
-        .map(|t| t.name.as_str())
+        .map(|t| t.name.clone())
         .collect();
-    let odom_topic = match odom_topic {
-        Some(t) => {
-            let info = bag
-                .topic(t)
-                .with_context(|| format!("--odom-topic {t}: not in the bag"))?;
-            if info.type_name != ODOM {
-                bail!("--odom-topic {t}: type is {}, not {ODOM}", info.type_name);
-            }
-            Some(t.to_string())
+    let is_depth = |name: &str| name.to_ascii_lowercase().contains("depth");
+    t.depth = match &args.depth_topic {
+        Some(d) => {
+            typed_topic(bag, "--depth-topic", d, &[IMAGE])?;
+            Some(d.clone())
         }
-        None => bag
-            .topics()
-            .iter()
-            .filter(|t| t.type_name == ODOM)
-            .max_by_key(|t| t.count)
+        None => most_messages(bag, |t| t.type_name == IMAGE && is_depth(&t.name))
             .map(|t| t.name.clone()),
     };
-    let mut odom_frame = None;
-    let mut base_frame = None;
-    // Static transforms always; dynamic TF only when there is no odometry topic.
-    for m in bag.messages(&MessageFilter::all().topics(tf_topics.iter().copied())) {
+    t.color = match &args.camera_topic {
+        Some(c) => Some((
+            c.clone(),
+            typed_topic(bag, "--camera-topic", c, &[IMAGE, COMPRESSED])?,
+        )),
+        None => most_messages(bag, |t| t.type_name == COMPRESSED && !is_depth(&t.name))
+            .or_else(|| most_messages(bag, |t| t.type_name == IMAGE && !is_depth(&t.name)))
+            .map(|t| (t.name.clone(), t.type_name.clone())),
+    };
+    t.color_info = t.color.as_ref().and_then(|c| info_for(bag, &c.0));
+    t.depth_info = t.depth.as_deref().and_then(|d| info_for(bag, d));
+    if t.scan.is_none() && !(t.depth.is_some() && t.depth_info.is_some()) {
+        bail!(
+            "{}: no LaserScan or PointCloud2 topic, and no depth image with a CameraInfo (topics: {})",
+            bag.path().display(),
+            bag.topics()
+                .iter()
+                .map(|t| format!("{} [{}]", t.name, t.type_name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(t)
+}
+
+/// Feeds every pose of the bag to the pipeline first (offline, the whole TF history is known
+/// before the sensors are read): static TF always, odometry when there is an odometry topic,
+/// else dynamic TF. Returns where poses come from.
+fn feed_poses(
+    bag: &Bag,
+    topics: &Topics,
+    pipeline: &mut OnboardPipeline,
+    warnings: &mut Warnings,
+) -> Result<String> {
+    for m in bag.messages(&MessageFilter::all().topics(topics.tf.iter().map(String::as_str))) {
         let is_static = m.topic.name.ends_with("tf_static");
-        if odom_topic.is_some() && !is_static {
+        if topics.odom.is_some() && !is_static {
             continue;
         }
         match m.decode_as::<TfMessage>() {
-            Ok(msg) => msg.transforms.iter().for_each(|t| tf.add(t, is_static)),
-            Err(e) => warn(format!(
-                "{} at {} ns: {e}; skipped",
-                m.topic.name, m.log_time
-            )),
+            Ok(msg) => {
+                let msg = if is_static {
+                    SensorMessage::TfStatic(msg)
+                } else {
+                    SensorMessage::Tf(msg)
+                };
+                pipeline.push(&m.topic.name, m.log_time, msg);
+            }
+            Err(e) => warnings.note(
+                "input",
+                &format!("{} at {} ns: {e}; skipped", m.topic.name, m.log_time),
+            ),
         }
     }
-    let source;
-    if let Some(topic) = &odom_topic {
+    if let Some(topic) = &topics.odom {
         for m in bag.messages(&MessageFilter::all().topics([topic.as_str()])) {
             match m.decode_as::<Odometry>() {
                 Ok(o) => {
-                    let t = transform_from_odom(&o);
-                    if odom_frame.is_none() {
-                        odom_frame = Some(t.header.frame_id.trim_start_matches('/').to_string());
-                        base_frame = Some(t.child_frame_id.trim_start_matches('/').to_string());
-                    }
-                    tf.add(&t, false);
+                    pipeline.push(topic, m.log_time, SensorMessage::Odometry(o));
                 }
-                Err(e) => warn(format!("{topic} at {} ns: {e}; skipped", m.log_time)),
+                Err(e) => warnings.note(
+                    "input",
+                    &format!("{topic} at {} ns: {e}; skipped", m.log_time),
+                ),
             }
         }
-        source = format!("odometry {topic}");
-    } else {
-        let frames = tf.frames();
-        odom_frame = ["odom", "map", "world"]
-            .iter()
-            .find(|f| frames.iter().any(|g| g == *f))
-            .map(|f| f.to_string());
-        base_frame = ["base_link", "base_footprint"]
-            .iter()
-            .find(|f| frames.iter().any(|g| g == *f))
-            .map(|f| f.to_string());
-        source = match &odom_frame {
-            Some(f) => format!("TF ({f})"),
-            None => "none".into(),
-        };
+        return Ok(format!("odometry {topic}"));
     }
-    if odom_frame.is_none() {
-        warn("the bag has no odometry (no nav_msgs/Odometry topic, no odom/map/world TF frame): mapping from a fixed pose".into());
+    let frames = pipeline.tf().frames();
+    if let Some(f) = ["odom", "map", "world"]
+        .iter()
+        .find(|f| frames.iter().any(|g| g == *f))
+    {
+        return Ok(format!("TF ({f})"));
     }
-    Ok(Poses {
-        tf,
-        odom_frame,
-        base_frame,
-        source,
-    })
+    warnings.note(
+        "input",
+        "the bag has no odometry (no nav_msgs/Odometry topic, no odom/map/world TF frame): mapping from a fixed pose",
+    );
+    // A fixed pose: the sensors' frames are the odometry frame.
+    let mut frames_seen = Vec::new();
+    for topic in topics.sensors() {
+        if let Some(m) = bag.messages(&MessageFilter::all().topics([topic])).next()
+            && let Some(f) = frame_of(&m)
+            && !frames_seen.contains(&f)
+        {
+            frames_seen.push(f);
+        }
+    }
+    let tf = TfMessage {
+        transforms: frames_seen
+            .into_iter()
+            .filter(|f| f != "odom")
+            .map(|f| {
+                let mut t = TransformStamped {
+                    header: Header {
+                        stamp: Time::from_nanos(0),
+                        frame_id: "odom".into(),
+                    },
+                    child_frame_id: f,
+                    ..Default::default()
+                };
+                t.transform.rotation.w = 1.0;
+                t
+            })
+            .collect(),
+    };
+    pipeline.push("(fixed pose)", 0, SensorMessage::TfStatic(tf));
+    Ok("none".into())
 }
 
-fn pick_scan_topic(bag: &Bag, given: Option<&str>) -> Result<(String, String)> {
-    if let Some(t) = given {
-        let info = bag
-            .topic(t)
-            .with_context(|| format!("--scan-topic {t}: not in the bag"))?;
-        if info.type_name != LASER && info.type_name != CLOUD {
-            bail!(
-                "--scan-topic {t}: type is {}, not {LASER} or {CLOUD}",
-                info.type_name
-            );
-        }
-        return Ok((t.to_string(), info.type_name.clone()));
+fn frame_of(m: &MessageRef<'_>) -> Option<String> {
+    let h = match m.topic.type_name.as_str() {
+        LASER => m.decode_as::<LaserScan>().ok()?.header,
+        CLOUD => m.decode_as::<PointCloud2>().ok()?.header,
+        IMAGE => m.decode_as::<Image>().ok()?.header,
+        COMPRESSED => m.decode_as::<CompressedImage>().ok()?.header,
+        _ => return None,
+    };
+    Some(h.frame_id.trim_start_matches('/').to_string())
+}
+
+/// Decodes a sensor message into its pipeline role.
+fn sensor_message(m: &MessageRef<'_>, topics: &Topics) -> Result<SensorMessage, String> {
+    let name = m.topic.name.as_str();
+    let e = |e: bags::BagError| e.to_string();
+    if topics.scan.as_ref().is_some_and(|s| s.0 == name) {
+        return if m.topic.type_name == LASER {
+            m.decode_as::<LaserScan>()
+                .map(SensorMessage::LaserScan)
+                .map_err(e)
+        } else {
+            m.decode_as::<PointCloud2>()
+                .map(SensorMessage::PointCloud)
+                .map_err(e)
+        };
     }
-    bag.topics()
-        .iter()
-        .filter(|t| t.type_name == LASER || t.type_name == CLOUD)
-        .max_by_key(|t| t.count)
-        .map(|t| (t.name.clone(), t.type_name.clone()))
-        .with_context(|| {
-            format!(
-                "{}: no LaserScan or PointCloud2 topic (topics: {})",
-                bag.path().display(),
-                bag.topics()
-                    .iter()
-                    .map(|t| format!("{} [{}]", t.name, t.type_name))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        })
+    if topics.color.as_ref().is_some_and(|s| s.0 == name) {
+        return if m.topic.type_name == COMPRESSED {
+            m.decode_as::<CompressedImage>()
+                .map(SensorMessage::ColorCompressed)
+                .map_err(e)
+        } else {
+            m.decode_as::<Image>()
+                .map(SensorMessage::ColorImage)
+                .map_err(e)
+        };
+    }
+    if topics.depth.as_deref() == Some(name) {
+        return m
+            .decode_as::<Image>()
+            .map(SensorMessage::DepthImage)
+            .map_err(e);
+    }
+    let info = m.decode_as::<CameraInfo>().map_err(e)?;
+    Ok(if topics.depth_info.as_deref() == Some(name) {
+        SensorMessage::DepthInfo(info)
+    } else {
+        SensorMessage::ColorInfo(info)
+    })
 }
 
 fn peak_rss_mb() -> Option<f64> {
@@ -250,81 +409,325 @@ fn grid_marker(mapper: &UgvMapper, frame: &str, stamp_ns: u64) -> MarkerArray {
 #[derive(Default)]
 struct Warnings {
     counts: BTreeMap<&'static str, usize>,
+    pb: Option<indicatif::ProgressBar>,
 }
 
 impl Warnings {
-    fn add(&mut self, kind: &'static str, text: &str, pb: &indicatif::ProgressBar) {
+    fn note(&mut self, kind: &'static str, text: &str) {
         let n = self.counts.entry(kind).or_default();
         *n += 1;
+        let print = |s: &str| match &self.pb {
+            Some(pb) => pb.suspend(|| eprintln!("warning: {s}")),
+            None => eprintln!("warning: {s}"),
+        };
         if *n <= 3 {
-            pb.suspend(|| eprintln!("warning: {text}"));
+            print(text);
         } else if *n == 4 {
-            pb.suspend(|| eprintln!("warning: more {kind} warnings; counted in the summary"));
+            print(&format!("more {kind} warnings; counted in the summary"));
         }
     }
-}
-
-fn kind_of(w: &MapWarning) -> &'static str {
-    match w {
-        MapWarning::NonFinitePoints { .. } => "non_finite_points",
-        MapWarning::EmptyScan => "empty_scan",
-        MapWarning::BadPose => "bad_pose",
-        MapWarning::TimeBackwards { .. } => "time_backwards",
-        MapWarning::OdometryJump { .. } => "odometry_jump",
+    fn add(&mut self, w: &PipelineWarning) {
+        self.note(w.kind.as_str(), &w.to_string());
     }
 }
 
-fn cloud_points(msg: &PointCloud2) -> std::result::Result<Vec<[f32; 3]>, String> {
-    let table = msg.points().map_err(|e| e.to_string())?;
-    let (Some(x), Some(y), Some(z)) = (table.index("x"), table.index("y"), table.index("z")) else {
-        return Err(format!("fields are {:?}, without x y z", table.names));
-    };
-    let k = table.names.len();
-    Ok(table
-        .values
-        .chunks_exact(k)
-        .map(|r| [r[x] as f32, r[y] as f32, r[z] as f32])
-        .collect())
+/// Where the outputs go while the bag is read.
+struct Sinks {
+    deltas: BufWriter<std::fs::File>,
+    observations: BufWriter<std::fs::File>,
+    mcap: McapWriter<BufWriter<std::fs::File>>,
+    frame: String,
+    batches: usize,
+    delta_bytes: usize,
+    json_bytes: usize,
+    last_mcap: f64,
+    last_grid: f64,
 }
 
-/// Runs `map-bag`.
-pub fn run(args: Args) -> Result<std::process::ExitCode> {
-    let started = Instant::now();
-    let profile = match &args.profile {
+impl Sinks {
+    fn create(out: &Path, frame: &str) -> Result<Self> {
+        let p = out.join("deltas.jsonl");
+        let deltas = BufWriter::new(
+            std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+        );
+        let p = out.join("observations.jsonl");
+        let observations = BufWriter::new(
+            std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+        );
+        let p = out.join("map.mcap");
+        let mcap = McapWriter::create(&p).with_context(|| format!("creating {}", p.display()))?;
+        Ok(Sinks {
+            deltas,
+            observations,
+            mcap,
+            frame: frame.to_string(),
+            batches: 0,
+            delta_bytes: 0,
+            json_bytes: 0,
+            last_mcap: f64::NEG_INFINITY,
+            last_grid: f64::NEG_INFINITY,
+        })
+    }
+
+    fn take(&mut self, out: Output, warnings: &mut Warnings) -> Result<()> {
+        for w in &out.warnings {
+            warnings.add(w);
+        }
+        for b in &out.batches {
+            self.write_batch(b)?;
+        }
+        for (stamp_ns, o) in &out.observations {
+            let line = serde_json::json!({"stamp_ns": stamp_ns, "label": o.label, "class": o.class, "score": o.score, "point_in_map": o.point_in_map});
+            writeln!(self.observations, "{line}")?;
+        }
+        Ok(())
+    }
+
+    fn write_batch(&mut self, b: &DeltaBatch) -> Result<()> {
+        let line = serde_json::to_string(b)?;
+        self.json_bytes += line.len() + 1;
+        self.delta_bytes += wire_len(b);
+        self.batches += 1;
+        writeln!(self.deltas, "{line}")?;
+        Ok(())
+    }
+
+    /// Map and occupied-cell snapshots every `mcap_period` / `grid_period` of bag time.
+    fn snapshot(&mut self, p: &OnboardPipeline, stamp_ns: u64, args: &Args) -> Result<()> {
+        let stamp = stamp_ns as f64 * 1e-9;
+        if stamp - self.last_mcap >= args.mcap_period {
+            self.last_mcap = stamp;
+            self.mcap.write(
+                MAP_MARKERS_TOPIC,
+                stamp_ns,
+                &map_markers(p.map(), &self.frame, stamp_ns, &VizStyle::default()),
+            )?;
+        }
+        if stamp - self.last_grid >= args.grid_period {
+            self.last_grid = stamp;
+            self.mcap.write(
+                GRID_TOPIC,
+                stamp_ns,
+                &grid_marker(p.ugv(), &self.frame, stamp_ns),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, p: &OnboardPipeline, end_ns: u64) -> Result<(usize, usize, usize)> {
+        self.deltas.flush()?;
+        self.observations.flush()?;
+        self.mcap.write(
+            MAP_MARKERS_TOPIC,
+            end_ns,
+            &map_markers(p.map(), &self.frame, end_ns, &VizStyle::default()),
+        )?;
+        self.mcap.write(
+            GRID_TOPIC,
+            end_ns,
+            &grid_marker(p.ugv(), &self.frame, end_ns),
+        )?;
+        self.mcap.finish()?;
+        Ok((self.batches, self.delta_bytes, self.json_bytes))
+    }
+}
+
+fn load_profile(args: &Args) -> Result<RobotProfile> {
+    Ok(match &args.profile {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("reading profile {}", p.display()))?;
             RobotProfile::from_json(&text, &p.display().to_string())?
         }
         None => RobotProfile::default(),
+    })
+}
+
+/// The detector for `labels`: YOLOX alone when every label is a COCO class, else YOLOX with
+/// MiniLM label matching.
+fn load_detector(dir: &Path, labels: &[String]) -> Result<Box<dyn Detector + Send>> {
+    let session = SessionOptions::default();
+    let yolox = Yolox::from_dir(&dir.join("yolox"), &session)?;
+    if labels.iter().all(|l| yolox.class_index(l).is_some()) {
+        return Ok(Box::new(yolox));
+    }
+    let embedder = MiniLmEmbedder::from_dir(&dir.join("minilm"), &session)?;
+    Ok(Box::new(OpenVocabYolox::new(yolox, Box::new(embedder))?))
+}
+
+/// What the sensor pass measured.
+#[derive(Default)]
+struct Pass {
+    scans: usize,
+    raw_scan_bytes: usize,
+    first_stamp: Option<f64>,
+    last_stamp: f64,
+    last_stamp_ns: u64,
+    detect_s: f64,
+}
+
+/// Reads the sensor topics in log order through the pipeline (and the detector, on this
+/// thread, whenever a frame is due).
+#[allow(clippy::too_many_arguments)]
+fn sensor_pass(
+    bag: &Bag,
+    topics: &Topics,
+    args: &Args,
+    pipeline: &mut OnboardPipeline,
+    detector: &mut Option<Box<dyn Detector + Send>>,
+    sinks: &mut Sinks,
+    warnings: &mut Warnings,
+    pb: &indicatif::ProgressBar,
+    total: usize,
+) -> Result<Pass> {
+    let mut pass = Pass::default();
+    let opts = DetectOptions {
+        min_score: args.min_score,
+        ..DetectOptions::default()
     };
+    let free_space_topic = topics
+        .scan
+        .as_ref()
+        .map(|s| s.0.clone())
+        .or_else(|| topics.depth.clone())
+        .unwrap_or_default();
+    for m in bag.messages(&MessageFilter::all().topics(topics.sensors())) {
+        let is_scan = m.topic.name == free_space_topic;
+        if is_scan {
+            if pass.scans >= total {
+                break;
+            }
+            pass.scans += 1;
+            pass.raw_scan_bytes += m.data.len();
+            pb.inc(1);
+        }
+        let msg = match sensor_message(&m, topics) {
+            Ok(msg) => msg,
+            Err(e) => {
+                warnings.note(
+                    "decode",
+                    &format!("{} at {} ns: {e}; skipped", m.topic.name, m.log_time),
+                );
+                continue;
+            }
+        };
+        let stamp_ns = msg.stamp_ns(m.log_time);
+        let out = pipeline.push(&m.topic.name, m.log_time, msg);
+        sinks.take(out, warnings)?;
+        if let Some(d) = detector.as_deref_mut() {
+            let started = Instant::now();
+            let out = pipeline.detect_now(d, &opts);
+            pass.detect_s += started.elapsed().as_secs_f64();
+            sinks.take(out, warnings)?;
+        }
+        if is_scan && let Some(stamp_ns) = stamp_ns {
+            let stamp = stamp_ns as f64 * 1e-9;
+            pass.first_stamp.get_or_insert(stamp);
+            if stamp >= pass.last_stamp {
+                pass.last_stamp = stamp;
+                pass.last_stamp_ns = stamp_ns;
+            }
+            sinks.snapshot(pipeline, pass.last_stamp_ns, args)?;
+            if pass.scans.is_multiple_of(64) {
+                pb.set_message(format!("{} regions", pipeline.ugv().graph().nodes().len()));
+            }
+        }
+    }
+    Ok(pass)
+}
+
+/// Writes `map.json`, `map.png` and `path.csv`.
+fn write_maps(out: &Path, pipeline: &OnboardPipeline) -> Result<()> {
+    let path = |name: &str| out.join(name);
+    std::fs::write(path("map.json"), write_prior_map(pipeline.map()))
+        .with_context(|| format!("writing {}", path("map.json").display()))?;
+    let img = mapping::ugv::render::render_map(
+        pipeline.ugv().grid(),
+        pipeline.map(),
+        pipeline.ugv().path(),
+    );
+    img.save(path("map.png"))
+        .with_context(|| format!("writing {}", path("map.png").display()))?;
+    let mut csv = String::from("stamp,x,y\n");
+    for p in pipeline.ugv().path() {
+        csv.push_str(&format!("{:.3},{:.3},{:.3}\n", p.stamp, p.pos.0, p.pos.1));
+    }
+    std::fs::write(path("path.csv"), csv)
+        .with_context(|| format!("writing {}", path("path.csv").display()))?;
+    Ok(())
+}
+
+fn objects_by_label(pipeline: &OnboardPipeline) -> BTreeMap<String, usize> {
+    let mut m = BTreeMap::new();
+    for n in pipeline
+        .map()
+        .nodes()
+        .filter(|n| n.kind == NodeKind::Object)
+    {
+        *m.entry(n.label.clone()).or_default() += 1;
+    }
+    m
+}
+
+/// Runs `map-bag`.
+pub fn run(args: Args) -> Result<std::process::ExitCode> {
+    let started = Instant::now();
+    let profile = load_profile(&args)?;
     let progress = std::io::stderr().is_terminal();
     let bag = Bag::open_with(&args.bag, &bags::OpenOptions { progress })
         .with_context(|| format!("opening {}", args.bag.display()))?;
     for e in bag.errors() {
         eprintln!("warning: {}: {e}", args.bag.display());
     }
-    let hidden = indicatif::ProgressBar::hidden();
     let mut warnings = Warnings::default();
-    let (scan_topic, scan_type) = pick_scan_topic(&bag, args.scan_topic.as_deref())?;
-    let poses = load_poses(&bag, args.odom_topic.as_deref(), &mut |w| {
-        warnings.add("input", &w, &hidden)
-    })?;
+    let topics = pick_topics(&bag, &args)?;
+    let labels = match &args.labels {
+        Some(l) => super::detect::parse_labels(l)?,
+        None => mapping::pipeline::DEFAULT_LABELS
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+    };
+    let config = PipelineConfig {
+        detection_period: args.detection_period,
+        labels: labels.clone(),
+        depth_scan: mapping::pipeline::DepthScanConfig {
+            floor_z: args.floor_z,
+            ..Default::default()
+        },
+        profile: profile.clone(),
+        ..PipelineConfig::default()
+    };
+    let mut pipeline = OnboardPipeline::new(config)?;
+    let pose_source = feed_poses(&bag, &topics, &mut pipeline, &mut warnings)?;
+    let mut detector = if topics.has_camera() && !args.no_objects {
+        let dir = super::detect::models_dir(args.models_dir.clone());
+        Some(load_detector(&dir, &labels).with_context(|| {
+            format!(
+                "loading the detector from {} (give --no-objects to map free space only)",
+                dir.display()
+            )
+        })?)
+    } else {
+        None
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let out = |name: &str| args.out.join(name);
-    let mut deltas = BufWriter::new(
-        std::fs::File::create(out("deltas.jsonl"))
-            .with_context(|| format!("creating {}", out("deltas.jsonl").display()))?,
-    );
-    let mut mcap = McapWriter::create(out("map.mcap"))
-        .with_context(|| format!("creating {}", out("map.mcap").display()))?;
-    let frame = poses.odom_frame.clone().unwrap_or_else(|| "odom".into());
-    let info = bag.topic(&scan_topic).expect("picked from the bag");
-    let total = args.max_scans.map_or(info.count, |m| m.min(info.count));
+    let mut sinks = Sinks::create(&args.out, pipeline.odom_frame())?;
+    let (free_topic, free_type) = match &topics.scan {
+        Some((n, t)) => (n.clone(), t.clone()),
+        None => (topics.depth.clone().unwrap_or_default(), IMAGE.to_string()),
+    };
+    let count = bag.topic(&free_topic).map_or(0, |t| t.count);
+    let total = args.max_scans.map_or(count, |m| m.min(count));
     eprintln!(
-        "map-bag: {} scans on {scan_topic} [{scan_type}], poses from {}, robot {}",
-        total, poses.source, profile.robot
+        "map-bag: {total} scans on {free_topic} [{free_type}], poses from {pose_source}, robot {}{}",
+        profile.robot,
+        match (&detector, &topics.color) {
+            (Some(d), Some((c, _))) =>
+                format!(", objects from {c} ({}: {})", d.name(), labels.join(", ")),
+            _ => String::new(),
+        }
     );
     let pb = if progress {
         let pb = indicatif::ProgressBar::new(total as u64);
@@ -337,163 +740,66 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let spacing = profile.node_spacing;
-    let mut mapper = UgvMapper::new(profile)?;
+    warnings.pb = Some(pb.clone());
     let map_started = Instant::now();
-    let mut batches = 0usize;
-    let mut delta_bytes = 0usize;
-    let mut json_bytes = 0usize;
-    let mut raw_scan_bytes = 0usize;
-    let mut scans = 0usize;
-    let mut first_stamp: Option<f64> = None;
-    let mut last_stamp = 0.0f64;
-    let mut last_mcap = f64::NEG_INFINITY;
-    let mut last_grid = f64::NEG_INFINITY;
-    let mut ranges_buf: Vec<f32>;
-    let mut write_batch = |b: &DeltaBatch, deltas: &mut BufWriter<std::fs::File>| -> Result<()> {
-        let line = serde_json::to_string(b)?;
-        json_bytes += line.len() + 1;
-        delta_bytes += wire_len(b);
-        batches += 1;
-        writeln!(deltas, "{line}")?;
-        Ok(())
-    };
-    for m in bag.messages(&MessageFilter::all().topics([scan_topic.as_str()])) {
-        if scans >= total {
-            break;
-        }
-        scans += 1;
-        pb.inc(1);
-        raw_scan_bytes += m.data.len();
-        let where_ = format!("{scan_topic} at {} ns", m.log_time);
-        let (header, laser, cloud) = if scan_type == LASER {
-            match m.decode_as::<LaserScan>() {
-                Ok(s) => (s.header.clone(), Some(s), None),
-                Err(e) => {
-                    warnings.add("decode", &format!("{where_}: {e}; skipped"), &pb);
-                    continue;
-                }
-            }
-        } else {
-            match m.decode_as::<PointCloud2>() {
-                Ok(c) => match cloud_points(&c) {
-                    Ok(p) => (c.header.clone(), None, Some(p)),
-                    Err(e) => {
-                        warnings.add("decode", &format!("{where_}: {e}; skipped"), &pb);
-                        continue;
-                    }
-                },
-                Err(e) => {
-                    warnings.add("decode", &format!("{where_}: {e}; skipped"), &pb);
-                    continue;
-                }
-            }
-        };
-        let stamp_ns = if header.stamp.nanos() > 0 {
-            header.stamp.nanos()
-        } else {
-            m.log_time
-        };
-        let stamp = stamp_ns as f64 * 1e-9;
-        let sensor = header.frame_id.trim_start_matches('/');
-        let pose: Isometry3<f64> = match &poses.odom_frame {
-            Some(f) => match poses.tf.lookup(f, sensor, stamp_ns) {
-                Ok(p) => p,
-                Err(e) => {
-                    warnings.add(
-                        "frame",
-                        &format!("{where_}: no pose for frame {sensor:?} in {f:?}: {e}; skipped"),
-                        &pb,
-                    );
-                    continue;
-                }
-            },
-            None => Isometry3::identity(),
-        };
-        let sensor_height = poses
-            .base_frame
-            .as_deref()
-            .and_then(|b| poses.tf.lookup(b, sensor, stamp_ns).ok())
-            .map(|t| t.translation.vector.z)
-            .filter(|z| *z > 0.05);
-        let scan = match (&laser, &cloud) {
-            (Some(s), _) => {
-                ranges_buf = s.ranges.clone();
-                ScanData::Planar {
-                    angle_min: s.angle_min,
-                    angle_increment: s.angle_increment,
-                    range_min: s.range_min,
-                    range_max: s.range_max,
-                    ranges: &ranges_buf,
-                }
-            }
-            (_, Some(p)) => ScanData::Cloud {
-                points: p,
-                sensor_height,
-            },
-            _ => continue,
-        };
-        for w in mapper.add_scan(stamp, &pose, scan) {
-            warnings.add(kind_of(&w), &format!("{where_}: {w}"), &pb);
-        }
-        first_stamp.get_or_insert(stamp);
-        last_stamp = last_stamp.max(stamp);
-        match mapper.poll(stamp) {
-            Ok(Some(b)) => write_batch(&b, &mut deltas)?,
-            Ok(None) => {}
-            Err(e) => warnings.add("batch", &format!("{where_}: {e}"), &pb),
-        }
-        if stamp - last_mcap >= args.mcap_period {
-            last_mcap = stamp;
-            mcap.write(
-                MAP_MARKERS_TOPIC,
-                stamp_ns,
-                &map_markers(mapper.map(), &frame, stamp_ns, &VizStyle::default()),
-            )?;
-        }
-        if stamp - last_grid >= args.grid_period {
-            last_grid = stamp;
-            mcap.write(
-                GRID_TOPIC,
-                stamp_ns,
-                &grid_marker(&mapper, &frame, stamp_ns),
-            )?;
-        }
-        if scans.is_multiple_of(64) {
-            pb.set_message(format!("{} regions", mapper.graph().nodes().len()));
-        }
-    }
-    pb.finish_and_clear();
-    match mapper.finish(last_stamp) {
-        Ok(Some(b)) => write_batch(&b, &mut deltas)?,
-        Ok(None) => {}
-        Err(e) => warnings.add("batch", &format!("final batch: {e}"), &hidden),
-    }
-    deltas.flush()?;
-    let end_ns = (last_stamp * 1e9) as u64;
-    mcap.write(
-        MAP_MARKERS_TOPIC,
-        end_ns,
-        &map_markers(mapper.map(), &frame, end_ns, &VizStyle::default()),
+    let pass = sensor_pass(
+        &bag,
+        &topics,
+        &args,
+        &mut pipeline,
+        &mut detector,
+        &mut sinks,
+        &mut warnings,
+        &pb,
+        total,
     )?;
-    mcap.write(GRID_TOPIC, end_ns, &grid_marker(&mapper, &frame, end_ns))?;
-    mcap.finish()?;
+    pb.finish_and_clear();
+    warnings.pb = None;
+    let out = pipeline.finish(pass.last_stamp_ns);
+    sinks.take(out, &mut warnings)?;
+    let (batches, delta_bytes, json_bytes) = sinks.finish(&pipeline, pass.last_stamp_ns)?;
     let mapping_s = map_started.elapsed().as_secs_f64();
-    let map = mapper.map();
-    std::fs::write(out("map.json"), write_prior_map(map))
-        .with_context(|| format!("writing {}", out("map.json").display()))?;
-    let img = mapping::ugv::render::render_map(mapper.grid(), map, mapper.path());
-    img.save(out("map.png"))
-        .with_context(|| format!("writing {}", out("map.png").display()))?;
-    let mut csv = String::from("stamp,x,y\n");
-    for p in mapper.path() {
-        csv.push_str(&format!("{:.3},{:.3},{:.3}\n", p.stamp, p.pos.0, p.pos.1));
-    }
-    std::fs::write(out("path.csv"), csv)
-        .with_context(|| format!("writing {}", out("path.csv").display()))?;
-    let ev: MapEvaluation = evaluate(map, mapper.grid(), mapper.path(), spacing);
-    let wall_s = started.elapsed().as_secs_f64();
-    let duration = (last_stamp - first_stamp.unwrap_or(last_stamp)).max(0.0);
+    write_maps(&args.out, &pipeline)?;
+    let summary = summarise(
+        &args,
+        &topics,
+        &pose_source,
+        &pipeline,
+        &pass,
+        &warnings,
+        started,
+        mapping_s,
+        (batches, delta_bytes, json_bytes),
+    );
+    std::fs::write(
+        args.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )?;
+    print_summary(&args, &pipeline, &summary, &warnings);
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    args: &Args,
+    topics: &Topics,
+    pose_source: &str,
+    pipeline: &OnboardPipeline,
+    pass: &Pass,
+    warnings: &Warnings,
+    started: Instant,
+    mapping_s: f64,
+    (batches, delta_bytes, json_bytes): (usize, usize, usize),
+) -> serde_json::Value {
+    let mapper = pipeline.ugv();
+    let map = pipeline.map();
+    let ev: MapEvaluation = evaluate(
+        map,
+        mapper.grid(),
+        mapper.path(),
+        mapper.profile().node_spacing,
+    );
+    let duration = (pass.last_stamp - pass.first_stamp.unwrap_or(pass.last_stamp)).max(0.0);
     let per_s = |b: usize| {
         if duration > 0.0 {
             b as f64 / duration
@@ -502,12 +808,18 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         }
     };
     let st = mapper.stats();
-    let summary = serde_json::json!({
+    let ps = pipeline.stats();
+    let (scan_topic, scan_type) = match &topics.scan {
+        Some((n, t)) => (n.clone(), t.clone()),
+        None => (topics.depth.clone().unwrap_or_default(), IMAGE.to_string()),
+    };
+    let mut summary = serde_json::json!({
         "bag": args.bag.display().to_string(),
         "scan_topic": scan_topic,
         "scan_type": scan_type,
-        "pose_source": poses.source,
-        "scans_read": scans,
+        "free_space_from": if topics.scan.is_some() { "lidar" } else { "depth" },
+        "pose_source": pose_source,
+        "scans_read": pass.scans,
         "scans_integrated": st.scans,
         "scans_skipped": st.skipped,
         "warnings": warnings.counts,
@@ -516,9 +828,9 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         "delta_wire_bytes": delta_bytes,
         "delta_json_bytes": json_bytes,
         "delta_wire_bytes_per_s": per_s(delta_bytes),
-        "raw_scan_bytes_per_s": per_s(raw_scan_bytes),
+        "raw_scan_bytes_per_s": per_s(pass.raw_scan_bytes),
         "mapping_s": mapping_s,
-        "wall_s": wall_s,
+        "wall_s": started.elapsed().as_secs_f64(),
         "realtime_factor": if mapping_s > 0.0 { duration / mapping_s } else { 0.0 },
         "peak_rss_mb": peak_rss_mb(),
         "grid_tiles": mapper.grid().tile_count(),
@@ -532,54 +844,94 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         "ground_fraction": if st.cloud_points > 0 { st.ground_points as f64 / st.cloud_points as f64 } else { 0.0 },
         "evaluation": ev,
     });
-    std::fs::write(
-        out("summary.json"),
-        serde_json::to_string_pretty(&summary)? + "\n",
-    )?;
+    let objects = serde_json::json!({
+        "camera_topic": topics.color.as_ref().map(|c| c.0.clone()),
+        "depth_topic": topics.depth.clone(),
+        "labels": pipeline.labels(),
+        "frames": ps.frames,
+        "frames_detected": ps.frames_detected,
+        "frames_dropped": ps.frames_dropped,
+        "detections": ps.detections,
+        "observations": ps.observations,
+        "tracks": pipeline.tracker().tracks().len(),
+        "objects": map.objects().count(),
+        "objects_by_label": objects_by_label(pipeline),
+        "object_connections": map.object_connections().count(),
+        "detect_s": pass.detect_s,
+    });
+    if let (Some(s), Some(o)) = (summary.as_object_mut(), objects.as_object()) {
+        s.extend(o.clone());
+    }
+    summary
+}
+
+fn print_summary(
+    args: &Args,
+    pipeline: &OnboardPipeline,
+    s: &serde_json::Value,
+    warnings: &Warnings,
+) {
+    let st = pipeline.ugv().stats();
+    let f = |k: &str| s[k].as_f64().unwrap_or(0.0);
+    let ev = &s["evaluation"];
+    let e = |k: &str| ev[k].as_f64().unwrap_or(0.0);
     println!(
         "map-bag {}: {} scans ({} skipped) over {:.1} s of bag time in {:.2} s ({:.0}x real time), peak RSS {:.0} MB",
         args.bag.display(),
         st.scans,
         st.skipped,
-        duration,
-        mapping_s,
-        summary["realtime_factor"].as_f64().unwrap_or(0.0),
+        f("bag_duration_s"),
+        f("mapping_s"),
+        f("realtime_factor"),
         peak_rss_mb().unwrap_or(0.0)
     );
     println!(
         "  map: {} regions, {} edges, {} components; {} batches, {} wire bytes ({:.0} B/s; raw scans {:.0} B/s)",
-        ev.regions,
-        ev.edges,
-        ev.components,
-        batches,
-        delta_bytes,
-        per_s(delta_bytes),
-        per_s(raw_scan_bytes)
+        e("regions"),
+        e("edges"),
+        e("components"),
+        f("batches"),
+        f("delta_wire_bytes"),
+        f("delta_wire_bytes_per_s"),
+        f("raw_scan_bytes_per_s")
     );
     println!(
         "  checks: max pose→region {:.2} m (limit {:.2}, {} beyond), {} path breaks of {} steps ({} where the path crosses an occupied cell), {} edges through occupied cells, {} nodes added on {:.0} m of revisits",
-        ev.max_pose_to_region,
-        ev.limit,
-        ev.poses_beyond_limit,
-        ev.path_breaks,
-        ev.path_pairs,
-        ev.path_breaks_across_occupied,
-        ev.edges_through_occupied,
-        ev.nodes_added_on_revisits,
-        ev.revisit_length_m
+        e("max_pose_to_region"),
+        e("limit"),
+        e("poses_beyond_limit"),
+        e("path_breaks"),
+        e("path_pairs"),
+        e("path_breaks_across_occupied"),
+        e("edges_through_occupied"),
+        e("nodes_added_on_revisits"),
+        e("revisit_length_m")
     );
     println!(
         "  traversed layer: {} cells where the robot's footprint was, {} of them occupied by the hits alone (overridden: free); {} edges cross such a cell; {} island nodes removed",
-        ev.traversed_cells,
-        ev.traversed_overriding_occupied,
-        ev.edges_through_raw_occupied,
+        e("traversed_cells"),
+        e("traversed_overriding_occupied"),
+        e("edges_through_raw_occupied"),
         st.islands_removed
     );
+    if s["camera_topic"].is_string() {
+        println!(
+            "  objects: {} frames, {} detected ({:.1} s in the detector), {} detections, {} localised, {} tracks, {} object nodes {}, {} object–region edges",
+            f("frames"),
+            f("frames_detected"),
+            f("detect_s"),
+            f("detections"),
+            f("observations"),
+            f("tracks"),
+            f("objects"),
+            s["objects_by_label"],
+            f("object_connections")
+        );
+    }
     if !warnings.counts.is_empty() {
         println!("  warnings: {:?}", warnings.counts);
     }
     println!("  wrote {}", Path::new(&args.out).display());
-    Ok(std::process::ExitCode::SUCCESS)
 }
 
 /// Bytes of the protocol message that carries `batch` to the basestation.

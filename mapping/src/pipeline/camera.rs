@@ -7,15 +7,14 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 
 use bags::{CameraInfo, CompressedImage, Image, Pixels};
+use models::RgbImage;
 use models::localize::{
     DepthImage, Intrinsics, LocalizeOptions, Pose, Projection, localize_box_lidar,
     localize_detections,
 };
-use models::RgbImage;
 
 use super::{
-    DetectionFrame, FrameDetections, OnboardPipeline, Output, PipelineWarning, WarningKind,
-    to_pose,
+    DetectionFrame, FrameDetections, OnboardPipeline, Output, PipelineWarning, WarningKind, to_pose,
 };
 use crate::objects::{CameraView, Observation};
 use crate::ugv::{ScanData, UgvMapper};
@@ -56,7 +55,10 @@ impl DepthScanConfig {
             return Err(("depth_scan.stride", "must be at least 1".into()));
         }
         if !(self.min_range.is_finite() && self.min_range >= 0.0) {
-            return Err(("depth_scan.min_range", format!("{} must be ≥ 0", self.min_range)));
+            return Err((
+                "depth_scan.min_range",
+                format!("{} must be ≥ 0", self.min_range),
+            ));
         }
         if !(self.max_range.is_finite() && self.max_range > self.min_range) {
             return Err((
@@ -101,13 +103,21 @@ impl ColorSource {
             ColorSource::Compressed(c) => {
                 let fmt = c.format.to_ascii_lowercase();
                 if !(fmt.contains("jpeg") || fmt.contains("jpg") || fmt.contains("png")) {
-                    return Err(format!(
-                        "format {:?} is not JPEG or PNG",
-                        c.format
-                    ));
+                    return Err(format!("format {:?} is not JPEG or PNG", c.format));
                 }
                 models::imaging::decode_image(&c.data, std::path::Path::new("CompressedImage"))
-                    .map_err(|e| e.to_string())
+                    .map_err(|e| {
+                        let why = match e {
+                            models::ModelError::ImageDecode { message, .. } => message,
+                            other => other.to_string(),
+                        };
+                        format!(
+                            "CompressedImage ({}): {} bytes do not decode: {}",
+                            c.format,
+                            c.data.len(),
+                            why.trim()
+                        )
+                    })
             }
         }
     }
@@ -171,11 +181,18 @@ impl PendingFrame {
         let located: Vec<Option<([f64; 3], f64)>> = match &self.geometry {
             Geometry::Depth(df) => {
                 let pose = to_pose(&df.odom_from_camera);
-                localize_detections(&d.detections, self.size, &df.depth, &df.k, Some(&pose), opts)
-                    .map_err(|e| e.to_string())?
-                    .into_iter()
-                    .map(|l| Some((l.position_map?, l.position_camera?[2])))
-                    .collect()
+                localize_detections(
+                    &d.detections,
+                    self.size,
+                    &df.depth,
+                    &df.k,
+                    Some(&pose),
+                    opts,
+                )
+                .map_err(|e| e.to_string())?
+                .into_iter()
+                .map(|l| Some((l.position_map?, l.position_camera?[2])))
+                .collect()
             }
             Geometry::Lidar {
                 points,
@@ -279,7 +296,13 @@ fn calibration(info: &CameraInfo) -> Result<(Intrinsics, Projection), String> {
         cx: info.k[2],
         cy: info.k[5],
     };
-    if !(k.fx > 0.0 && k.fy > 0.0 && k.cx.is_finite() && k.cy.is_finite() && k.fx.is_finite() && k.fy.is_finite()) {
+    if !(k.fx > 0.0
+        && k.fy > 0.0
+        && k.cx.is_finite()
+        && k.cy.is_finite()
+        && k.fx.is_finite()
+        && k.fy.is_finite())
+    {
         return Err(format!(
             "CameraInfo K = {:?} has no usable focal length",
             info.k
@@ -335,8 +358,10 @@ impl OnboardPipeline {
         let (k, p) = match calibration(info) {
             Ok(c) => c,
             Err(e) => {
-                out.warnings
-                    .push(warn(WarningKind::CameraInfo, format!("{e}; frame not mapped")));
+                out.warnings.push(warn(
+                    WarningKind::CameraInfo,
+                    format!("{e}; frame not mapped"),
+                ));
                 return;
             }
         };
@@ -344,8 +369,10 @@ impl OnboardPipeline {
         let image = match src.decode() {
             Ok(i) => i,
             Err(e) => {
-                out.warnings
-                    .push(warn(WarningKind::Encoding, format!("{e}; frame not mapped")));
+                out.warnings.push(warn(
+                    WarningKind::Encoding,
+                    format!("{e}; frame not mapped"),
+                ));
                 return;
             }
         };
@@ -473,7 +500,13 @@ impl OnboardPipeline {
         }
     }
 
-    pub(super) fn depth_message(&mut self, topic: &str, stamp_ns: u64, img: Image, out: &mut Output) {
+    pub(super) fn depth_message(
+        &mut self,
+        topic: &str,
+        stamp_ns: u64,
+        img: Image,
+        out: &mut Output,
+    ) {
         self.camera.depth_seen = true;
         let warn = |kind, message: String| PipelineWarning {
             kind,
@@ -491,8 +524,10 @@ impl OnboardPipeline {
         let k = match calibration(info) {
             Ok((k, _)) => k,
             Err(e) => {
-                out.warnings
-                    .push(warn(WarningKind::CameraInfo, format!("{e}; depth not mapped")));
+                out.warnings.push(warn(
+                    WarningKind::CameraInfo,
+                    format!("{e}; depth not mapped"),
+                ));
                 return;
             }
         };
@@ -510,8 +545,10 @@ impl OnboardPipeline {
         let decoded = match img.decode() {
             Ok(d) => d,
             Err(e) => {
-                out.warnings
-                    .push(warn(WarningKind::Encoding, format!("{e}; depth not mapped")));
+                out.warnings.push(warn(
+                    WarningKind::Encoding,
+                    format!("{e}; depth not mapped"),
+                ));
                 return;
             }
         };
@@ -589,7 +626,13 @@ impl OnboardPipeline {
     /// The depth image as a gravity-aligned planar scan about the camera: per bearing, the
     /// nearest point in the obstacle height band is a hit; a bearing that saw only floor is a
     /// "no return" (free to `max_range`); a bearing that saw nothing is skipped.
-    fn depth_free_space(&mut self, topic: &str, frame: &DepthFrame, camera_frame: &str, out: &mut Output) {
+    fn depth_free_space(
+        &mut self,
+        topic: &str,
+        frame: &DepthFrame,
+        camera_frame: &str,
+        out: &mut Output,
+    ) {
         let c = &self.config.depth_scan;
         let floor = self.floor_z(camera_frame, frame.stamp_ns);
         let (hmin, hmax) = (

@@ -149,7 +149,11 @@ pub struct PipelineWarning {
 
 impl std::fmt::Display for PipelineWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} at {} ns: {}", self.topic, self.stamp_ns, self.message)
+        write!(
+            f,
+            "{} at {} ns: {}",
+            self.topic, self.stamp_ns, self.message
+        )
     }
 }
 
@@ -246,7 +250,7 @@ impl Default for PipelineConfig {
                 stride: 2,
                 ..LocalizeOptions::default()
             },
-            sigma_at_1m: 0.05,
+            sigma_at_1m: 0.1,
             max_pending: 4,
         }
     }
@@ -471,7 +475,13 @@ impl OnboardPipeline {
             SensorMessage::ColorImage(img) => {
                 let stamp = header_stamp(img.header.stamp, log_time_ns);
                 let frame = img.header.frame_id.clone();
-                self.color_message(topic, stamp, &frame, camera::ColorSource::Raw(img), &mut out);
+                self.color_message(
+                    topic,
+                    stamp,
+                    &frame,
+                    camera::ColorSource::Raw(img),
+                    &mut out,
+                );
             }
             SensorMessage::ColorCompressed(img) => {
                 let stamp = header_stamp(img.header.stamp, log_time_ns);
@@ -548,11 +558,14 @@ impl OnboardPipeline {
                 }
             };
         self.stats.observations += observations.len();
-        out.observations = observations.iter().map(|o| (d.stamp_ns, o.clone())).collect();
+        out.observations = observations
+            .iter()
+            .map(|o| (d.stamp_ns, o.clone()))
+            .collect();
         let view = frame.view(self.config.depth_scan.max_range);
-        if let Err(e) =
-            self.tracker
-                .update_in_view(stamp, &observations, &|p: [f64; 3]| view.contains(p))
+        if let Err(e) = self
+            .tracker
+            .update_in_view(stamp, &observations, &|p: [f64; 3]| view.contains(p))
         {
             out.warnings.push(PipelineWarning {
                 kind: WarningKind::Detection,
@@ -648,8 +661,12 @@ impl OnboardPipeline {
         let scan = match decode(self) {
             Ok(s) => s,
             Err(e) => {
-                out.warnings
-                    .push(self.warning(WarningKind::Decode, topic, stamp_ns, format!("{e}; skipped")));
+                out.warnings.push(self.warning(
+                    WarningKind::Decode,
+                    topic,
+                    stamp_ns,
+                    format!("{e}; skipped"),
+                ));
                 return;
             }
         };
@@ -707,10 +724,20 @@ impl OnboardPipeline {
         }
     }
 
-    fn scan_done(&mut self, topic: &str, stamp_ns: u64, warnings: Vec<MapWarning>, out: &mut Output) {
+    fn scan_done(
+        &mut self,
+        topic: &str,
+        stamp_ns: u64,
+        warnings: Vec<MapWarning>,
+        out: &mut Output,
+    ) {
         for w in warnings {
-            out.warnings
-                .push(self.warning(WarningKind::Scan(scan_kind(&w)), topic, stamp_ns, w.to_string()));
+            out.warnings.push(self.warning(
+                WarningKind::Scan(scan_kind(&w)),
+                topic,
+                stamp_ns,
+                w.to_string(),
+            ));
         }
         let stamp = stamp_ns as f64 * 1e-9;
         self.last_scan_stamp = self.last_scan_stamp.max(stamp);
@@ -735,9 +762,10 @@ impl OnboardPipeline {
                 }
             }
             Ok(None) => {}
-            Err(e) => out
-                .warnings
-                .push(self.warning(WarningKind::Batch, topic, stamp_ns, e.to_string())),
+            Err(e) => {
+                out.warnings
+                    .push(self.warning(WarningKind::Batch, topic, stamp_ns, e.to_string()))
+            }
         }
     }
 
@@ -771,9 +799,10 @@ impl OnboardPipeline {
                 self.emit(b, topic, stamp_ns, out);
             }
             Ok(None) => {}
-            Err(e) => out
-                .warnings
-                .push(self.warning(WarningKind::Batch, topic, stamp_ns, e.to_string())),
+            Err(e) => {
+                out.warnings
+                    .push(self.warning(WarningKind::Batch, topic, stamp_ns, e.to_string()))
+            }
         }
     }
 
@@ -802,7 +831,13 @@ impl OnboardPipeline {
         }
     }
 
-    fn warning(&self, kind: WarningKind, topic: &str, stamp_ns: u64, message: String) -> PipelineWarning {
+    fn warning(
+        &self,
+        kind: WarningKind,
+        topic: &str,
+        stamp_ns: u64,
+        message: String,
+    ) -> PipelineWarning {
         PipelineWarning {
             kind,
             topic: topic.to_string(),
@@ -811,7 +846,14 @@ impl OnboardPipeline {
         }
     }
 
-    fn warn_once(&mut self, out: &mut Output, key: &str, topic: &str, stamp_ns: u64, message: &str) {
+    fn warn_once(
+        &mut self,
+        out: &mut Output,
+        key: &str,
+        topic: &str,
+        stamp_ns: u64,
+        message: &str,
+    ) {
         if self.warned_once.insert(key.to_string(), ()).is_none() {
             out.warnings.push(PipelineWarning {
                 kind: WarningKind::Detection,
@@ -823,7 +865,12 @@ impl OnboardPipeline {
     }
 
     /// `odom ← frame` at `stamp_ns`, as a warning naming both frames when TF has no answer.
-    fn odom_from(&self, frame: &str, topic: &str, stamp_ns: u64) -> Result<Isometry3<f64>, PipelineWarning> {
+    fn odom_from(
+        &self,
+        frame: &str,
+        topic: &str,
+        stamp_ns: u64,
+    ) -> Result<Isometry3<f64>, PipelineWarning> {
         let frame = frame.trim_start_matches('/');
         let odom = self.odom_frame();
         self.tf.lookup(odom, frame, stamp_ns).map_err(|e| {
