@@ -4,6 +4,7 @@
 
 pub mod demo;
 pub mod dispatch;
+pub mod event_log;
 pub mod live;
 pub mod llm;
 pub mod mission;

@@ -14,7 +14,7 @@
 //!
 //! The mission clock is wall time × `time_scale` (the simulators' speed-up) from an origin
 //! kept in the state folder, so a restarted basestation continues the same clock and the
-//! event log (`STATE/mission.jsonl`) replays into the same mission.
+//! event log (`STATE/mission.jsonl`, [`crate::event_log`]) replays into the same mission.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write as _;
@@ -28,6 +28,7 @@ use protocol::{Topic, to_agent};
 use semantic_map::SemanticMap;
 use zenoh::Wait;
 
+use crate::event_log::EventLog;
 use crate::mission::{Mission, MissionConfig, SubtaskState};
 use crate::offline::OfflinePlanner;
 use crate::planner::MissionPlanner;
@@ -447,8 +448,18 @@ impl<'a> Run<'a> {
         let names: BTreeSet<String> = team.iter().map(|m| m.robot.name.clone()).collect();
         let log_path = o.state.join("mission.jsonl");
         let resuming = log_path.exists() && std::fs::metadata(&log_path)?.len() > 0;
-        let (mission, resend) =
-            Mission::resume(o.config.clone(), team.clone(), o.prior.clone(), &log_path)?;
+        let (log, events) = EventLog::open(&log_path)?;
+        let mut mission = Mission::resume(
+            o.config.clone(),
+            team.clone(),
+            o.prior.clone(),
+            &events,
+            Box::new(log),
+        );
+        // What the replay noticed (batches the map rejected) is shown once.
+        for w in mission.take_warnings() {
+            eprintln!("warning: {w}");
+        }
         let origin = clock_origin(&o.state)?;
         // The live layer plans with names and descriptions (no text embedder).
         let mut planner = MissionPlanner::from_choice(&o.planner, OfflinePlanner::default());
@@ -496,12 +507,9 @@ impl<'a> Run<'a> {
             warned_waiting: BTreeSet::new(),
             answered: false,
         };
-        run.say_start();
         // Subtasks the log says are out are not sent at once: `Mission::step` sends them
-        // again once a fresh heartbeat shows the robot lacks them (none here by design).
-        for (robot, message) in &resend {
-            run.publish(robot, message)?;
-        }
+        // again once a fresh heartbeat shows the robot lacks them.
+        run.say_start();
         if !run.resuming {
             run.say(format!(
                 "waiting for the team to report in (up to {:.0} s)",
@@ -552,6 +560,13 @@ impl<'a> Run<'a> {
             self.o.planner.name(),
             self.o.state.display(),
         ));
+    }
+
+    /// What the mission could not use (a batch or snapshot the map rejects), on stderr.
+    fn say_mission_warnings(&mut self) {
+        for w in self.mission.take_warnings() {
+            eprintln!("warning: {w}");
+        }
     }
 
     fn warn(&mut self, kind: &str) {
@@ -621,6 +636,7 @@ impl<'a> Run<'a> {
             );
         }
         let replies = self.mission.receive(self.now(), message)?;
+        self.say_mission_warnings();
         if let Some(lags) = &mut self.lag_log {
             // Everything newly applied (a batch and any it unblocked).
             let applied_ns = unix_ns();
@@ -720,6 +736,7 @@ impl<'a> Run<'a> {
     fn plan_and_dispatch(&mut self) -> Result<()> {
         let round_before = self.mission.round();
         let sent = self.mission.step(self.now(), &mut self.planner)?;
+        self.say_mission_warnings();
         for w in self.planner.take_warnings() {
             self.warn("planner");
             self.say(format!("warning: {w}"));

@@ -299,6 +299,16 @@ fn plan(mission: &str, team: &str, prior: &Path, llm: Llm, as_json: bool) -> Res
     })
 }
 
+/// The MiniLM folder the suite's offline planner grounds with: `$SPINE_MINILM_DIR`, else
+/// the workspace's `../shared/data/models/minilm`.
+fn minilm_dir() -> PathBuf {
+    std::env::var_os("SPINE_MINILM_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
+        })
+}
+
 /// Writes to stdout; a closed pipe (`| head`) ends quietly instead of panicking.
 fn print_out(text: &str) {
     use std::io::Write;
@@ -314,10 +324,12 @@ fn main() -> ExitCode {
                 ExitCode::SUCCESS
             })
             .map_err(anyhow::Error::from),
-        Command::Suite(args) => basestation::suite::run_command(&args).map(|(text, _)| {
-            print_out(&text);
-            ExitCode::SUCCESS
-        }),
+        Command::Suite(args) => {
+            basestation::suite::run_command(&args, &minilm_dir()).map(|(text, _)| {
+                print_out(&text);
+                ExitCode::SUCCESS
+            })
+        }
         Command::Plan {
             mission,
             team,

@@ -3,12 +3,11 @@
 //! assignment rounds, deadlines and silence (a subtask with no heartbeat or outcome by its
 //! deadline fails with that reason — the paper's real-world failure was silence taken as
 //! success), refinement rounds, and the final answer. Every input and decision is an
-//! [`Event`] appended to a durable log, so a restarted basestation replays it and resumes
-//! without dispatching any subtask twice. No I/O besides the log: the binary moves messages.
+//! [`Event`] handed to an [`EventSink`] (the durable log) before it takes effect, so a
+//! restarted basestation replays the log and resumes without dispatching any subtask twice.
+//! No I/O: the caller passes the sink in, moves the messages and shows the warnings.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
 
 use behaviors::{BehaviorCall, FailureReason, Outcome};
 use protocol::to_agent::{self, Ack, Mode};
@@ -100,27 +99,9 @@ pub enum Event {
     },
 }
 
-/// Why the mission log could not be used.
+/// Why the mission could not take an input.
 #[derive(Debug, Error)]
 pub enum MissionError {
-    /// Reading or writing the log failed.
-    #[error("mission log {path}: {source}")]
-    Io {
-        /// The log file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// A log line is not an event (other than a torn last line, which is dropped).
-    #[error("mission log {path}: line {line}: {message}")]
-    Corrupt {
-        /// The log file.
-        path: PathBuf,
-        /// 1-based line.
-        line: usize,
-        /// What is wrong.
-        message: String,
-    },
     /// The event sink refused an event, so the mission did not apply it (a restart would
     /// not replay it).
     #[error("{event} event not recorded, so not applied: {source}")]
@@ -147,88 +128,18 @@ impl Event {
     }
 }
 
-/// Where a mission's events go before they take effect (the durable log that a restarted
-/// basestation replays).
+/// Where a mission's events go before they take effect: the durable log a restarted
+/// basestation replays ([`crate::event_log::EventLog`]), or anything else that keeps them.
 pub trait EventSink {
-    /// Records one event.
+    /// Records one event; an error means it was not recorded.
     fn append(&mut self, event: &Event) -> std::io::Result<()>;
 }
 
-/// An append-only, fsync'd JSON-lines event log.
-pub struct EventLog {
-    path: PathBuf,
-    file: std::fs::File,
-}
-
-impl EventLog {
-    /// Opens (creating) the log and reads the events already in it. A torn last line (a
-    /// crash mid-write) is dropped and truncated away.
-    pub fn open(path: &Path) -> Result<(EventLog, Vec<Event>), MissionError> {
-        let io = |source| MissionError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        let mut events = Vec::new();
-        let mut good_len = 0u64;
-        if path.exists() {
-            let reader = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
-            let lines: Vec<String> = reader.lines().collect::<Result<_, _>>().map_err(io)?;
-            let text_len = std::fs::metadata(path).map_err(io)?.len();
-            let ends_with_newline = text_len == 0 || {
-                let bytes = std::fs::read(path).map_err(io)?;
-                bytes.last() == Some(&b'\n')
-            };
-            for (i, line) in lines.iter().enumerate() {
-                let last = i + 1 == lines.len();
-                match serde_json::from_str::<Event>(line) {
-                    Ok(event) => {
-                        events.push(event);
-                        good_len += line.len() as u64 + 1;
-                    }
-                    Err(_) if last && !ends_with_newline => break,
-                    Err(e) => {
-                        return Err(MissionError::Corrupt {
-                            path: path.to_path_buf(),
-                            line: i + 1,
-                            message: e.to_string(),
-                        });
-                    }
-                }
-            }
-        }
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .read(true)
-            .write(true)
-            .truncate(false)
-            .open(path)
-            .map_err(io)?;
-        file.set_len(good_len).map_err(io)?;
-        let mut log = EventLog {
-            path: path.to_path_buf(),
-            file,
-        };
-        use std::io::Seek;
-        log.file.seek(std::io::SeekFrom::End(0)).map_err(io)?;
-        Ok((log, events))
-    }
-
-    /// Appends one event durably.
-    pub fn append(&mut self, event: &Event) -> Result<(), MissionError> {
-        let mut line = serde_json::to_string(event).expect("events serialise");
-        line.push('\n');
-        let io = |source| MissionError::Io {
-            path: self.path.clone(),
-            source,
-        };
-        self.file.write_all(line.as_bytes()).map_err(io)?;
-        self.file.sync_data().map_err(io)
-    }
-}
-
-impl EventSink for EventLog {
+/// Keeps events in memory (a mission that need not survive a restart, tests).
+impl EventSink for Vec<Event> {
     fn append(&mut self, event: &Event) -> std::io::Result<()> {
-        EventLog::append(self, event).map_err(std::io::Error::other)
+        self.push(event.clone());
+        Ok(())
     }
 }
 
@@ -384,6 +295,7 @@ pub struct Mission {
     answers: Vec<String>,
     answer: Option<String>,
     needs_plan: bool,
+    warnings: Vec<String>,
     log: Option<Box<dyn EventSink + Send>>,
 }
 
@@ -417,31 +329,37 @@ impl Mission {
             answers: Vec::new(),
             answer: None,
             needs_plan: true,
+            warnings: Vec::new(),
             log,
         }
     }
 
-    /// Resumes from a log: replays its events (no messages are produced by the replay),
-    /// then keeps appending to it. Returns the mission and the subtask messages to send at
-    /// once, which is none: a subtask the log has out is sent again by [`Mission::step`]
-    /// only after a fresh heartbeat of its robot shows it does not have it — with the same
-    /// id to the boot it was sent to (which never got it), as a new subtask otherwise
-    /// (`Lost`). So no subtask id ever runs in two boots, or twice in one.
+    /// Resumes from the events of its log: replays them (no messages are produced by the
+    /// replay), then records to `log`. A subtask the log has out is sent again by
+    /// [`Mission::step`] only after a fresh heartbeat of its robot shows it does not have it
+    /// — with the same id to the boot it was sent to (which never got it), as a new subtask
+    /// otherwise (`Lost`). So no subtask id ever runs in two boots, or twice in one.
     pub fn resume(
         config: MissionConfig,
         team: Vec<TeamMember>,
         prior: SemanticMap,
-        path: &Path,
-    ) -> Result<(Mission, Vec<(String, to_agent::Message)>), MissionError> {
-        let (log, events) = EventLog::open(path)?;
+        events: &[Event],
+        log: Box<dyn EventSink + Send>,
+    ) -> Mission {
         let mut mission = Mission::new(config, team, prior, None);
-        for event in &events {
+        for event in events {
             mission.apply(event);
         }
-        mission.log = Some(Box::new(log));
+        mission.log = Some(log);
         // Heartbeats of the replay are stale: redelivery waits for fresh ones.
         mission.beats.clear();
-        Ok((mission, Vec::new()))
+        mission
+    }
+
+    /// What the mission noticed and could not use since the last call (a delta batch or a
+    /// snapshot the common map rejects), in words, for the caller to show.
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
     }
 
     /// Records `event`, then applies it; returns the messages it implies. An event the sink
@@ -504,7 +422,7 @@ impl Mission {
                                 },
                             )),
                             Ok(_) => {}
-                            Err(e) => eprintln!("warning: rejected {e}"),
+                            Err(e) => self.warnings.push(format!("rejected {e}")),
                         }
                         if let Some(location) = self.replica.map().robot_location(&robot) {
                             self.locations.insert(robot.clone(), location.to_string());
@@ -588,7 +506,9 @@ impl Mission {
                             }),
                         ));
                     }
-                    Err(e) => eprintln!("warning: snapshot of {robot} not adopted: {e}"),
+                    Err(e) => self
+                        .warnings
+                        .push(format!("snapshot of {robot} not adopted: {e}")),
                 }
             }
             Event::Dispatched {

@@ -29,7 +29,7 @@ pub trait Similarity {
 /// Token overlap with light stemming and synonyms: the built-in, dependency-free scorer.
 pub struct LexicalSimilarity;
 
-/// MiniLM sentence embeddings (issue D) combined with the lexical scorer: the score of a
+/// MiniLM sentence embeddings combined with the lexical scorer: the score of a
 /// phrase and a node text is the larger of the lexical overlap and the embeddings' cosine
 /// similarity mapped from [`EmbeddingSimilarity::COS_FLOOR`, `COS_FULL`] onto [0, 0.95]
 /// (a lexical match of 1.0 always ranks first, so name ties stay ties). Embeddings are cached
@@ -63,17 +63,6 @@ impl EmbeddingSimilarity {
         };
         let embedder = models::MiniLmEmbedder::from_dir(dir, &opts)?;
         Ok(Self::new(Box::new(embedder)))
-    }
-
-    /// The folder MiniLM is looked for in: `$SPINE_MINILM_DIR`, else the workspace's
-    /// `../shared/data/models/minilm`.
-    pub fn default_dir() -> std::path::PathBuf {
-        std::env::var_os("SPINE_MINILM_DIR")
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| {
-                std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("../../shared/data/models/minilm")
-            })
     }
 
     fn vectors(&self, texts: &[&str]) -> Option<Vec<Vec<f32>>> {
@@ -131,15 +120,9 @@ impl Similarity for EmbeddingSimilarity {
     }
 }
 
-/// The grounding scorer the planner uses by default: MiniLM from
-/// [`EmbeddingSimilarity::default_dir`] combined with names and descriptions, or, when the
-/// model or ONNX Runtime is absent, names and descriptions only (with one warning on stderr).
-pub fn default_similarity() -> Box<dyn Similarity + Send + Sync> {
-    similarity_from(&EmbeddingSimilarity::default_dir())
-}
-
-/// MiniLM from `dir` combined with names and descriptions, or names and descriptions only
-/// when it cannot be loaded (one warning per process on stderr).
+/// The grounding scorer of the suite's offline planner: MiniLM from `dir` (the binary
+/// resolves it) combined with names and descriptions, or names and descriptions only when
+/// the model or ONNX Runtime cannot be loaded (one warning per process on stderr).
 pub fn similarity_from(dir: &std::path::Path) -> Box<dyn Similarity + Send + Sync> {
     static WARNED: std::sync::Once = std::sync::Once::new();
     match EmbeddingSimilarity::load(dir) {

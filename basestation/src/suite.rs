@@ -393,6 +393,9 @@ pub fn run_mission(
                     .step(now, planner)
                     .map_err(|e| setup(e.to_string()))?,
             );
+            for w in mission.take_warnings() {
+                eprintln!("warning: {}: {w}", m.name);
+            }
             generation_failures.extend(planner.take_warnings());
             if mission.answer().is_some() {
                 break;
@@ -900,8 +903,13 @@ pub fn select(all: Vec<SuiteMission>, only: &[String]) -> Vec<SuiteMission> {
         .collect()
 }
 
-/// Runs the suite as the command does; returns the printed report and whether it ran.
-pub fn run_command(args: &SuiteArgs) -> anyhow::Result<(String, Vec<MissionResult>)> {
+/// Runs the suite as the command does, the offline planner grounding with MiniLM from
+/// `minilm_dir` (names and descriptions only when it cannot be loaded); returns the printed
+/// report and the results.
+pub fn run_command(
+    args: &SuiteArgs,
+    minilm_dir: &Path,
+) -> anyhow::Result<(String, Vec<MissionResult>)> {
     let chosen = select(missions()?, &args.only);
     if chosen.is_empty() {
         anyhow::bail!(
@@ -915,7 +923,7 @@ pub fn run_command(args: &SuiteArgs) -> anyhow::Result<(String, Vec<MissionResul
     };
     let mut planner = MissionPlanner::from_choice(
         &choice,
-        OfflinePlanner::with_similarity(crate::offline::default_similarity()),
+        OfflinePlanner::with_similarity(crate::offline::similarity_from(minilm_dir)),
     );
     let opts = SuiteOptions {
         max_sim_s: args.max_sim_s,

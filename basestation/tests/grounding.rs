@@ -1,4 +1,4 @@
-//! MiniLM grounding in the offline planner (issue D's embedder): mission terms matched to map
+//! MiniLM grounding in the offline planner (`models::MiniLmEmbedder`): mission terms matched to map
 //! nodes by embedding similarity combined with names and descriptions, on the paper's missions
 //! and on paraphrases of them that share no word with the map. Skips loudly when the model or
 //! ONNX Runtime is absent; the fallback (names only, one warning) is tested either way.
@@ -13,8 +13,17 @@ use basestation::team::parse_team;
 use basestation::validate::validate;
 use semantic_map::NodeKind;
 
+/// `$SPINE_MINILM_DIR`, else the workspace's `../shared/data/models/minilm` (as the binary).
+fn minilm_dir() -> std::path::PathBuf {
+    std::env::var_os("SPINE_MINILM_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
+        })
+}
+
 fn minilm() -> Option<EmbeddingSimilarity> {
-    let dir = EmbeddingSimilarity::default_dir();
+    let dir = minilm_dir();
     match EmbeddingSimilarity::load(&dir) {
         Ok(s) => Some(s),
         Err(e) => {

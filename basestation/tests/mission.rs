@@ -7,7 +7,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use basestation::mission::{Event, EventLog, EventSink, Mission, MissionConfig, SubtaskState};
+use basestation::event_log::{self, EventLog};
+use basestation::mission::{Event, EventSink, Mission, MissionConfig, SubtaskState};
 use basestation::offline::OfflinePlanner;
 use basestation::team::parse_team;
 use behaviors::Outcome;
@@ -136,9 +137,8 @@ fn triage_mission_with_silence_restart_and_answer() {
     let prior = parse_prior_map(PRIOR).unwrap();
     let mut config = MissionConfig::new(MISSION);
     config.silence_s = 30.0;
-    let (mut mission, resend) =
-        Mission::resume(config.clone(), team.clone(), prior.clone(), &log_path).unwrap();
-    assert!(resend.is_empty());
+    let mut mission =
+        event_log::resume(config.clone(), team.clone(), prior.clone(), &log_path).unwrap();
     let mut agents = Agents {
         queues: BTreeMap::new(),
         outcome_seq: BTreeMap::new(),
@@ -160,10 +160,8 @@ fn triage_mission_with_silence_restart_and_answer() {
         if now >= 60.0 && !restarted {
             // Kill the basestation and start it again from its log.
             drop(mission);
-            let (resumed, resend) =
-                Mission::resume(config.clone(), team.clone(), prior.clone(), &log_path).unwrap();
-            mission = resumed;
-            agents.take(now, resend);
+            mission =
+                event_log::resume(config.clone(), team.clone(), prior.clone(), &log_path).unwrap();
             restarted = true;
         }
     }
@@ -301,7 +299,7 @@ fn an_event_the_log_refuses_is_not_applied() {
     // What the mission holds is exactly what the log replays to.
     failing.store(false, Ordering::SeqCst);
     drop(mission);
-    let (resumed, _) = Mission::resume(config, team, prior, &path).unwrap();
+    let resumed = event_log::resume(config, team, prior, &path).unwrap();
     assert!(matches!(
         state(&resumed),
         Some(SubtaskState::Dispatched { .. })

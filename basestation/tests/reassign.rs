@@ -11,6 +11,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use basestation::event_log;
 use basestation::mission::{Mission, MissionConfig, PlanRequest, Planner, SubtaskState};
 use basestation::offline::OfflinePlanner;
 use basestation::plan::PlannerOutput;
@@ -289,7 +290,7 @@ fn a_ready_subtask_only_a_presumed_failed_robot_can_take_fails_and_is_replanned(
     let team = parse_team(TEAM).unwrap();
     let prior = parse_prior_map(PRIOR).unwrap();
     let log = temp_log("unassignable");
-    let (mut mission, _) = Mission::resume(config(), team.clone(), prior.clone(), &log).unwrap();
+    let mut mission = event_log::resume(config(), team.clone(), prior.clone(), &log).unwrap();
     let mut bots = Team::new();
     bots.bots.get_mut("husky_1").unwrap().stalls = true;
     let mut planner = Stubborn {
@@ -325,7 +326,7 @@ fn a_ready_subtask_only_a_presumed_failed_robot_can_take_fails_and_is_replanned(
     assert!(!bots.started.iter().any(|s| s.2 == map_region_id));
     // The failure is in the log: a resumed mission has the same state.
     drop(mission);
-    let (resumed, _) = Mission::resume(config(), team, prior, &log).unwrap();
+    let resumed = event_log::resume(config(), team, prior, &log).unwrap();
     let again = resumed
         .subtasks()
         .iter()
@@ -340,7 +341,7 @@ fn jackal_restart(restart_at: f64, drop_first: bool, mute: bool) -> (Mission, Te
     let team = parse_team(TEAM).unwrap();
     let prior = parse_prior_map(PRIOR).unwrap();
     let log = temp_log(&format!("restart-{restart_at}-{drop_first}-{mute}"));
-    let (mut mission, _) = Mission::resume(config(), team, prior, &log).unwrap();
+    let mut mission = event_log::resume(config(), team, prior, &log).unwrap();
     let mut bots = Team::new();
     bots.bots.get_mut("jackal_1").unwrap().drop_next = drop_first;
     bots.bots.get_mut("jackal_1").unwrap().mute_outcomes = mute;

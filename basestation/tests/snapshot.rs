@@ -2,7 +2,8 @@
 //! snapshot: the mission adopts what the snapshot adds (without removing other robots' newer
 //! nodes), acknowledges the whole stream, and the adoption replays from the event log.
 
-use basestation::mission::{Mission, MissionConfig};
+use basestation::event_log;
+use basestation::mission::MissionConfig;
 use basestation::team::parse_team;
 use protocol::to_agent::{self, Ack};
 use protocol::to_basestation::{self, DeltaEnvelope, SnapshotReply};
@@ -44,8 +45,7 @@ fn snapshot_closes_an_unhealed_gap_and_replays() {
     let team = parse_team(TEAM).unwrap();
     let prior = parse_prior_map(PRIOR).unwrap();
     let config = MissionConfig::new("map the area");
-    let (mut mission, _) =
-        Mission::resume(config.clone(), team.clone(), prior.clone(), &log).unwrap();
+    let mut mission = event_log::resume(config.clone(), team.clone(), prior.clone(), &log).unwrap();
     let node = |name: &str, x: f64| DeltaOp::AddNodes(vec![Node::region(name, x, 2.0)]);
     // jackal_1 batch 1 arrives, 2 is lost for good, 3 is held behind the gap.
     mission
@@ -113,7 +113,7 @@ fn snapshot_closes_an_unhealed_gap_and_replays() {
     let map = mission.map().clone();
     // The restarted basestation replays to the same map.
     drop(mission);
-    let (resumed, _) = Mission::resume(config, team, prior, &log).unwrap();
+    let resumed = event_log::resume(config, team, prior, &log).unwrap();
     assert_eq!(resumed.map(), &map);
     assert_eq!(resumed.applied_seqs().get("jackal_1"), Some(&4));
 }
