@@ -17,7 +17,7 @@ pub struct PromptInput<'a> {
     pub robots: Vec<String>,
     /// The current map.
     pub map: Option<&'a SemanticMap>,
-    /// Rendered map updates since the last call (issue A's in-context format).
+    /// Rendered map updates since the last call (`semantic_map::render`'s in-context format).
     pub updates: Vec<String>,
     /// Outcomes of finished subtasks, one line each.
     pub completed: Vec<String>,

@@ -1,4 +1,4 @@
-//! The paper's mission suite in closed loop (`basestation suite`, issue I): every mission of
+//! The paper's mission suite in closed loop (`basestation suite`): every mission of
 //! the two appendix tables (`missions/paper_missions.json`) with its team, an expert plan and
 //! goals (`missions/suite.json`), run in process: the mission state machine
 //! ([`crate::mission`]) and one [`agent::Agent`] per robot on its own [`agent::SimRobot`] in
