@@ -260,6 +260,9 @@ impl<'a> Parser<'a> {
     }
 }
 
+/// An argument's value and the parameter it fills.
+type ParamValue = (&'static str, Value);
+
 /// A `ParseError` about `call`.
 fn parse_error(call: &str, message: String) -> ParseError {
     ParseError {
@@ -270,7 +273,7 @@ fn parse_error(call: &str, message: String) -> ParseError {
 
 /// The syntax of a call: its canonical behavior name and its arguments, each matched to the
 /// behavior's parameter it fills (by name, or by position).
-fn parse_syntax(call: &str) -> Result<(&'static str, Vec<(&'static str, Value)>), ParseError> {
+fn parse_syntax(call: &str) -> Result<(&'static str, Vec<ParamValue>), ParseError> {
     let fail = |message: String| parse_error(call, message);
     let mut p = Parser { text: call, at: 0 };
     let name = p
@@ -286,7 +289,7 @@ fn parse_syntax(call: &str) -> Result<(&'static str, Vec<(&'static str, Value)>)
         return Err(fail(format!("expected '(' after {name}")));
     }
     let params = parameters(behavior);
-    let mut args: Vec<(&'static str, Value)> = Vec::new();
+    let mut args: Vec<ParamValue> = Vec::new();
     if !p.eat(')') {
         loop {
             let save = p.at;
@@ -351,7 +354,7 @@ fn parameter_alias<'k>(behavior: &str, key: &'k str) -> &'k str {
 /// A call's arguments by parameter, read as the types the behavior's fields need.
 struct Arguments<'a> {
     call: &'a str,
-    args: Vec<(&'static str, Value)>,
+    args: Vec<ParamValue>,
 }
 
 impl Arguments<'_> {
