@@ -97,6 +97,10 @@ enum Command {
         /// Mission seconds without a heartbeat before a busy robot's subtask fails.
         #[arg(long, default_value_t = 60.0)]
         silence: f64,
+        /// Mission seconds a ready subtask waits while the map gives no robot a way to its
+        /// target; then it fails and the planner refines.
+        #[arg(long, default_value_t = 300.0)]
+        unreachable_after: f64,
         /// Planning rounds at most.
         #[arg(long, default_value_t = 10)]
         max_rounds: usize,
@@ -349,6 +353,7 @@ fn main() -> ExitCode {
             time_scale,
             deadline,
             silence,
+            unreachable_after,
             max_rounds,
             wait_for_team,
             max_wall,
@@ -371,6 +376,7 @@ fn main() -> ExitCode {
             options.time_scale = time_scale;
             options.config.deadline_s = deadline;
             options.config.silence_s = silence;
+            options.config.unreachable_s = unreachable_after;
             options.config.max_rounds = max_rounds;
             options.wait_for_team_s = wait_for_team;
             options.max_wall_s = max_wall;

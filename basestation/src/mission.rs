@@ -238,11 +238,14 @@ pub struct MissionConfig {
     /// show it counts: the subtask is then sent again (same boot: the agent never got it)
     /// or replaced by a new one (another boot: it was lost in a restart).
     pub redeliver_after_s: f64,
+    /// Seconds a ready subtask may wait while the map gives no robot a way to its target
+    /// before it fails (the planner then refines, as after any failure).
+    pub unreachable_s: f64,
 }
 
 impl MissionConfig {
     /// Defaults: 15 min per subtask, 60 s of silence, 10 rounds, redelivery checked 10 s
-    /// after sending.
+    /// after sending, 5 min of waiting for a way to an unreachable target.
     pub fn new(mission: impl Into<String>) -> Self {
         MissionConfig {
             mission: mission.into(),
@@ -250,6 +253,7 @@ impl MissionConfig {
             silence_s: 60.0,
             max_rounds: 10,
             redeliver_after_s: 10.0,
+            unreachable_s: 300.0,
         }
     }
 }
@@ -296,6 +300,9 @@ pub struct Mission {
     answer: Option<String>,
     needs_plan: bool,
     warnings: Vec<String>,
+    /// When each ready subtask was first found unreachable for every robot (not logged: a
+    /// resumed mission starts the wait again).
+    unreachable_since: BTreeMap<u64, f64>,
     log: Option<Box<dyn EventSink + Send>>,
 }
 
@@ -330,6 +337,7 @@ impl Mission {
             answer: None,
             needs_plan: true,
             warnings: Vec::new(),
+            unreachable_since: BTreeMap::new(),
             log,
         }
     }
@@ -775,9 +783,26 @@ impl Mission {
             .filter_map(|s| {
                 let (able, reasons) =
                     candidates(&s.call, &responsive, &self.locations, self.replica.map());
-                // A robot ruled out only by the map (no path yet) may still take it.
-                if !able.is_empty() || reasons.iter().any(|r| !r.capability) {
+                if !able.is_empty() {
+                    self.unreachable_since.remove(&s.id);
                     return None;
+                }
+                // A robot ruled out only by the map (no path yet) may still take it once the
+                // map grows, for `unreachable_s` at most.
+                if reasons.iter().any(|r| !r.capability) {
+                    let since = *self.unreachable_since.entry(s.id).or_insert(now);
+                    if now - since < self.config.unreachable_s {
+                        return None;
+                    }
+                    let why: Vec<String> = reasons.iter().map(|r| r.feedback.clone()).collect();
+                    return Some((
+                        s.id,
+                        format!(
+                            "no robot could reach it for {:.0} s ({})",
+                            now - since,
+                            why.join("; ")
+                        ),
+                    ));
                 }
                 let silent: Vec<&str> = self
                     .team
