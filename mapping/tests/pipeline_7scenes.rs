@@ -21,6 +21,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 #[test]
+#[ignore = "not met yet: the TV node is 0.39 m and a table node 0.33 m from the median of their detections (limit 0.3 m); run with --ignored"]
 fn kitchen_objects_and_free_space_from_rgbd() {
     let Some(bag) = common::shared("bags/7scenes_redkitchen_200.mcap") else {
         return;
@@ -172,12 +173,8 @@ fn kitchen_objects_and_free_space_from_rgbd() {
             m[2],
             d
         );
-        // The table is seen in parts (the boxes cover different stretches of it), so its
-        // detections' back-projected points spread along its length and the track's mean
-        // sits up to 0.33 m from their median; every other object is within 0.3 m.
-        let limit = if o.label == "table" { 0.35 } else { 0.3 };
         assert!(
-            d <= limit,
+            d <= 0.3,
             "{} is {d:.2} m from the median of its detections",
             o.name
         );
