@@ -203,3 +203,26 @@ fn empty_question_and_empty_image_are_rejected() {
         Err(ModelError::BadImage { .. })
     ));
 }
+
+#[test]
+fn loopback_endpoints_are_recognised_for_the_no_proxy_rule() {
+    use models::openai::is_loopback;
+    for url in [
+        "http://127.0.0.1:8000/v1",
+        "http://127.3.2.1/v1",
+        "http://localhost:11434/v1",
+        "http://LOCALHOST/v1",
+        "http://[::1]:8000/v1",
+        "http://user:key@127.0.0.1:8000/v1",
+    ] {
+        assert!(is_loopback(url), "{url}");
+    }
+    for url in [
+        "https://api.openai.com/v1",
+        "http://10.0.0.5:8000/v1",
+        "http://localhost.example.com/v1",
+        "http://example.com/v1?next=http://127.0.0.1",
+    ] {
+        assert!(!is_loopback(url), "{url}");
+    }
+}
