@@ -1,0 +1,224 @@
+//! The whole onboard pipeline on one stream, side by side with the stream's real time:
+//! KITTI-size LiDAR clouds (the six real 124k-point KITTI scans, cycled) at 10 Hz plus a
+//! 640x480 RGB-D camera (the real 7-Scenes frames, cycled) at 5 Hz, poses from the 7-Scenes
+//! odometry. Everything runs on the calling thread (run it under `taskset -c 0`: one core):
+//! decoding, ground segmentation, grid, regions, YOLOX, localisation, tracking, object nodes.
+//!
+//! Reports: × real time, peak RSS, image-to-object-delta latency (from the colour message
+//! entering the pipeline to the batch its detections produced), YOLOX frame time. The
+//! Python onnxruntime reference (models/tests/fixtures/yolox_reference.py --bench) runs on
+//! the same frame in the same process tree right after, for the side-by-side ratio.
+//!
+//! `SECONDS=20 cargo bench -p mapping --bench onboard` (bench/onboard.sh pins it to core 0).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use bags::{
+    Bag, CameraInfo, CompressedImage, Image, MessageFilter, Odometry, PointCloud2, TfMessage, Time,
+};
+use mapping::pipeline::{OnboardPipeline, PipelineConfig, SensorMessage};
+use models::{DetectOptions, Detector, SessionOptions, Yolox};
+
+fn shared(rel: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(rel);
+    assert!(p.exists(), "bench input missing: {}", p.display());
+    p
+}
+
+fn all<T: bags::RosMessage>(bag: &Bag, topic: &str) -> Vec<T> {
+    bag.messages(&MessageFilter::all().topics([topic]))
+        .map(|m| m.decode_as::<T>().expect("bench input decodes"))
+        .collect()
+}
+
+fn set_stamp(h: &mut bags::Header, t: u64) {
+    h.stamp = Time::from_nanos(t);
+}
+
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            let l = s.lines().find(|l| l.starts_with("VmHWM:"))?.to_string();
+            l.split_whitespace().nth(1)?.parse::<f64>().ok()
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn main() {
+    let seconds: u64 = std::env::var("SECONDS_OF_DATA")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let kitti = Bag::open(shared("bags/kitti_00_000000-000005.mcap")).unwrap();
+    let scenes = Bag::open(shared("bags/7scenes_redkitchen_200.mcap")).unwrap();
+    let clouds: Vec<PointCloud2> = all(&kitti, "/velodyne_points");
+    let kitti_static: Vec<TfMessage> = all(&kitti, "/tf_static");
+    let colors: Vec<CompressedImage> = all(&scenes, "/camera/color/image_raw/compressed");
+    let depths: Vec<Image> = all(&scenes, "/camera/depth/image_raw");
+    let color_info: Vec<CameraInfo> = all(&scenes, "/camera/color/camera_info");
+    let depth_info: Vec<CameraInfo> = all(&scenes, "/camera/depth/camera_info");
+    let odom: Vec<Odometry> = all(&scenes, "/odom");
+    let scene_static: Vec<TfMessage> = all(&scenes, "/tf_static");
+    // KITTI's sensor tree hangs under its own base frame; the camera bag's robot is base_link.
+    let mut tf_static = kitti_static[0].clone();
+    for t in &mut tf_static.transforms {
+        if t.header.frame_id.trim_start_matches('/') != "base_link" {
+            t.header.frame_id = "base_link".into();
+        }
+    }
+    tf_static
+        .transforms
+        .extend(scene_static[0].transforms.iter().cloned());
+    let points = clouds[0].point_count();
+
+    let dir = shared("models/yolox");
+    let mut yolox = Yolox::from_dir(
+        &dir,
+        &SessionOptions {
+            intra_threads: Some(1),
+        },
+    )
+    .unwrap();
+    let labels: Vec<String> = ["chair", "diningtable", "cup", "tvmonitor"]
+        .map(String::from)
+        .into();
+    let mut pipeline = OnboardPipeline::new(PipelineConfig {
+        labels: labels.clone(),
+        detection_period: 0.19,
+        ..PipelineConfig::default()
+    })
+    .unwrap();
+    let opts = DetectOptions::default();
+
+    let t0 = 1_700_000_000_000_000_000u64;
+    let tick = 100_000_000u64; // 10 Hz
+    let ticks = seconds * 10;
+    // Poses first for every tick (as TF arrives ahead of the sensors on a robot).
+    pipeline.push("/tf_static", t0, SensorMessage::TfStatic(tf_static));
+    let started = Instant::now();
+    let mut latencies = Vec::new();
+    let mut detect_ms = Vec::new();
+    let mut object_batches = 0usize;
+    for k in 0..ticks {
+        let t = t0 + k * tick;
+        let i = k as usize % odom.len();
+        let mut o = odom[i].clone();
+        set_stamp(&mut o.header, t);
+        pipeline.push("/odom", t, SensorMessage::Odometry(o));
+        let mut c = clouds[k as usize % clouds.len()].clone();
+        set_stamp(&mut c.header, t);
+        pipeline.push("/velodyne_points", t, SensorMessage::PointCloud(c));
+        if k % 2 == 0 {
+            let mut ci = color_info[i].clone();
+            set_stamp(&mut ci.header, t);
+            let mut di = depth_info[i].clone();
+            set_stamp(&mut di.header, t);
+            let mut d = depths[i].clone();
+            set_stamp(&mut d.header, t);
+            let mut col = colors[i].clone();
+            set_stamp(&mut col.header, t);
+            let arrived = Instant::now();
+            pipeline.push("/camera/color/camera_info", t, SensorMessage::ColorInfo(ci));
+            pipeline.push("/camera/depth/camera_info", t, SensorMessage::DepthInfo(di));
+            pipeline.push("/camera/depth/image_raw", t, SensorMessage::DepthImage(d));
+            pipeline.push(
+                "/camera/color/image_raw/compressed",
+                t,
+                SensorMessage::ColorCompressed(col),
+            );
+            let d0 = Instant::now();
+            let out = pipeline.detect_now(&mut yolox as &mut dyn Detector, &opts);
+            detect_ms.push(d0.elapsed().as_secs_f64() * 1e3);
+            if !out.batches.is_empty() {
+                object_batches += 1;
+            }
+            latencies.push(arrived.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let out = pipeline.finish(t0 + ticks * tick);
+    let wall = started.elapsed().as_secs_f64();
+    let rss = peak_rss_mb();
+    let bag_s = ticks as f64 * 0.1;
+    let p95 = percentile(&mut latencies.clone(), 0.95);
+    let p50 = percentile(&mut latencies, 0.5);
+    let frame_ms = percentile(&mut detect_ms.clone(), 0.5);
+
+    // YOLOX alone on one frame, Rust and Python, same process tree and core.
+    let jpeg = std::env::temp_dir().join("onboard_bench_frame.jpg");
+    std::fs::write(&jpeg, &colors[0].data).unwrap();
+    let img = models::imaging::load_image(&jpeg).unwrap();
+    let n = 30;
+    let idx: Vec<usize> = labels
+        .iter()
+        .map(|l| yolox.class_index(l).unwrap())
+        .collect();
+    for _ in 0..3 {
+        yolox.detect_classes(&img, &idx, &opts).unwrap();
+    }
+    let s = Instant::now();
+    for _ in 0..n {
+        yolox.detect_classes(&img, &idx, &opts).unwrap();
+    }
+    let rust_ms = s.elapsed().as_secs_f64() * 1e3 / n as f64;
+    let script =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/tests/fixtures/yolox_reference.py");
+    let py = Command::new("python3")
+        .arg(&script)
+        .args([
+            dir.join("yolox_nano.onnx"),
+            jpeg.clone(),
+            dir.join("coco_classes.txt"),
+        ])
+        .arg(labels.join(","))
+        .args(["--bench", &n.to_string(), "--threads", "1"])
+        .env("OMP_NUM_THREADS", "1")
+        .output();
+    let py_ms = py.ok().filter(|o| o.status.success()).and_then(|o| {
+        let s = String::from_utf8_lossy(&o.stdout).to_string();
+        s.split(|c: char| !(c.is_ascii_digit() || c == '.'))
+            .filter_map(|t| t.parse::<f64>().ok())
+            .next_back()
+    });
+
+    println!(
+        "onboard pipeline, one thread: {points}-point clouds at 10 Hz + 640x480 RGB-D at 5 Hz, {bag_s:.0} s of data"
+    );
+    println!(
+        "  wall {wall:.2} s → {:.2}× real time (goal ≥ 3×)",
+        bag_s / wall
+    );
+    println!("  peak RSS {rss:.0} MB (goal ≤ 300)");
+    println!(
+        "  image → object delta latency p50 {p50:.0} ms, p95 {p95:.0} ms (goal ≤ 250); {object_batches} frames produced object batches"
+    );
+    println!("  detector step (decode + YOLOX + localise + track) median {frame_ms:.1} ms");
+    match py_ms {
+        Some(p) => println!(
+            "  YOLOX frame (640x480, pre + inference + post): rust {rust_ms:.1} ms, python onnxruntime {p:.1} ms, ratio {:.2} (goal ≤ 1.1)",
+            rust_ms / p
+        ),
+        None => println!(
+            "  YOLOX frame: rust {rust_ms:.1} ms; the Python reference did not run (scripts/setup.sh)"
+        ),
+    }
+    let objects = pipeline.map().objects().count();
+    println!(
+        "  map: {} regions, {objects} objects, {} batches; {} final-batch warnings",
+        pipeline.map().regions().count(),
+        pipeline.stats().batches,
+        out.warnings.len()
+    );
+}
