@@ -171,6 +171,7 @@ pub struct UgvMapper {
     repaired: usize,
     stats: MapperStats,
     bins: Vec<(f32, f32)>,
+    field: Option<Field>,
     slam: Option<SlamState>,
 }
 
@@ -207,6 +208,17 @@ struct KeptScan {
     ranges: Vec<f32>,
 }
 
+/// A cached scan-matching likelihood window.
+#[derive(Debug, Clone)]
+struct Field {
+    origin: (i32, i32),
+    n: usize,
+    values: Vec<f32>,
+    center: (f64, f64),
+    scans: usize,
+    max: f64,
+}
+
 const BINS: usize = 1440;
 /// A path sample at least this old (s) ...
 const REVISIT_AGE: f64 = 60.0;
@@ -220,8 +232,7 @@ impl UgvMapper {
             origin: "profile".into(),
             problem,
         })?;
-        let slam = profile.scan_matching;
-        let mapper = UgvMapper {
+        Ok(UgvMapper {
             grid: OccupancyGrid::new(profile.cell_size, profile.tile_cells, profile.max_tiles),
             graph: RegionGraph::new(profile.node_spacing),
             ground: GroundSegmenter::new(profile.ground.clone()),
@@ -243,19 +254,16 @@ impl UgvMapper {
             repaired: 0,
             stats: MapperStats::default(),
             bins: vec![(f32::INFINITY, 0.0); BINS],
+            field: None,
             slam: None,
             profile,
-        };
-        if slam {
-            mapper.with_slam(SlamParams::default())
-        } else {
-            Ok(mapper)
-        }
+        })
     }
 
     /// Maps planar scans with 2D SLAM (`params`): poses from scan-to-submap matching and
-    /// loop closure instead of the odometry; the grid, the driven path and the regions follow
-    /// each optimisation of the graph. Used when the profile asks for scan matching.
+    /// loop closure instead of the odometry (and instead of the grid scan matching of
+    /// `scan_matching`); the grid, the driven path and the regions follow each optimisation
+    /// of the graph.
     pub fn with_slam(mut self, params: SlamParams) -> Result<Self, UgvError> {
         let slam = Slam2d::new(params).map_err(|e| UgvError::Profile {
             origin: "slam".into(),
@@ -406,6 +414,29 @@ impl UgvMapper {
             // Only keyframes are drawn (a robot standing still adds no evidence); after an
             // optimisation the rebuilt grid holds this keyframe already.
             integrate = step.keyframe && !(step.optimized && self.follow_optimisation());
+        }
+        if let ScanData::Planar {
+            angle_min,
+            angle_increment,
+            range_min,
+            range_max,
+            ranges,
+        } = scan
+            && self.slam.is_none()
+            && self.profile.scan_matching
+            && self.stats.scans >= 10
+            && let Some(delta) = self.match_planar(
+                &pose,
+                angle_min,
+                angle_increment,
+                range_min,
+                range_max,
+                ranges,
+            )
+        {
+            pose = delta * pose;
+            self.correction = delta * self.correction;
+            self.stats.matched += 1;
         }
         let origin = (pose.translation.vector.x, pose.translation.vector.y);
         let used = match scan {
@@ -649,6 +680,110 @@ impl UgvMapper {
                 }
             }
         }
+    }
+
+    /// The correction (about the sensor) that best aligns the scan's hits with the grid's
+    /// obstacles, searched over ±0.15 m and ±2° then refined; `None` when the grid holds too
+    /// little to match against or no candidate is clearly better than no correction.
+    fn match_planar(
+        &mut self,
+        pose: &Isometry3<f64>,
+        angle_min: f32,
+        inc: f32,
+        range_min: f32,
+        range_max: f32,
+        ranges: &[f32],
+    ) -> Option<Isometry3<f64>> {
+        if !(angle_min.is_finite() && inc.is_finite()) {
+            return None;
+        }
+        let max = self.profile.max_range.min(range_max as f64);
+        let pts: Vec<(f64, f64)> = ranges
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| {
+                r.is_finite() && **r >= range_min && (**r as f64) < max && **r < range_max
+            })
+            .map(|(k, &r)| {
+                let a = (angle_min + inc * k as f32) as f64;
+                let v = pose.rotation * Vector3::new(r as f64 * a.cos(), r as f64 * a.sin(), 0.0);
+                (v.x, v.y)
+            })
+            .collect();
+        if pts.len() < 20 {
+            return None;
+        }
+        let c = self.grid.cell_size();
+        let o = (pose.translation.vector.x, pose.translation.vector.y);
+        // The likelihood field is rebuilt when the robot left its centre by a metre, or
+        // after 10 scans (it changes slowly).
+        let stale = self.field.as_ref().is_none_or(|f| {
+            f.scans >= 10 || (f.center.0 - o.0).hypot(f.center.1 - o.1) > 1.0 || f.max != max
+        });
+        if stale {
+            let half = max + 1.5;
+            let n = (2.0 * half / c).ceil() as usize;
+            let origin = self.grid.cell_of(o.0 - half, o.1 - half);
+            self.field = Some(Field {
+                origin,
+                n,
+                values: self.grid.likelihood(origin, n, n),
+                center: o,
+                scans: 0,
+                max,
+            });
+        }
+        let f = self.field.as_mut().expect("just built");
+        f.scans += 1;
+        let (origin, n, field) = (f.origin, f.n, &f.values);
+        let (x0, y0) = (origin.0 as f64 * c, origin.1 as f64 * c);
+        let score = |dx: f64, dy: f64, dth: f64| -> f64 {
+            let (s, co) = dth.sin_cos();
+            let mut sum = 0.0f32;
+            for &(px, py) in &pts {
+                let x = co * px - s * py + o.0 + dx;
+                let y = s * px + co * py + o.1 + dy;
+                let (i, j) = (((x - x0) / c) as isize, ((y - y0) / c) as isize);
+                if i >= 0 && j >= 0 && (i as usize) < n && (j as usize) < n {
+                    sum += field[j as usize * n + i as usize];
+                }
+            }
+            sum as f64
+        };
+        let base = score(0.0, 0.0, 0.0);
+        if base < 0.2 * pts.len() as f64 {
+            return None; // too little known around to match against
+        }
+        let mut best = (base, 0.0, 0.0, 0.0);
+        let search =
+            |best: &mut (f64, f64, f64, f64), step_xy: f64, k_xy: i32, step_th: f64, k_th: i32| {
+                let (_, bx, by, bt) = *best;
+                for it in -k_th..=k_th {
+                    for ix in -k_xy..=k_xy {
+                        for iy in -k_xy..=k_xy {
+                            let (dx, dy, dt) = (
+                                bx + ix as f64 * step_xy,
+                                by + iy as f64 * step_xy,
+                                bt + it as f64 * step_th,
+                            );
+                            let sc = score(dx, dy, dt);
+                            if sc > best.0 + 1e-9 {
+                                *best = (sc, dx, dy, dt);
+                            }
+                        }
+                    }
+                }
+            };
+        search(&mut best, 0.05, 3, 1f64.to_radians(), 2);
+        search(&mut best, 0.02, 1, 0.4f64.to_radians(), 1);
+        // Only a clear improvement moves the pose (corridors leave one direction free).
+        if best.0 < base + 0.03 * pts.len() as f64 {
+            return None;
+        }
+        let (_, dx, dy, dt) = best;
+        let about = Isometry3::translation(o.0, o.1, 0.0);
+        let rot = Isometry3::rotation(Vector3::new(0.0, 0.0, dt));
+        Some(Isometry3::translation(dx, dy, 0.0) * about * rot * about.inverse())
     }
 
     #[allow(clippy::too_many_arguments)]
