@@ -45,6 +45,10 @@ pub struct Topics {
     pub goal_pose: String,
     /// Nav2 `nav2_msgs/action/NavigateToPose` action.
     pub navigate_to_pose: String,
+    /// `tf2_msgs/TFMessage`, the dynamic transforms.
+    pub tf: String,
+    /// `tf2_msgs/TFMessage`, the static transforms (transient local): the sensors' mounts.
+    pub tf_static: String,
 }
 
 impl Default for Topics {
@@ -57,6 +61,8 @@ impl Default for Topics {
             cmd_vel: "cmd_vel".into(),
             goal_pose: "goal_pose".into(),
             navigate_to_pose: "navigate_to_pose".into(),
+            tf: "/tf".into(),
+            tf_static: "/tf_static".into(),
         }
     }
 }

@@ -129,7 +129,11 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
     let mut agent = Agent::new(p, prior(), dir.path(), Timing::default()).unwrap();
     agent.enable_free_space_mapper(0.3).unwrap();
     let cyclone = CycloneRobot::start(domain, "cyc_1", 90.0);
-    let step = |agent: &mut Agent, robot: &mut Ros2Robot, outcomes: &mut Vec<bool>| {
+    let mut logs = Vec::new();
+    let step = |agent: &mut Agent,
+                robot: &mut Ros2Robot,
+                outcomes: &mut Vec<bool>,
+                logs: &mut Vec<String>| {
         let scans = robot.advance(0.05);
         agent.map_scans(&scans, robot.time()).unwrap();
         agent.tick(robot).unwrap();
@@ -141,20 +145,21 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
         }
         for line in agent.take_log().into_iter().chain(robot.take_log()) {
             eprintln!("agent: {line}");
+            logs.push(line);
         }
     };
     let mut outcomes = Vec::new();
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(30) {
-        step(&mut agent, &mut robot, &mut outcomes);
+        step(&mut agent, &mut robot, &mut outcomes, &mut logs);
         let r = robot.received();
-        if r.odometry > 0 && r.scans > 0 && r.images > 0 {
+        if r.odometry > 0 && r.scans > 0 && r.images > 0 && r.tf > 0 {
             break;
         }
     }
     let r = robot.received();
     assert!(
-        r.odometry > 0 && r.scans > 0 && r.images > 0,
+        r.odometry > 0 && r.scans > 0 && r.images > 0 && r.tf > 0,
         "from Cyclone DDS: {r:?}"
     );
     let subtask = Subtask {
@@ -168,7 +173,7 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
         .unwrap();
     let t1 = Instant::now();
     while outcomes.is_empty() && t1.elapsed() < Duration::from_secs(60) {
-        step(&mut agent, &mut robot, &mut outcomes);
+        step(&mut agent, &mut robot, &mut outcomes, &mut logs);
     }
     assert_eq!(outcomes, vec![true], "the navigation did not succeed");
     std::thread::sleep(Duration::from_millis(300));
@@ -177,6 +182,8 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
         (pose[0] - 5.0).hypot(pose[1]) < 1.5,
         "the Cyclone robot ended at {pose:?}, not at the goal (5, 0)"
     );
+    // The laser's mount came from /tf_static (transient local).
+    assert!(robot.received().mounted > 0, "{:?}", robot.received());
     // Free space from the Cyclone scans: the mapper's regions.
     assert!(agent.stats().scans > 0 && agent.stats().mapper_batches > 0);
     let mapped = agent

@@ -6,7 +6,7 @@ It speaks ROS 2's DDS mapping itself: topic names `rt/<namespace>/<topic>`, type
 `<pkg>::msg::dds_::<Type>_`, XCDR1 (plain CDR) as rmw_cyclonedds does. A unicycle integrates
 `cmd_vel` (geometry_msgs/Twist) and publishes odometry (nav_msgs/Odometry in `map`), laser
 scans of a square room (sensor_msgs/LaserScan), TF (`map -> base_link` on /tf, `base_link ->
-camera` on /tf_static, transient local), and a colour camera with depth and CameraInfo.
+camera` and `base_link -> laser` on /tf_static, transient local), and a colour camera with depth and CameraInfo.
 
 Usage: cyclone_robot.py DOMAIN NAMESPACE SECONDS. Prints `pose X Y YAW` lines (about 5 Hz)
 and `cmd_vel N` (the number of velocity commands taken) at the end. Loopback only: set
@@ -218,7 +218,12 @@ def main():
             rotation=Quaternion(x=-0.5, y=0.5, z=-0.5, w=0.5),
         ),
     )
-    tf_static.write(TFMessage(transforms=[camera]))
+    laser = TransformStamped(
+        header=Header(frame_id="base_link"),
+        child_frame_id="laser",
+        transform=Transform(translation=Vector3(z=0.3)),
+    )
+    tf_static.write(TFMessage(transforms=[camera, laser]))
 
     x = y = yaw = 0.0
     v = w = 0.0
@@ -258,7 +263,7 @@ def main():
             ranges = [room_range(x, y, yaw - math.pi + i * inc) for i in range(n)]
             scan.write(
                 LaserScan(
-                    header=Header(stamp=stamp(now), frame_id="base_link"),
+                    header=Header(stamp=stamp(now), frame_id="laser"),
                     angle_min=-math.pi,
                     angle_max=math.pi - inc,
                     angle_increment=inc,

@@ -9,10 +9,11 @@
 
 pub mod msgs;
 
+use std::collections::BTreeSet;
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
-use bags::Pixels;
+use bags::{Pixels, TfBuffer};
 use models::{RgbImage, Vlm};
 use protocol::to_basestation::Pose2;
 use ros2_client::action::ActionClientQosPolicies;
@@ -26,7 +27,7 @@ use crate::profile::{AgentProfile, Navigation, Ros2Settings, Topics};
 use crate::robot::{Detection, Motion, Observation, RobotError, RobotInterface, Scan};
 use msgs::{
     Header, Image, LaserScan, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult,
-    Odometry, PointCloud2, Pose, PoseStamped, Twist, planar_twist, quaternion_from_yaw,
+    Odometry, PointCloud2, Pose, PoseStamped, TfMessage, Twist, planar_twist, quaternion_from_yaw,
     time_from_secs, yaw_of,
 };
 
@@ -53,6 +54,10 @@ pub struct Received {
     pub clouds: u64,
     /// `sensor_msgs/Image`.
     pub images: u64,
+    /// `tf2_msgs/TFMessage` on the dynamic and static topics.
+    pub tf: u64,
+    /// Scans and clouds placed through their TF mount (not the profile's height).
+    pub mounted: u64,
     /// Messages that failed to decode or convert (logged).
     pub bad: u64,
 }
@@ -105,6 +110,8 @@ pub struct Ros2Robot {
     scan: Option<Subscription<LaserScan>>,
     points: Option<Subscription<PointCloud2>>,
     image_sub: Option<Subscription<Image>>,
+    tf_sub: Option<Subscription<TfMessage>>,
+    tf_static_sub: Option<Subscription<TfMessage>>,
     cmd_vel: Publisher<Twist>,
     goal_pub: Option<Publisher<PoseStamped>>,
     nav: Option<NavClient>,
@@ -120,6 +127,11 @@ pub struct Ros2Robot {
     nav2_missing: bool,
     last_cmd: f64,
     vlm: Box<dyn Vlm + Send>,
+    tf: TfBuffer,
+    /// The body frame (odometry's `child_frame_id`).
+    base_frame: Option<String>,
+    /// Sensor frames already reported without a transform.
+    untransformed: BTreeSet<String>,
     received: Received,
     log: Vec<String>,
 }
@@ -146,6 +158,17 @@ fn reliable() -> QosProfile {
         })
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 10 })
+}
+
+/// Reliable, transient local, keep the last 100: `/tf_static` as `tf2_ros` publishes it, so
+/// the mounts published before the agent started still arrive.
+fn latched() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(20)),
+        })
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 100 })
 }
 
 /// Best effort, keep the last 10: matches both reliable and best-effort sensor writers.
@@ -259,6 +282,34 @@ impl Ros2Robot {
                 .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image)))?,
             )
         };
+        let tf_sub = if t.tf.is_empty() {
+            None
+        } else {
+            let tp = topic!("tf", t.tf, "tf2_msgs", "TFMessage", sensor());
+            Some(
+                node.create_subscription(
+                    &tp,
+                    Some(sensor().history(History::KeepLast { depth: 100 })),
+                )
+                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.tf)))?,
+            )
+        };
+        let tf_static_sub = if t.tf_static.is_empty() {
+            None
+        } else {
+            let tp = topic!("tf_static", t.tf_static, "tf2_msgs", "TFMessage", latched());
+            Some(
+                node.create_subscription(&tp, Some(latched()))
+                    .map_err(|e| fail(format!("subscribe {}: {e:?}", t.tf_static)))?,
+            )
+        };
+        let mut log = Vec::new();
+        if t.image.is_empty() {
+            log.push(
+                "no camera topic (topics.image is empty): free space is mapped, no objects"
+                    .to_string(),
+            );
+        }
         let cmd_topic = topic!("cmd_vel", t.cmd_vel, "geometry_msgs", "Twist", reliable());
         let cmd_vel = node
             .create_publisher(&cmd_topic, Some(reliable()))
@@ -323,6 +374,8 @@ impl Ros2Robot {
             scan,
             points,
             image_sub,
+            tf_sub,
+            tf_static_sub,
             cmd_vel,
             goal_pub,
             nav,
@@ -338,8 +391,11 @@ impl Ros2Robot {
             nav2_missing: false,
             last_cmd: f64::NEG_INFINITY,
             vlm,
+            tf: TfBuffer::new(1_000_000_000),
+            base_frame: None,
+            untransformed: BTreeSet::new(),
             received: Received::default(),
-            log: Vec::new(),
+            log,
         })
     }
 
@@ -422,6 +478,9 @@ impl Ros2Robot {
                         yaw: yaw_of(&p.orientation),
                     };
                     if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
+                        if !o.child_frame_id.is_empty() {
+                            self.base_frame = Some(o.child_frame_id.clone());
+                        }
                         self.pose = Some(pose);
                         self.received.odometry += 1;
                     } else {
@@ -434,6 +493,25 @@ impl Ros2Robot {
                     self.log
                         .push(format!("odometry {}: {e:?}", self.names.odom));
                     break;
+                }
+            }
+        }
+        for (sub, is_static) in [(&self.tf_sub, false), (&self.tf_static_sub, true)] {
+            let Some(sub) = sub else { continue };
+            loop {
+                match sub.take() {
+                    Ok(Some((m, _))) => {
+                        self.received.tf += 1;
+                        for t in &m.transforms {
+                            self.tf.add(t, is_static);
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        self.received.bad += 1;
+                        self.log.push(format!("tf: {e:?}"));
+                        break;
+                    }
                 }
             }
         }
@@ -482,11 +560,11 @@ impl Ros2Robot {
         let Some(pose) = self.pose else {
             return; // scans without a pose are of no use
         };
-        let height = self.settings.lidar_height;
         for s in scans {
             match s {
                 Ok(s) => {
                     self.received.scans += 1;
+                    let (pose, height) = self.sensor_pose(pose, &s.header.frame_id);
                     self.pending.push(Scan {
                         stamp: now,
                         pose,
@@ -506,9 +584,10 @@ impl Ros2Robot {
             }
         }
         for c in clouds {
-            match c.and_then(|c| cloud_points(&c)) {
-                Ok(cloud) => {
+            match c.and_then(|c| Ok((cloud_points(&c)?, c.header.frame_id))) {
+                Ok((cloud, frame)) => {
                     self.received.clouds += 1;
+                    let (pose, height) = self.sensor_pose(pose, &frame);
                     self.pending.push(Scan {
                         stamp: now,
                         pose,
@@ -529,6 +608,45 @@ impl Ros2Robot {
         }
         if let Some(last) = self.pending.last() {
             self.latest_scan = Some(last.clone());
+        }
+    }
+}
+
+impl Ros2Robot {
+    /// The pose in the map frame and height above the ground of sensor `frame`, from the body
+    /// pose and the TF mount `base ← frame`. Without that transform (no TF, or the frame is the
+    /// body itself), the body pose and the profile's `ros2.lidar_height`; said once per frame.
+    fn sensor_pose(&mut self, body: Pose2, frame: &str) -> (Pose2, f64) {
+        let fallback = (body, self.settings.lidar_height);
+        let Some(base) = self.base_frame.clone() else {
+            return fallback;
+        };
+        let frame = frame.trim_start_matches('/');
+        if frame.is_empty() || frame == base.trim_start_matches('/') {
+            return fallback;
+        }
+        match self.tf.lookup(&base, frame, 0) {
+            Ok(mount) => {
+                self.received.mounted += 1;
+                let t = mount.translation.vector;
+                let (s, c) = body.yaw.sin_cos();
+                let (_, _, yaw) = mount.rotation.euler_angles();
+                let pose = Pose2 {
+                    x: body.x + c * t.x - s * t.y,
+                    y: body.y + s * t.x + c * t.y,
+                    yaw: wrap(body.yaw + yaw),
+                };
+                (pose, t.z)
+            }
+            Err(e) => {
+                if self.untransformed.insert(frame.to_string()) {
+                    self.log.push(format!(
+                        "no TF mount {base} ← {frame} ({e}): its scans are placed at the body pose, {:.2} m up (ros2.lidar_height)",
+                        self.settings.lidar_height
+                    ));
+                }
+                fallback
+            }
         }
     }
 }
