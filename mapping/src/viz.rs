@@ -225,6 +225,10 @@ mod tests {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/priors/perch.json");
         if !p.exists() {
             eprintln!("SKIP: prior map {} is missing", p.display());
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
             return;
         }
         let map = semantic_map::read_prior_map_file(&p).unwrap();
