@@ -257,6 +257,12 @@ proptest! {
             3 => format!("uav_map(region_node='{node}')"),
             _ => format!("uav_explore_to(x={x}, y={y})"),
         };
+        // A query of blanks only is refused by name; every other call prints back to itself.
+        if which == 1 && query.trim().is_empty() {
+            let err = BehaviorCall::parse(&call).unwrap_err();
+            prop_assert_eq!(err.message, "argument \"query\" is empty");
+            return Ok(());
+        }
         let parsed = BehaviorCall::parse(&call).unwrap();
         let again = BehaviorCall::parse(&parsed.to_string()).unwrap();
         prop_assert_eq!(again, parsed);
