@@ -30,6 +30,7 @@
 //! pipeline's own map ([`OnboardPipeline::map`]) before it is returned.
 
 mod camera;
+mod located;
 mod worker;
 
 use std::collections::BTreeMap;
@@ -52,6 +53,7 @@ use crate::objects::{
 use crate::ugv::{CellState, MapWarning, RobotProfile, ScanData, UgvError, UgvMapper};
 
 pub use camera::DepthScanConfig;
+pub use located::{LocatedDetection, LocatedFrame};
 pub use worker::{DetectorWorker, WorkerResult};
 
 /// One time-stamped sensor message, tagged with the role it plays. The caller maps its
