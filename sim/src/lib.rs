@@ -36,6 +36,7 @@ pub mod record;
 pub mod sensors;
 pub mod sim;
 pub mod truth;
+pub mod vlm;
 pub mod world;
 
 pub use check::{MapCheck, check_map, truth_trajectory};

@@ -100,7 +100,8 @@ pub struct VlmAnswer {
     pub visible: bool,
     /// The answer text.
     pub answer: String,
-    /// The object's attributes whose key or value matches a word of the query.
+    /// The object's attributes whose key or value shares a stem with a word of the query
+    /// (empty when none did and the answer lists every attribute).
     pub relevant: BTreeMap<String, serde_json::Value>,
 }
 
@@ -793,9 +794,10 @@ impl World {
         }
     }
 
-    /// Asks the simulated VLM about `object` as robot `id` sees it: the answer comes from the
-    /// object's description and attributes when the robot has a camera (or overhead camera),
-    /// is within 10 m (40 m from the air) and has a line of sight.
+    /// Asks the simulated VLM about `object` as robot `id` sees it: when the robot has a camera
+    /// (or overhead camera), is within 10 m (40 m from the air) and has a line of sight, the
+    /// answer is what the world holds about the object ([`crate::vlm::describe`]: label,
+    /// description, the attributes relevant to `query`), never the query's own words.
     pub fn vlm(&self, id: RobotId, object: &str, query: &str) -> Result<VlmAnswer, SimError> {
         let r = &self.robots[id.0];
         let Some(index) = self.spec.objects.iter().position(|o| o.name == object) else {
@@ -834,64 +836,14 @@ impl World {
         if !sensors::line_of_sight(&self.spec, &self.scene, eye, index, self.time()) {
             return no(format!("{} is out of sight", o.name));
         }
-        // Query words, crudely stemmed ("damaged" matches "damage", "leaks" matches "leaking").
-        let words: Vec<String> = query
-            .to_lowercase()
-            .split(|c: char| !c.is_alphanumeric())
-            .filter(|w| w.len() > 2 && !STOP_WORDS.contains(w))
-            .map(|w| {
-                let mut w = w.to_string();
-                for suffix in ["ing", "ed", "es", "s"] {
-                    if w.len() > suffix.len() + 3 && w.ends_with(suffix) {
-                        w.truncate(w.len() - suffix.len());
-                        break;
-                    }
-                }
-                w
-            })
-            .collect();
-        let relevant: BTreeMap<String, serde_json::Value> = o
-            .attributes
-            .iter()
-            .filter(|(k, v)| {
-                let text = format!("{} {}", k.to_lowercase(), v.to_string().to_lowercase());
-                words.iter().any(|w| text.contains(w.as_str()))
-            })
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect();
-        let attrs = |m: &BTreeMap<String, serde_json::Value>| {
-            m.iter()
-                .map(|(k, v)| match v {
-                    serde_json::Value::String(s) => format!("{k}: {s}"),
-                    other => format!("{k}: {other}"),
-                })
-                .collect::<Vec<_>>()
-                .join("; ")
-        };
-        let mut answer = format!("A {}", o.label);
-        if !o.description.is_empty() {
-            answer += &format!(": {}", o.description.trim_end_matches('.'));
-        }
-        answer += ".";
-        if !relevant.is_empty() {
-            answer += &format!(" Regarding \"{query}\": {}.", attrs(&relevant));
-        } else if !o.attributes.is_empty() {
-            answer += &format!(
-                " Nothing specific to \"{query}\"; observed: {}.",
-                attrs(&o.attributes)
-            );
-        }
+        let described = crate::vlm::describe(o, query);
         Ok(VlmAnswer {
             visible: true,
-            answer,
-            relevant,
+            answer: described.text,
+            relevant: described.relevant,
         })
     }
 }
-
-const STOP_WORDS: [&str; 12] = [
-    "the", "and", "any", "are", "for", "has", "does", "there", "this", "that", "with", "what",
-];
 
 fn odometry(stamp: u64, frame: &str, p: [f64; 3], yaw: f64, v: f64, w: f64) -> Odometry {
     let mut pc = [0.0; 36];
