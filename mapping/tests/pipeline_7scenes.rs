@@ -21,7 +21,6 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 #[test]
-#[ignore = "not met yet: the TV node is 0.39 m and a table node 0.33 m from the median of their detections (limit 0.3 m); run with --ignored"]
 fn kitchen_objects_and_free_space_from_rgbd() {
     let Some(bag) = common::shared("bags/7scenes_redkitchen_200.mcap") else {
         return;
@@ -136,6 +135,7 @@ fn kitchen_objects_and_free_space_from_rgbd() {
     let dist = |a: &[f64; 3], b: &[f64; 3]| {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
     };
+    let mut too_far = Vec::new();
     for o in &objects {
         let at = [o.position.x, o.position.y, o.position.z.unwrap_or(0.0)];
         let mine: Vec<&[f64; 3]> = obs
@@ -173,12 +173,15 @@ fn kitchen_objects_and_free_space_from_rgbd() {
             m[2],
             d
         );
-        assert!(
-            d <= 0.3,
-            "{} is {d:.2} m from the median of its detections",
-            o.name
-        );
+        if d > 0.3 {
+            too_far.push(format!("{} ({d:.2} m)", o.name));
+        }
     }
+    assert!(
+        too_far.is_empty(),
+        "farther than 0.3 m from the median of their detections: {}",
+        too_far.join(", ")
+    );
     // Object–region visibility edges, and the delta stream rebuilds the same map.
     assert!(map.object_connections().count() >= 1);
     let mut rebuilt = SemanticMap::new();

@@ -10,6 +10,10 @@
 //! are dropped. With `max_hypotheses = 1` (or `n_scan = 0`) the tracker is global nearest
 //! neighbour.
 //!
+//! A track's state (Kalman mean and variance per axis) gates and scores associations; the
+//! position it reports is the per-axis median of its associated observations, robust to the
+//! early and partial views that drag a filtered mean.
+//!
 //! Track management: a new track is tentative; it is confirmed after `confirm_hits` (M) hits
 //! within its first `confirm_window` (N) frames in view, else dropped. Confirmed tracks of
 //! the same label closer than `merge_distance` are merged. A confirmed track missed
@@ -250,6 +254,91 @@ struct Track {
     /// Track score (log-likelihood ratio), nats.
     score: f64,
     labels: Vec<LabelEvidence>,
+    /// The associated observations' positions, the published position's support.
+    support: Support,
+}
+
+/// Most positions a track's [`Support`] holds.
+pub const SUPPORT_CAP: usize = 256;
+
+/// A bounded sample of the positions associated with a track, uniform over its life: every
+/// `stride`-th position is kept; when [`SUPPORT_CAP`] are held, every second one is dropped
+/// and the stride doubles. Its per-axis median is the published position, so early views and
+/// partial views (the visible part of a table or a TV moves with the viewpoint) weigh no more
+/// than their share of the observations, as they would in the Kalman mean.
+#[derive(Debug, Clone, PartialEq)]
+struct Support {
+    points: Vec<[f64; 3]>,
+    stride: u32,
+    offered: u32,
+}
+
+impl Support {
+    fn new(first: [f64; 3]) -> Self {
+        Support {
+            points: vec![first],
+            stride: 1,
+            offered: 1,
+        }
+    }
+
+    fn push(&mut self, p: [f64; 3]) {
+        if self.offered % self.stride == 0 {
+            self.points.push(p);
+            if self.points.len() >= SUPPORT_CAP {
+                self.thin();
+            }
+        }
+        self.offered = self.offered.wrapping_add(1);
+    }
+
+    /// Keeps every second position and doubles the stride.
+    fn thin(&mut self) {
+        let mut i = 0;
+        self.points.retain(|_| {
+            i += 1;
+            i % 2 == 1
+        });
+        self.stride = self.stride.saturating_mul(2);
+    }
+
+    /// Takes in another track's sample (a merge), thinning to stay within the cap.
+    fn absorb(&mut self, other: &Support) {
+        self.points.extend_from_slice(&other.points);
+        self.stride = self.stride.max(other.stride);
+        self.offered = self.offered.wrapping_add(other.offered);
+        while self.points.len() >= SUPPORT_CAP {
+            self.thin();
+        }
+    }
+
+    /// Per-axis median of the sample (`None` when empty).
+    fn median(&self) -> Option<[f64; 3]> {
+        if self.points.is_empty() {
+            return None;
+        }
+        let mut out = [0.0; 3];
+        let mut v: Vec<f64> = Vec::with_capacity(self.points.len());
+        for (k, o) in out.iter_mut().enumerate() {
+            v.clear();
+            v.extend(self.points.iter().map(|p| p[k]));
+            *o = median_of(&mut v);
+        }
+        Some(out)
+    }
+}
+
+/// The median of `v` (mean of the middle two for an even count); `v` is reordered.
+fn median_of(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    let (_, hi, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    let hi = *hi;
+    if n % 2 == 1 {
+        hi
+    } else {
+        let lo = v[..n / 2].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        0.5 * (lo + hi)
+    }
 }
 
 impl Track {
@@ -267,6 +356,12 @@ impl Track {
     fn predicted_var(&self, stamp: f64, q: f64) -> [f64; 3] {
         let dt = (stamp - self.t_update).max(0.0);
         self.p.map(|p| p + q * dt)
+    }
+
+    /// The published position: the median of the associated observations (the filtered
+    /// mean only while there are none).
+    fn position(&self) -> [f64; 3] {
+        self.support.median().unwrap_or(self.x)
     }
 }
 
@@ -288,9 +383,10 @@ pub struct TrackView {
     pub label: String,
     /// The detector class last seen with that label.
     pub class: String,
-    /// Estimated position in the map frame, metres.
+    /// Estimated position in the map frame, metres: the per-axis median of the associated
+    /// observations (a bounded sample uniform over the track's life, [`SUPPORT_CAP`]).
     pub point_in_map: [f64; 3],
-    /// Per-axis standard deviation of the estimate, metres.
+    /// Per-axis standard deviation of the filtered estimate that gates associations, metres.
     pub sigma: [f64; 3],
     /// Confidence of the dominant label, in [0, 1].
     pub confidence: f64,
@@ -930,6 +1026,7 @@ impl Tracker {
                     tm.x[k] += gain * (o.point_in_map[k] - tm.x[k]);
                     tm.p[k] = (1.0 - gain) * p[k];
                 }
+                tm.support.push(o.point_in_map);
                 tm.t_update = stamp;
                 tm.hits += 1;
                 tm.misses_in_a_row = 0;
@@ -990,6 +1087,7 @@ impl Tracker {
                         hits: 1,
                         score_sum: o.score as f64,
                     }],
+                    support: Support::new(o.point_in_map),
                 };
                 if cfg.confirm_hits <= 1 && cfg.confirm_score <= 0.0 {
                     t.status = TrackStatus::Confirmed;
@@ -1043,7 +1141,7 @@ impl Tracker {
             status: t.status,
             label: self.names[d.label as usize].clone(),
             class: self.names[d.class as usize].clone(),
-            point_in_map: t.x,
+            point_in_map: t.position(),
             sigma: t.p.map(f64::sqrt),
             confidence: (d.score_sum / frames).min(1.0),
             label_confidence,
@@ -1075,7 +1173,7 @@ fn merge_duplicates(
         .map(|&i| h.tracks[i].sigma_meas)
         .fold(0.0, f64::max);
     let radius = cfg.merge_distance.max(cfg.merge_sigmas * smax);
-    let points: Vec<[f64; 3]> = idx.iter().map(|&i| h.tracks[i].x).collect();
+    let points: Vec<[f64; 3]> = idx.iter().map(|&i| h.tracks[i].position()).collect();
     let Ok(tree) = ImmutableKdTree::<f64, 3>::new_from_slice(&points) else {
         return Vec::new();
     };
@@ -1124,6 +1222,7 @@ fn merge_duplicates(
                 / (t.hits + other.hits).max(1) as f64;
             t.hits += other.hits;
             t.score = t.score.max(other.score);
+            t.support.absorb(&other.support);
             for e in other.labels {
                 match t.labels.iter_mut().find(|x| x.label == e.label) {
                     Some(x) => {
@@ -1145,4 +1244,84 @@ fn merge_duplicates(
         });
     }
     merges
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(p: [f64; 3]) -> Observation {
+        Observation {
+            label: "table".into(),
+            class: String::new(),
+            score: 0.9,
+            point_in_map: p,
+            sigma: Some([0.3; 3]),
+        }
+    }
+
+    #[test]
+    fn support_stays_bounded_and_uniform_over_time() {
+        let mut s = Support::new([0.0; 3]);
+        for i in 1..10_000 {
+            s.push([i as f64, 0.0, 0.0]);
+        }
+        assert!(s.points.len() < SUPPORT_CAP, "{}", s.points.len());
+        assert!(s.points.len() >= SUPPORT_CAP / 2, "{}", s.points.len());
+        // Kept positions are every stride-th one, from the first on.
+        for (k, p) in s.points.iter().enumerate() {
+            assert_eq!(p[0], (k as u32 * s.stride) as f64);
+        }
+        let m = s.median().unwrap()[0];
+        assert!((m - 5_000.0).abs() < 100.0, "median {m}");
+    }
+
+    #[test]
+    fn support_absorbs_within_the_cap() {
+        let mut a = Support::new([0.0; 3]);
+        let mut b = Support::new([10.0; 3]);
+        for _ in 0..300 {
+            a.push([0.0; 3]);
+            b.push([10.0; 3]);
+        }
+        a.absorb(&b);
+        assert!(a.points.len() < SUPPORT_CAP);
+        assert!(a.points.iter().any(|p| p[0] == 10.0));
+        assert!(a.points.iter().any(|p| p[0] == 0.0));
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median_of(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median_of(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median_of(&mut [7.0]), 7.0);
+    }
+
+    /// The first views of a large object see one end of it; the published position is the
+    /// median of all views, not the filtered mean those first views pull towards them.
+    #[test]
+    fn published_position_is_the_median_of_the_observations() {
+        let config = TrackerConfig {
+            process_noise: 0.05,
+            ..TrackerConfig::default()
+        };
+        let mut t = Tracker::new(config, &["table".to_string()]).unwrap();
+        let mut xs = Vec::new();
+        for i in 0..40 {
+            // Eight views of the near end at x = 0.6, then the middle at x = 1.0 ± 0.1.
+            let x = if i < 8 {
+                0.6
+            } else {
+                1.0 + 0.1 * ((i % 5) as f64 - 2.0) / 2.0
+            };
+            xs.push(x);
+            t.update(i as f64 * 0.2, &[obs([x, 0.0, 0.7])]).unwrap();
+        }
+        let tracks = t.tracks();
+        assert_eq!(tracks.len(), 1, "{tracks:?}");
+        let want = median_of(&mut xs);
+        let got = tracks[0].point_in_map[0];
+        assert!((got - want).abs() < 1e-9, "x {got}, median {want}");
+        assert_eq!(tracks[0].point_in_map[1], 0.0);
+    }
 }

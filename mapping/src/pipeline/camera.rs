@@ -148,6 +148,24 @@ struct ColorFrame {
     odom_from_camera: Isometry3<f64>,
 }
 
+/// The measurement σ of a localised box, per axis: the depth sensor's, growing with range
+/// (`at_1m · max(1, depth)`), and in quadrature `extent_fraction` of the box's metric extent:
+/// a box's back-projected point is the centre of the part in view, which moves over a large
+/// object (a table, a TV) as the viewpoint changes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct MeasurementNoise {
+    pub(super) at_1m: f64,
+    pub(super) extent_fraction: f64,
+}
+
+impl MeasurementNoise {
+    fn sigma(&self, depth: f64, extent_m: f64) -> f64 {
+        let range = self.at_1m * depth.max(1.0);
+        let extent = self.extent_fraction * extent_m;
+        range.hypot(extent)
+    }
+}
+
 /// How an offered frame's boxes are localised.
 enum Geometry {
     Depth(DepthFrame),
@@ -174,7 +192,7 @@ impl PendingFrame {
         &self,
         d: &FrameDetections,
         opts: &LocalizeOptions,
-        sigma_at_1m: f64,
+        noise: &MeasurementNoise,
     ) -> Result<(Vec<Observation>, Vec<(Observation, String)>), String> {
         let mut obs = Vec::new();
         let mut described = Vec::new();
@@ -220,7 +238,7 @@ impl PendingFrame {
             let Some((point_in_map, depth)) = at else {
                 continue;
             };
-            let s = sigma_at_1m * depth.max(1.0);
+            let s = noise.sigma(depth, self.extent_m(det.box_xyxy, depth));
             let o = Observation {
                 label: det.label.clone(),
                 class: det.class.clone(),
@@ -236,6 +254,14 @@ impl PendingFrame {
             obs.push(o);
         }
         Ok((obs, described))
+    }
+
+    /// The larger metric side of a box (colour pixels) at `depth` metres.
+    fn extent_m(&self, b: [f32; 4], depth: f64) -> f64 {
+        let w = (b[2] - b[0]).max(0.0) as f64 / self.k.fx;
+        let h = (b[3] - b[1]).max(0.0) as f64 / self.k.fy;
+        let e = w.max(h) * depth;
+        if e.is_finite() { e } else { 0.0 }
     }
 
     /// What the camera could see from this frame (for the tracker's miss counting).
@@ -707,5 +733,22 @@ impl OnboardPipeline {
             },
         );
         self.scan_done(topic, frame.stamp_ns, warnings, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MeasurementNoise;
+
+    #[test]
+    fn measurement_sigma_grows_with_range_and_extent() {
+        let n = MeasurementNoise {
+            at_1m: 0.1,
+            extent_fraction: 0.25,
+        };
+        assert!((n.sigma(0.5, 0.0) - 0.1).abs() < 1e-12);
+        assert!((n.sigma(3.0, 0.0) - 0.3).abs() < 1e-12);
+        // A 1.2 m table seen at 1 m: the part in view may be anywhere along it.
+        assert!((n.sigma(1.0, 1.2) - 0.1f64.hypot(0.3)).abs() < 1e-12);
     }
 }

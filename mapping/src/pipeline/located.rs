@@ -97,9 +97,7 @@ impl OnboardPipeline {
         let mut described = Vec::new();
         for (i, d) in f.detections.iter().enumerate() {
             let p = d.position_camera;
-            let s = d
-                .sigma
-                .unwrap_or(self.config.sigma_at_1m * p[2].max(1.0));
+            let s = d.sigma.unwrap_or(self.config.sigma_at_1m * p[2].max(1.0));
             if !(p.iter().all(|v| v.is_finite()) && p[2] > 0.0 && s.is_finite() && s > 0.0) {
                 out.warnings.push(warn(format!(
                     "detection [{i}] ({:?}) at {p:?} with σ {s} is not in front of the camera; skipped",

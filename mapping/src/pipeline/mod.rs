@@ -232,6 +232,11 @@ pub struct PipelineConfig {
     pub localize: LocalizeOptions,
     /// Measurement σ of a localised detection at 1 m, growing with depth (m).
     pub sigma_at_1m: f64,
+    /// Share of a box's metric extent (its larger side at its depth) added in quadrature to
+    /// the measurement σ: the back-projected point of a box is the centre of the part in
+    /// view, which moves over a large object as the view changes (default 0.25, about the
+    /// σ of a uniform spread over the extent, 1/√12).
+    pub extent_sigma: f64,
     /// Frames offered for detection and not answered yet, at most (oldest dropped).
     pub max_pending: usize,
 }
@@ -253,6 +258,7 @@ impl Default for PipelineConfig {
                 ..LocalizeOptions::default()
             },
             sigma_at_1m: 0.1,
+            extent_sigma: 0.25,
             max_pending: 4,
         }
     }
@@ -357,6 +363,7 @@ impl OnboardPipeline {
             ("detection_period", config.detection_period),
             ("depth_tolerance", config.depth_tolerance),
             ("sigma_at_1m", config.sigma_at_1m),
+            ("extent_sigma", config.extent_sigma),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(field, format!("{v} must be a finite number ≥ 0")));
@@ -547,7 +554,7 @@ impl OnboardPipeline {
             return out;
         }
         let (observations, described) =
-            match frame.observations(&d, &self.config.localize, self.config.sigma_at_1m) {
+            match frame.observations(&d, &self.config.localize, &self.measurement_noise()) {
                 Ok(o) => o,
                 Err(e) => {
                     out.warnings.push(PipelineWarning {
@@ -582,6 +589,13 @@ impl OnboardPipeline {
         self.describe(&described);
         self.publish_objects(stamp, &frame.topic, d.stamp_ns, &mut out);
         out
+    }
+
+    fn measurement_noise(&self) -> camera::MeasurementNoise {
+        camera::MeasurementNoise {
+            at_1m: self.config.sigma_at_1m,
+            extent_fraction: self.config.extent_sigma,
+        }
     }
 
     /// Runs `detector` on the waiting frame (if any) on this thread and adds its result.
