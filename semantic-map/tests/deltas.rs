@@ -87,6 +87,44 @@ fn same_name_from_two_robots_keeps_the_newest_fields_in_either_order() {
     assert_eq!(barrel.first_seen, Some(5.0), "first_seen is the minimum");
 }
 
+/// Robots' clocks differ: a sighting stamped before another robot's first sighting must not
+/// leave `last_seen` before `first_seen` (a map no snapshot could carry), in any order.
+#[test]
+fn last_seen_never_precedes_first_seen_in_any_order() {
+    let mut a = Node::object("barrel_0", 1.0, 1.0);
+    a.first_seen = Some(4.0);
+    let mut b = Node::object("barrel_0", 1.0, 1.0);
+    b.first_seen = Some(2.0);
+    let x = add("spot_1", 1, 4.0, vec![a]);
+    let y = add("jackal_1", 1, 2.0, vec![b]);
+    let z = DeltaBatch::new("husky_1", 1, 0.0).with(DeltaOp::UpdateNodeAttributes(vec![
+        NodeUpdate {
+            name: "barrel_0".into(),
+            last_seen: Some(0.0),
+            ..NodeUpdate::default()
+        },
+    ]));
+    let orders = [[&x, &y, &z], [&x, &z, &y], [&y, &x, &z], [&y, &z, &x]];
+    let maps: Vec<SemanticMap> = orders
+        .iter()
+        .map(|order| {
+            let mut m = common::triage();
+            for b in order {
+                m.apply(b).unwrap();
+            }
+            m
+        })
+        .collect();
+    for m in &maps[1..] {
+        assert_eq!(m, &maps[0]);
+    }
+    let barrel = maps[0].node("barrel_0").unwrap();
+    assert_eq!((barrel.first_seen, barrel.last_seen), (Some(2.0), Some(4.0)));
+    // The merged map survives its own serialised form.
+    let bytes = postcard::to_allocvec(&maps[0]).unwrap();
+    assert_eq!(postcard::from_bytes::<SemanticMap>(&bytes).unwrap(), maps[0]);
+}
+
 #[test]
 fn remove_versus_add_is_order_independent() {
     let person = |stamp| {
