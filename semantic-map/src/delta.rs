@@ -9,7 +9,9 @@
 //!
 //! - *Same name from two robots* (`add_nodes`): the node exists once; each field (position,
 //!   label, description, confidence, observing robot) and each attribute key keeps the value of
-//!   the newest write; `first_seen` is the minimum and `last_seen` the maximum of all writes.
+//!   the newest write; `first_seen` is the minimum of all writes and `last_seen` the maximum of
+//!   all `last_seen` and `first_seen` writes (a node first seen at `t` was seen at `t`), so
+//!   `first_seen ≤ last_seen` holds in every arrival order.
 //!   Optional fields an add leaves out (`description`, `confidence`, `robot`) are not erased.
 //! - *Racing attribute updates*: per key, the newest write wins; a `null` value deletes the key
 //!   and the deletion is versioned like a write.
@@ -344,6 +346,7 @@ impl SemanticMap {
         if fresh.label.is_empty() {
             fresh.label = label_from_name(&fresh.name);
         }
+        fresh.last_seen = max_option(fresh.last_seen, fresh.first_seen);
         let Some(existing) = self.nodes.get(&node.name) else {
             let versions = NodeVersions::created(&fresh, v);
             self.put_node(
