@@ -387,138 +387,9 @@ impl Mission {
     fn apply(&mut self, event: &Event) -> Vec<(String, to_agent::Message)> {
         let mut out = Vec::new();
         match event {
-            Event::Inbound { at, message } => {
-                let robot = message.robot().to_string();
-                self.last_heard.insert(robot.clone(), *at);
-                self.silent_robots.remove(&robot);
-                match message {
-                    to_basestation::Message::Announce(a) => {
-                        self.boots.insert(robot.clone(), a.boot);
-                    }
-                    // Snapshots are logged as `Adopted` (see `receive`).
-                    to_basestation::Message::Snapshot(_) => {}
-                    to_basestation::Message::Heartbeat(h) => {
-                        if let Some(region) = &h.region {
-                            self.locations.insert(robot.clone(), region.clone());
-                        }
-                        self.boots.insert(robot.clone(), h.boot);
-                        self.beats.insert(
-                            robot.clone(),
-                            Beat {
-                                at: *at,
-                                boot: h.boot,
-                                idle: h.state == to_basestation::AgentState::Idle,
-                                subtask: h.subtask,
-                                queued: h.queued,
-                                unacked_outcomes: h.unacked[1],
-                            },
-                        );
-                    }
-                    to_basestation::Message::Deltas(envelope) => {
-                        let batch = envelope.batch.clone();
-                        match self.replica.receive(batch.clone()) {
-                            Ok(Receipt::Applied { .. }) => self.updates.push(batch),
-                            Ok(Receipt::Gap {
-                                first_missing,
-                                last_missing,
-                            }) => out.push((
-                                robot.clone(),
-                                to_agent::Message::Resend {
-                                    stream: Stream::Deltas,
-                                    from: first_missing,
-                                    to: last_missing,
-                                },
-                            )),
-                            Ok(_) => {}
-                            Err(e) => self.warnings.push(format!("rejected {e}")),
-                        }
-                        if let Some(location) = self.replica.map().robot_location(&robot) {
-                            self.locations.insert(robot.clone(), location.to_string());
-                        }
-                        let up_to = self.replica.applied_seq(&robot);
-                        out.push((
-                            robot,
-                            to_agent::Message::Ack(Ack {
-                                stream: Stream::Deltas,
-                                up_to,
-                            }),
-                        ));
-                    }
-                    to_basestation::Message::Outcome(report) => {
-                        let next = self.outcome_seqs.get(&robot).copied().unwrap_or(0) + 1;
-                        if report.seq == next {
-                            self.outcome_seqs.insert(robot.clone(), report.seq);
-                            self.finish(report.subtask, report.outcome());
-                        }
-                        let up_to = self.outcome_seqs.get(&robot).copied().unwrap_or(0);
-                        out.push((
-                            robot,
-                            to_agent::Message::Ack(Ack {
-                                stream: Stream::Outcomes,
-                                up_to,
-                            }),
-                        ));
-                    }
-                }
-            }
-            Event::Planned { output, .. } => {
-                self.round += 1;
-                self.needs_plan = false;
-                self.updates.clear();
-                if !output.mission_answer.trim().is_empty() {
-                    self.answer = Some(output.mission_answer.trim().to_string());
-                }
-                if let Ok(plan) = plan_from_output(output) {
-                    let first = self.next_id;
-                    for (i, call) in plan.tasks.iter().enumerate() {
-                        let after = plan
-                            .dependencies
-                            .iter()
-                            .filter(|(_, d)| *d == i)
-                            .map(|(p, _)| first + *p as u64)
-                            .collect();
-                        self.subtasks.push(Subtask {
-                            id: first + i as u64,
-                            call: call.clone(),
-                            after,
-                            state: SubtaskState::Pending,
-                        });
-                    }
-                    self.next_id += plan.tasks.len() as u64;
-                }
-                if self.round >= self.config.max_rounds && self.answer.is_none() {
-                    self.answer = Some(format!(
-                        "Stopped after {} planning rounds. {}",
-                        self.round,
-                        self.summary()
-                    ));
-                }
-            }
-            Event::Adopted { at, robot, batch } => {
-                self.last_heard.insert(robot.clone(), *at);
-                self.silent_robots.remove(robot);
-                let mut merged = self.replica.snapshot();
-                match merged.map.apply(batch) {
-                    Ok(_) => {
-                        merged.seqs.insert(robot.clone(), batch.seq);
-                        self.replica.resync(merged);
-                        self.updates.push(batch.clone());
-                        if let Some(location) = self.replica.map().robot_location(robot) {
-                            self.locations.insert(robot.clone(), location.to_string());
-                        }
-                        out.push((
-                            robot.clone(),
-                            to_agent::Message::Ack(Ack {
-                                stream: Stream::Deltas,
-                                up_to: batch.seq,
-                            }),
-                        ));
-                    }
-                    Err(e) => self
-                        .warnings
-                        .push(format!("snapshot of {robot} not adopted: {e}")),
-                }
-            }
+            Event::Inbound { at, message } => self.apply_inbound(*at, message, &mut out),
+            Event::Planned { output, .. } => self.apply_plan(output),
+            Event::Adopted { at, robot, batch } => self.adopt(*at, robot, batch, &mut out),
             Event::Dispatched {
                 at,
                 subtask,
@@ -538,42 +409,7 @@ impl Mission {
                 boot,
                 replacement,
                 ..
-            } => {
-                if let Some(i) = self.subtasks.iter().position(|s| s.id == *subtask)
-                    && let SubtaskState::Dispatched { robot, .. } = &self.subtasks[i].state
-                {
-                    let s = &self.subtasks[i];
-                    let outcome = Outcome::failure(
-                        s.id,
-                        robot,
-                        &s.call.to_string(),
-                        FailureReason::Other {
-                            message: format!(
-                                "lost when {robot} restarted (boot {boot}); replaced by #{replacement}"
-                            ),
-                        },
-                    );
-                    let replaced = Subtask {
-                        id: *replacement,
-                        call: s.call.clone(),
-                        after: s.after.clone(),
-                        state: SubtaskState::Pending,
-                    };
-                    self.outcomes.push(outcome.render());
-                    self.subtasks[i].state = SubtaskState::Done(outcome);
-                    self.lost.insert(*subtask);
-                    // What waited for the lost subtask waits for its replacement.
-                    for other in &mut self.subtasks {
-                        for p in &mut other.after {
-                            if *p == *subtask {
-                                *p = *replacement;
-                            }
-                        }
-                    }
-                    self.subtasks.push(replaced);
-                    self.next_id = self.next_id.max(replacement + 1);
-                }
-            }
+            } => self.replace_lost(*subtask, *boot, *replacement),
             Event::Unassignable {
                 subtask, reason, ..
             } => {
@@ -607,6 +443,194 @@ impl Mission {
             }
         }
         out
+    }
+
+    /// A message from a robot: it is alive; its announce, heartbeat, deltas or outcome.
+    fn apply_inbound(
+        &mut self,
+        at: f64,
+        message: &to_basestation::Message,
+        out: &mut Vec<(String, to_agent::Message)>,
+    ) {
+        let robot = message.robot().to_string();
+        self.last_heard.insert(robot.clone(), at);
+        self.silent_robots.remove(&robot);
+        match message {
+            to_basestation::Message::Announce(a) => {
+                self.boots.insert(robot.clone(), a.boot);
+            }
+            // Snapshots are logged as `Adopted` (see `receive`).
+            to_basestation::Message::Snapshot(_) => {}
+            to_basestation::Message::Heartbeat(h) => {
+                if let Some(region) = &h.region {
+                    self.locations.insert(robot.clone(), region.clone());
+                }
+                self.boots.insert(robot.clone(), h.boot);
+                self.beats.insert(
+                    robot.clone(),
+                    Beat {
+                        at: at,
+                        boot: h.boot,
+                        idle: h.state == to_basestation::AgentState::Idle,
+                        subtask: h.subtask,
+                        queued: h.queued,
+                        unacked_outcomes: h.unacked[1],
+                    },
+                );
+            }
+            to_basestation::Message::Deltas(envelope) => {
+                let batch = envelope.batch.clone();
+                match self.replica.receive(batch.clone()) {
+                    Ok(Receipt::Applied { .. }) => self.updates.push(batch),
+                    Ok(Receipt::Gap {
+                        first_missing,
+                        last_missing,
+                    }) => out.push((
+                        robot.clone(),
+                        to_agent::Message::Resend {
+                            stream: Stream::Deltas,
+                            from: first_missing,
+                            to: last_missing,
+                        },
+                    )),
+                    Ok(_) => {}
+                    Err(e) => self.warnings.push(format!("rejected {e}")),
+                }
+                if let Some(location) = self.replica.map().robot_location(&robot) {
+                    self.locations.insert(robot.clone(), location.to_string());
+                }
+                let up_to = self.replica.applied_seq(&robot);
+                out.push((
+                    robot,
+                    to_agent::Message::Ack(Ack {
+                        stream: Stream::Deltas,
+                        up_to,
+                    }),
+                ));
+            }
+            to_basestation::Message::Outcome(report) => {
+                let next = self.outcome_seqs.get(&robot).copied().unwrap_or(0) + 1;
+                if report.seq == next {
+                    self.outcome_seqs.insert(robot.clone(), report.seq);
+                    self.finish(report.subtask, report.outcome());
+                }
+                let up_to = self.outcome_seqs.get(&robot).copied().unwrap_or(0);
+                out.push((
+                    robot,
+                    to_agent::Message::Ack(Ack {
+                        stream: Stream::Outcomes,
+                        up_to,
+                    }),
+                ));
+            }
+        }
+    }
+
+    /// A planning round's output: its subtasks join the DAG, its answer ends the mission.
+    fn apply_plan(&mut self, output: &PlannerOutput) {
+        self.round += 1;
+        self.needs_plan = false;
+        self.updates.clear();
+        if !output.mission_answer.trim().is_empty() {
+            self.answer = Some(output.mission_answer.trim().to_string());
+        }
+        if let Ok(plan) = plan_from_output(output) {
+            let first = self.next_id;
+            for (i, call) in plan.tasks.iter().enumerate() {
+                let after = plan
+                    .dependencies
+                    .iter()
+                    .filter(|(_, d)| *d == i)
+                    .map(|(p, _)| first + *p as u64)
+                    .collect();
+                self.subtasks.push(Subtask {
+                    id: first + i as u64,
+                    call: call.clone(),
+                    after,
+                    state: SubtaskState::Pending,
+                });
+            }
+            self.next_id += plan.tasks.len() as u64;
+        }
+        if self.round >= self.config.max_rounds && self.answer.is_none() {
+            self.answer = Some(format!(
+                "Stopped after {} planning rounds. {}",
+                self.round,
+                self.summary()
+            ));
+        }
+    }
+
+    /// A robot's snapshot batch merged into the common map.
+    fn adopt(
+        &mut self,
+        at: f64,
+        robot: &str,
+        batch: &DeltaBatch,
+        out: &mut Vec<(String, to_agent::Message)>,
+    ) {
+        self.last_heard.insert(robot.to_string(), at);
+        self.silent_robots.remove(robot);
+        let mut merged = self.replica.snapshot();
+        match merged.map.apply(batch) {
+            Ok(_) => {
+                merged.seqs.insert(robot.to_string(), batch.seq);
+                self.replica.resync(merged);
+                self.updates.push(batch.clone());
+                if let Some(location) = self.replica.map().robot_location(robot) {
+                    self.locations
+                        .insert(robot.to_string(), location.to_string());
+                }
+                out.push((
+                    robot.to_string(),
+                    to_agent::Message::Ack(Ack {
+                        stream: Stream::Deltas,
+                        up_to: batch.seq,
+                    }),
+                ));
+            }
+            Err(e) => self
+                .warnings
+                .push(format!("snapshot of {robot} not adopted: {e}")),
+        }
+    }
+
+    /// A subtask lost with its robot's restart fails and a new id runs the same call.
+    fn replace_lost(&mut self, subtask: u64, boot: u64, replacement: u64) {
+        if let Some(i) = self.subtasks.iter().position(|s| s.id == subtask)
+            && let SubtaskState::Dispatched { robot, .. } = &self.subtasks[i].state
+        {
+            let s = &self.subtasks[i];
+            let outcome = Outcome::failure(
+                s.id,
+                robot,
+                &s.call.to_string(),
+                FailureReason::Other {
+                    message: format!(
+                        "lost when {robot} restarted (boot {boot}); replaced by #{replacement}"
+                    ),
+                },
+            );
+            let replaced = Subtask {
+                id: replacement,
+                call: s.call.clone(),
+                after: s.after.clone(),
+                state: SubtaskState::Pending,
+            };
+            self.outcomes.push(outcome.render());
+            self.subtasks[i].state = SubtaskState::Done(outcome);
+            self.lost.insert(subtask);
+            // What waited for the lost subtask waits for its replacement.
+            for other in &mut self.subtasks {
+                for p in &mut other.after {
+                    if *p == subtask {
+                        *p = replacement;
+                    }
+                }
+            }
+            self.subtasks.push(replaced);
+            self.next_id = self.next_id.max(replacement + 1);
+        }
     }
 
     /// What a robot's snapshot adds over the common map (its nodes, edges, attributes and
@@ -695,7 +719,19 @@ impl Mission {
         if self.answer.is_some() {
             return Ok(out);
         }
-        // Silence: a dispatched subtask past its deadline, or whose robot stopped talking.
+        self.fail_silent(now)?;
+        self.redeliver(now, &mut out)?;
+        self.fail_unassignable(now)?;
+        self.drop_orphans();
+        self.plan_if_needed(now, planner)?;
+        if self.answer.is_none() {
+            self.dispatch_ready(now, &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// Silence: a dispatched subtask past its deadline, or whose robot stopped talking.
+    fn fail_silent(&mut self, now: f64) -> Result<(), MissionError> {
         let silent: Vec<(u64, f64)> = self
             .subtasks
             .iter()
@@ -720,11 +756,19 @@ impl Mission {
                 for_s,
             })?;
         }
-        // Delivery: a dispatched subtask that a heartbeat received long enough after it was
-        // sent does not show (idle, nothing queued, every outcome acknowledged, so it did not
-        // finish either). The same boot never got it: send it again, same id (an agent
-        // ignores ids it has). Another boot may have started it before dying: replace it by
-        // a new subtask, so that no id runs twice.
+        Ok(())
+    }
+
+    /// Delivery: a dispatched subtask that a heartbeat received long enough after it was
+    /// sent does not show (idle, nothing queued, every outcome acknowledged, so it did not
+    /// finish either). The same boot never got it: send it again, same id (an agent
+    /// ignores ids it has). Another boot may have started it before dying: replace it by
+    /// a new subtask, so that no id runs twice.
+    fn redeliver(
+        &mut self,
+        now: f64,
+        out: &mut Vec<(String, to_agent::Message)>,
+    ) -> Result<(), MissionError> {
         let undelivered: Vec<(u64, String, Option<u64>, u64)> = self
             .subtasks
             .iter()
@@ -761,8 +805,12 @@ impl Mission {
                 })?;
             }
         }
-        // A ready subtask no responsive robot is capable of fails, so that the planner
-        // refines (instead of it waiting for a robot that is presumed failed).
+        Ok(())
+    }
+
+    /// A ready subtask no responsive robot is capable of fails, so that the planner
+    /// refines (instead of it waiting for a robot that is presumed failed).
+    fn fail_unassignable(&mut self, now: f64) -> Result<(), MissionError> {
         let responsive: Vec<TeamMember> = self
             .team
             .iter()
@@ -836,7 +884,11 @@ impl Mission {
                 reason,
             })?;
         }
-        // Drop pending subtasks whose prerequisite failed.
+        Ok(())
+    }
+
+    /// Drop pending subtasks whose prerequisite failed.
+    fn drop_orphans(&mut self) {
         let failed: Vec<u64> = self
             .subtasks
             .iter()
@@ -856,6 +908,10 @@ impl Mission {
                 s.state = SubtaskState::Done(outcome);
             }
         }
+    }
+
+    /// A planning round when the planner asked for one or nothing is left to run.
+    fn plan_if_needed(&mut self, now: f64, planner: &mut dyn Planner) -> Result<(), MissionError> {
         let active = self
             .subtasks
             .iter()
@@ -895,11 +951,16 @@ impl Mission {
             };
             let output = planner.plan(&request);
             self.record(Event::Planned { at: now, output })?;
-            if self.answer.is_some() {
-                return Ok(out);
-            }
         }
-        // Dispatch ready subtasks to free robots.
+        Ok(())
+    }
+
+    /// Dispatch ready subtasks to free robots.
+    fn dispatch_ready(
+        &mut self,
+        now: f64,
+        out: &mut Vec<(String, to_agent::Message)>,
+    ) -> Result<(), MissionError> {
         let done_ok = |id: &u64, subtasks: &[Subtask]| {
             subtasks
                 .iter()
@@ -915,7 +976,7 @@ impl Mission {
             })
             .collect();
         if ready.is_empty() {
-            return Ok(out);
+            return Ok(());
         }
         let busy: Vec<&str> = self
             .subtasks
@@ -941,7 +1002,7 @@ impl Mission {
             self.replica.map(),
             None,
         ) else {
-            return Ok(out);
+            return Ok(());
         };
         for d in round.dispatched {
             let id = self.subtasks[d.task].id;
@@ -955,7 +1016,7 @@ impl Mission {
             self.sent_at.insert(id, now);
             out.push((d.robot, self.subtask_message(&self.subtasks[d.task])));
         }
-        Ok(out)
+        Ok(())
     }
 
     /// Robots whose delta stream has a gap, with the first sequence number missing.
