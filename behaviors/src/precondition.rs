@@ -124,7 +124,12 @@ pub fn check(
             return Ok(());
         };
         if !map.contains(from) {
-            return Ok(());
+            // The robot reported a region whose delta has not arrived: no path can be
+            // checked yet, so it waits like any robot the map cannot route yet.
+            return Err(map_says(format!(
+                "{}'s location ({from}) is not in the map yet; its map update has not arrived",
+                robot.name
+            )));
         }
         if map.path_exists(from, target).unwrap_or(true) {
             return Ok(());

@@ -103,6 +103,24 @@ fn husky_cannot_inspect() {
     .unwrap();
 }
 
+/// A heartbeat can name the robot's new region before the map update that adds it: such a
+/// robot waits (a map reason, not a capability) instead of being sent on a path no one
+/// can check.
+#[test]
+fn a_location_not_yet_in_the_map_waits_for_its_update() {
+    let map = parse_prior_map(TRIAGE_PRIOR).unwrap();
+    let jackal = Robot::new("jackal_1", Platform::Jackal);
+    let nav = BehaviorCall::parse("ugv_navigate(region_node='ground_3')").unwrap();
+    let e = check(&nav, &jackal, Some("jackal_1_b1_path_1"), &map).unwrap_err();
+    assert_eq!(
+        e.feedback,
+        "jackal_1's location (jackal_1_b1_path_1) is not in the map yet; its map update has not arrived"
+    );
+    assert!(!e.capability);
+    check(&nav, &jackal, Some("ground_1"), &map).unwrap();
+    check(&nav, &jackal, None, &map).unwrap();
+}
+
 #[test]
 fn feedback_for_hallucinated_unreachable_and_misused_targets() {
     let mut map = parse_prior_map(TRIAGE_PRIOR).unwrap();
