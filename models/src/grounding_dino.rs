@@ -188,21 +188,70 @@ impl GroundingDino {
     }
 }
 
-impl Detector for GroundingDino {
-    fn name(&self) -> &str {
-        "grounding-dino"
-    }
+/// The caption as the model takes it: token ids, types, attention and the tokens of each label.
+struct TextInputs {
+    ids: Vec<i64>,
+    types: Vec<i64>,
+    attn: Vec<i64>,
+    label_tokens: Vec<Vec<usize>>,
+}
 
-    fn detect(
-        &mut self,
+/// The model's raw outputs: per query, a logit per token and a box (cx, cy, w, h; relative).
+struct QueryScores {
+    logits: Vec<f32>,
+    boxes: Vec<f32>,
+    queries: usize,
+    tokens: usize,
+}
+
+impl QueryScores {
+    /// Each query's best label (the max token sigmoid over the label's tokens) where it
+    /// reaches `min_score`, with its box in pixels.
+    fn candidates(
+        &self,
+        label_tokens: &[Vec<usize>],
         image: &RgbImage,
-        labels: &[String],
-        opts: &DetectOptions,
-    ) -> Result<Detections> {
-        let labels = clean_labels(labels)?;
-        check_options(opts)?;
-        check_nonempty(image, "Grounding DINO input")?;
-        let (caption, spans) = Self::caption(&labels);
+        min_score: f32,
+    ) -> Vec<Candidate> {
+        let (nq, nt) = (self.queries, self.tokens);
+        let mut cands = Vec::new();
+        for q in 0..nq {
+            let row = &self.logits[q * nt..(q + 1) * nt];
+            let mut best: Option<(usize, f32)> = None;
+            for (li, toks) in label_tokens.iter().enumerate() {
+                let s = toks
+                    .iter()
+                    .filter(|&&j| j < nt)
+                    .map(|&j| sigmoid(row[j]))
+                    .fold(0.0, f32::max);
+                if best.is_none_or(|(_, b)| s > b) {
+                    best = Some((li, s));
+                }
+            }
+            if let Some((class, score)) = best
+                && score >= min_score
+            {
+                let b = cxcywh_to_xyxy(
+                    &self.boxes[q * 4..q * 4 + 4],
+                    image.width() as f32,
+                    image.height() as f32,
+                );
+                cands.push(Candidate {
+                    box_xyxy: clip_box(b, image.width(), image.height()),
+                    score,
+                    class,
+                });
+            }
+        }
+        cands
+    }
+}
+
+impl GroundingDino {
+    /// Tokenises the caption of `labels` (truncated to the model's text length, padded to
+    /// its fixed sequence length if it has one) and finds each label's tokens.
+    fn text_inputs(&self, labels: &[String]) -> Result<TextInputs> {
+        let (caption, spans) = Self::caption(labels);
         let enc =
             self.tokenizer
                 .encode(caption.as_str(), true)
@@ -251,6 +300,17 @@ impl Detector for GroundingDino {
                     .collect()
             })
             .collect();
+        Ok(TextInputs {
+            ids,
+            types,
+            attn,
+            label_tokens,
+        })
+    }
+
+    /// Runs the model on `image` and the caption; checks the output shapes.
+    fn run(&mut self, image: &RgbImage, text: &TextInputs) -> Result<QueryScores> {
+        let seq = text.ids.len();
         let (nw, nh) = self.input_size(image.width(), image.height());
         let resized = resize_bilinear(image, nw, nh);
         let px = to_planar(
@@ -278,11 +338,11 @@ impl Detector for GroundingDino {
                     .map_err(err)?
                     .into_dyn(),
             ),
-            ("input_ids", t(ids.clone())?.into_dyn()),
-            ("token_type_ids", t(types)?.into_dyn()),
+            ("input_ids", t(text.ids.clone())?.into_dyn()),
+            ("token_type_ids", t(text.types.clone())?.into_dyn()),
         ];
         if self.mask_is_bool {
-            let m: Vec<bool> = attn.iter().map(|&a| a == 1).collect();
+            let m: Vec<bool> = text.attn.iter().map(|&a| a == 1).collect();
             inputs.push((
                 "attention_mask",
                 Tensor::from_array(([1usize, seq], m))
@@ -290,7 +350,7 @@ impl Detector for GroundingDino {
                     .into_dyn(),
             ));
         } else {
-            inputs.push(("attention_mask", t(attn.clone())?.into_dyn()));
+            inputs.push(("attention_mask", t(text.attn.clone())?.into_dyn()));
         }
         let box_name = match self.signature {
             GdinoSignature::HuggingFace => {
@@ -306,7 +366,7 @@ impl Detector for GroundingDino {
                 "pred_boxes"
             }
             GdinoSignature::Original => {
-                let (mask, pos) = phrase_masks(&ids, &self.specials);
+                let (mask, pos) = phrase_masks(&text.ids, &self.specials);
                 inputs.push(("position_ids", t(pos)?.into_dyn()));
                 inputs.push((
                     "text_token_mask",
@@ -334,35 +394,33 @@ impl Detector for GroundingDino {
                 .model
                 .shape_error(box_name, format!("[1, {nq}, 4]"), &bshape));
         }
-        let mut cands = Vec::new();
-        for q in 0..nq {
-            let row = &logits[q * nt..(q + 1) * nt];
-            let mut best: Option<(usize, f32)> = None;
-            for (li, toks) in label_tokens.iter().enumerate() {
-                let s = toks
-                    .iter()
-                    .filter(|&&j| j < nt)
-                    .map(|&j| sigmoid(row[j]))
-                    .fold(0.0, f32::max);
-                if best.is_none_or(|(_, b)| s > b) {
-                    best = Some((li, s));
-                }
-            }
-            if let Some((class, score)) = best
-                && score >= opts.min_score
-            {
-                let b = cxcywh_to_xyxy(
-                    &boxes[q * 4..q * 4 + 4],
-                    image.width() as f32,
-                    image.height() as f32,
-                );
-                cands.push(Candidate {
-                    box_xyxy: clip_box(b, image.width(), image.height()),
-                    score,
-                    class,
-                });
-            }
-        }
+        Ok(QueryScores {
+            logits,
+            boxes,
+            queries: nq,
+            tokens: nt,
+        })
+    }
+}
+
+impl Detector for GroundingDino {
+    fn name(&self) -> &str {
+        "grounding-dino"
+    }
+
+    fn detect(
+        &mut self,
+        image: &RgbImage,
+        labels: &[String],
+        opts: &DetectOptions,
+    ) -> Result<Detections> {
+        let labels = clean_labels(labels)?;
+        check_options(opts)?;
+        check_nonempty(image, "Grounding DINO input")?;
+        let text = self.text_inputs(&labels)?;
+        let scores = self.run(image, &text)?;
+        let cands = scores.candidates(&text.label_tokens, image, opts.min_score);
+        let label_tokens = text.label_tokens;
         let kept = nms(cands, opts.nms_iou);
         let not_detectable: Vec<String> = labels
             .iter()
