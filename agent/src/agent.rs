@@ -7,8 +7,13 @@ use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use behaviors::{BehaviorCall, FailureReason, Outcome, Robot, RobotSelector};
-use mapping::ugv::{CellState, RobotProfile, ScanData, UgvMapper};
-use nalgebra::{Isometry3, Vector3};
+use mapping::objects::MapperConfig;
+use mapping::pipeline::{
+    DEFAULT_LABELS, DetectorWorker, OnboardPipeline, Output, PipelineConfig, PipelineError,
+    PipelineWarning,
+};
+use mapping::ugv::{CellState, RobotProfile};
+use models::{DetectOptions, Detector};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{
     self, AgentState, Announce, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2, SnapshotReply,
@@ -17,10 +22,10 @@ use protocol::{Stream, Topic};
 use semantic_map::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, NodeKind, SemanticMap};
 use thiserror::Error;
 
-use crate::exec::{AT_REGION_M, Context, Execution, Finished, region_at};
+use crate::exec::{AT_REGION_M, Context, Execution, Finished, Sighting, region_at};
 use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
 use crate::profile::AgentProfile;
-use crate::robot::{OverheadFrame, RobotInterface, Scan};
+use crate::robot::{OverheadFrame, RobotInterface, Sensed};
 use crate::uav_map::{UavMapper, UavMapperConfig};
 
 /// Agent failures.
@@ -37,6 +42,9 @@ pub enum AgentError {
         /// Why.
         source: protocol::DecodeError,
     },
+    /// The onboard pipeline could not be set up (profile, vocabulary).
+    #[error("onboard pipeline: {0}")]
+    Pipeline(#[from] PipelineError),
 }
 
 /// Timing of the agent's periodic messages, robot-time seconds.
@@ -73,10 +81,12 @@ pub struct AgentStats {
     pub bad_messages: u64,
     /// Own batches the local map rejected (dropped, logged).
     pub rejected_batches: u64,
-    /// Laser scans given to the free-space mapper.
+    /// Scans (LiDAR, or depth images without a LiDAR) the free-space mapper integrated.
     pub scans: u64,
-    /// Batches of the free-space mapper forwarded.
+    /// Batches of the onboard pipeline (free space and objects) forwarded.
     pub mapper_batches: u64,
+    /// Detection frames the pipeline tracked (the simulator's camera, or the detector's).
+    pub detection_frames: u64,
     /// Batches of the UAV road-graph mapper sent.
     pub uav_batches: u64,
 }
@@ -138,7 +148,17 @@ pub struct Agent {
     timing: Timing,
     stats: AgentStats,
     log: Vec<String>,
-    mapper: Option<UgvMapper>,
+    pipeline: OnboardPipeline,
+    /// LiDAR scans go to the pipeline's free-space mapper.
+    free_space: bool,
+    detector: Option<DetectorWorker>,
+    /// The vocabulary was set (by the planner, or from the robot's own detector backend).
+    vocabulary_set: bool,
+    sightings: Vec<Sighting>,
+    /// Pipeline warnings by topic and kind, with how often each came.
+    warned: BTreeMap<String, u64>,
+    /// The newest sensor stamp given to the pipeline, ns.
+    last_stamp_ns: u64,
     uav_mapper: Option<UavMapper>,
     uav_link_m: f64,
     join: Join,
@@ -157,6 +177,8 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 impl Agent {
     /// An agent for `profile` planning on `map`, with its durable state in `state_dir`
     /// (boot counter incremented, unacknowledged outbox entries restored for resending).
+    /// Its onboard pipeline maps objects from the start; free space once
+    /// [`Agent::enable_free_space_mapper`] is called.
     pub fn new(
         profile: AgentProfile,
         map: SemanticMap,
@@ -165,6 +187,12 @@ impl Agent {
     ) -> Result<Agent, AgentError> {
         let boot = next_boot(state_dir)?;
         let (outbox, recovery) = Outbox::open(state_dir)?;
+        let pipeline = OnboardPipeline::new(pipeline_config(
+            &profile,
+            boot,
+            RobotProfile::default().sensor_height,
+        ))?;
+        let labels = pipeline.labels().to_vec();
         let mut agent = Agent {
             robot: profile.robot(),
             profile,
@@ -175,7 +203,7 @@ impl Agent {
             current: None,
             queue: VecDeque::new(),
             seen: BTreeSet::new(),
-            labels: Vec::new(),
+            labels,
             tracker: Tracker {
                 location: None,
                 last_pos: None,
@@ -189,7 +217,13 @@ impl Agent {
             timing,
             stats: AgentStats::default(),
             log: Vec::new(),
-            mapper: None,
+            pipeline,
+            free_space: false,
+            detector: None,
+            vocabulary_set: false,
+            sightings: Vec::new(),
+            warned: BTreeMap::new(),
+            last_stamp_ns: 0,
             uav_mapper: None,
             uav_link_m: 0.0,
             join: Join::default(),
@@ -208,79 +242,144 @@ impl Agent {
         Ok(agent)
     }
 
-    /// Runs the UGV free-space mapper (`mapping::ugv`) on the robot's laser scans:
-    /// its regions (`<robot>_b<boot>_region_<id>`) and edges go out as delta batches.
+    /// Maps free space too: the robot's LiDAR scans and clouds (or, without a LiDAR, its
+    /// depth images) go through the onboard pipeline's free-space mapper (`mapping::ugv`:
+    /// ground segmentation, grid, regions `<robot>_b<boot>_region_<id>`). Each sensor's pose
+    /// and height come from TF; `sensor_height` is the LiDAR's height when TF gives none.
+    /// Call it before the first [`Agent::tick`]: it starts the pipeline afresh.
     pub fn enable_free_space_mapper(&mut self, sensor_height: f64) -> Result<(), String> {
-        let profile = RobotProfile {
-            robot: format!("{}_b{}", self.robot.name, self.boot),
-            node_spacing: self.profile.region_spacing.max(1.0),
-            max_speed: self.profile.speeds.max * 2.0 + 1.0,
-            sensor_height,
-            publish_period: 2.0,
-            // Outdoor sites: 20 cm cells, 10 m of scan (a quarter of the default's work).
-            cell_size: 0.2,
-            max_range: 10.0,
-            place_range: 5.0,
-            update_period: 1.0,
-            ..RobotProfile::default()
-        };
-        self.mapper = Some(UgvMapper::new(profile).map_err(|e| e.to_string())?);
+        let mut config = pipeline_config(&self.profile, self.boot, sensor_height);
+        config.labels = self.labels.clone();
+        self.pipeline = OnboardPipeline::new(config).map_err(|e| e.to_string())?;
+        self.free_space = true;
         Ok(())
     }
 
-    /// Feeds laser scans to the free-space mapper (if enabled) and sends its batches.
-    pub fn map_scans(&mut self, scans: &[Scan], now: f64) -> Result<(), AgentError> {
-        let Some(mapper) = &mut self.mapper else {
-            return Ok(());
-        };
-        for s in scans {
-            let iso = Isometry3::new(
-                Vector3::new(s.pose.x, s.pose.y, s.height),
-                Vector3::new(0.0, 0.0, s.pose.yaw),
-            );
-            let data = if s.cloud.is_empty() {
-                ScanData::Planar {
-                    angle_min: s.angle_min,
-                    angle_increment: s.angle_increment,
-                    range_min: s.range_min,
-                    range_max: s.range_max,
-                    ranges: &s.ranges,
-                }
-            } else {
-                ScanData::Cloud {
-                    points: &s.cloud,
-                    sensor_height: Some(s.height),
-                }
-            };
-            let warnings = mapper.add_scan(s.stamp, &iso, data);
-            self.stats.scans += 1;
-            if !warnings.is_empty() {
-                self.log.push(format!("free-space mapper: {warnings:?}"));
+    /// Runs `detector` in its own thread on the camera frames the pipeline offers (every
+    /// `ros2.detection_period_s` of sensor time), so control, heartbeats and deltas never
+    /// wait for inference; its vocabulary follows `set_labels`.
+    pub fn set_detector(&mut self, detector: Box<dyn Detector + Send>, opts: DetectOptions) {
+        self.detector = Some(DetectorWorker::spawn(detector, self.labels.clone(), opts));
+    }
+
+    /// The onboard pipeline (its map, tracker, counters).
+    pub fn pipeline(&self) -> &OnboardPipeline {
+        &self.pipeline
+    }
+
+    /// The vocabulary the robot's perception looks for.
+    pub fn labels(&self) -> &[String] {
+        &self.labels
+    }
+
+    /// Feeds what the robot sensed to the onboard pipeline, hands due camera frames to the
+    /// detector thread and takes its results, and sends the pipeline's batches.
+    fn perceive(&mut self, robot: &mut dyn RobotInterface, now: f64) -> Result<(), AgentError> {
+        if !self.vocabulary_set {
+            self.vocabulary_set = true;
+            if let Some(labels) = robot.backend_labels().filter(|l| !l.is_empty()) {
+                self.set_vocabulary(&labels, robot)?;
             }
         }
-        let batch = match mapper.poll(now) {
-            Ok(b) => b,
-            Err(e) => {
-                self.log.push(format!("free-space mapper: {e}"));
-                None
-            }
-        };
-        if let Some(batch) = batch {
-            let name = self.robot.name.clone();
-            let ops: Vec<DeltaOp> = batch
-                .ops
-                .into_iter()
-                .filter(|op| !matches!(op, DeltaOp::UpdateRobotLocation { .. }))
-                .map(|op| match op {
-                    DeltaOp::AddNodes(mut nodes) => {
-                        for n in &mut nodes {
-                            n.robot = Some(name.clone());
-                        }
-                        DeltaOp::AddNodes(nodes)
+        for sensed in robot.take_sensed() {
+            let out = match sensed {
+                Sensed::Message {
+                    topic,
+                    log_time_ns,
+                    msg,
+                } => {
+                    use mapping::pipeline::SensorMessage as M;
+                    if !self.free_space && matches!(*msg, M::LaserScan(_) | M::PointCloud(_)) {
+                        continue;
                     }
-                    other => other,
-                })
-                .collect();
+                    if let Some(s) = msg.stamp_ns(log_time_ns) {
+                        self.last_stamp_ns = self.last_stamp_ns.max(s);
+                    }
+                    self.pipeline.push(&topic, log_time_ns, *msg)
+                }
+                Sensed::Located {
+                    topic,
+                    log_time_ns,
+                    frame,
+                } => {
+                    let stamp = frame.camera.header.stamp.nanos();
+                    let stamp = if stamp > 0 { stamp } else { log_time_ns };
+                    let before = self.pipeline.stats().frames_detected;
+                    let out = self.pipeline.add_located(&topic, log_time_ns, *frame);
+                    if self.pipeline.stats().frames_detected > before {
+                        self.tracked(stamp, now);
+                    }
+                    out
+                }
+            };
+            self.take_output(out, now)?;
+        }
+        let s = self.pipeline.stats();
+        self.stats.scans = (s.lidar_scans + s.depth_scans) as u64;
+        self.detect(now)
+    }
+
+    /// Due camera frames to the detector thread; its finished results into the pipeline.
+    fn detect(&mut self, now: f64) -> Result<(), AgentError> {
+        let Some(worker) = &self.detector else {
+            if self.pipeline.take_detection_frame().is_some()
+                && self.warned.insert("no detector".into(), 1).is_none()
+            {
+                self.log.push(
+                    "camera frames arrive but no detector is loaded: no objects are mapped from them"
+                        .into(),
+                );
+            }
+            return Ok(());
+        };
+        if let Some(frame) = self.pipeline.take_detection_frame() {
+            worker.submit(frame);
+        }
+        let results: Vec<_> = std::iter::from_fn(|| worker.try_recv()).collect();
+        for r in results {
+            let stamp = r.stamp_ns;
+            let before = self.pipeline.stats().frames_detected;
+            let out = self.pipeline.add_worker_result(r);
+            if self.pipeline.stats().frames_detected > before {
+                self.tracked(stamp, now);
+            }
+            self.take_output(out, now)?;
+        }
+        Ok(())
+    }
+
+    /// After a detection frame at `stamp_ns` was tracked: every published object it detected
+    /// was seen now.
+    fn tracked(&mut self, stamp_ns: u64, now: f64) {
+        self.stats.detection_frames += 1;
+        let stamp = stamp_ns as f64 * 1e-9;
+        for t in self.pipeline.tracker().tracks() {
+            if (t.last_seen - stamp).abs() > 1e-6 {
+                continue;
+            }
+            let Some(name) = self.pipeline.objects().name_of(t.id) else {
+                continue;
+            };
+            let s = Sighting {
+                name: name.to_string(),
+                label: t.label.clone(),
+                seen_at: now,
+            };
+            match self.sightings.iter_mut().find(|o| o.name == s.name) {
+                Some(o) => *o = s,
+                None => self.sightings.push(s),
+            }
+        }
+    }
+
+    /// Logs the pipeline's warnings (the first of each topic and kind, then every 100th with
+    /// its count) and sends its batches as the robot's own.
+    fn take_output(&mut self, out: Output, now: f64) -> Result<(), AgentError> {
+        for w in out.warnings {
+            self.pipeline_warning(&w);
+        }
+        for batch in out.batches {
+            let ops = self.own_ops(batch.ops);
             let subtask = self.current.as_ref().map(|r| r.subtask.id);
             if let Some(seq) = self.emit(ops, now, subtask)? {
                 self.stats.mapper_batches += 1;
@@ -288,6 +387,101 @@ impl Agent {
                     r.batches.push(seq);
                 }
             }
+        }
+        Ok(())
+    }
+
+    fn pipeline_warning(&mut self, w: &PipelineWarning) {
+        let n = self
+            .warned
+            .entry(format!("{} {}", w.topic, w.kind.as_str()))
+            .or_insert(0);
+        *n += 1;
+        if *n == 1 {
+            self.log.push(format!("perception: {w}"));
+        } else if n.is_multiple_of(100) {
+            self.log
+                .push(format!("perception: {w} ({n} warnings like this so far)"));
+        }
+    }
+
+    /// A pipeline batch's edits as the robot's own: nodes carry the robot's name, the
+    /// pipeline's robot location is not sent (the agent tracks its location itself), and an
+    /// object the pipeline could not connect to a region it sees is connected to the region
+    /// the robot stands in (its camera saw the object from there), within 15 m.
+    fn own_ops(&self, ops: Vec<DeltaOp>) -> Vec<DeltaOp> {
+        let name = self.robot.name.clone();
+        let connected: BTreeSet<String> = ops
+            .iter()
+            .filter_map(|op| match op {
+                DeltaOp::AddConnections(c) => Some(c),
+                _ => None,
+            })
+            .flatten()
+            .flat_map(|c| [c.a.clone(), c.b.clone()])
+            .collect();
+        let here = self
+            .tracker
+            .location
+            .as_ref()
+            .and_then(|r| self.map.node(r))
+            .map(|n| (n.name.clone(), [n.position.x, n.position.y]));
+        let mut extra = Vec::new();
+        let mut out: Vec<DeltaOp> = ops
+            .into_iter()
+            .filter(|op| !matches!(op, DeltaOp::UpdateRobotLocation { .. }))
+            .map(|op| match op {
+                DeltaOp::AddNodes(mut nodes) => {
+                    for n in &mut nodes {
+                        n.robot = Some(name.clone());
+                        if n.kind == NodeKind::Object
+                            && !connected.contains(&n.name)
+                            && let Some((region, at)) = &here
+                            && dist(*at, [n.position.x, n.position.y]) <= 15.0
+                        {
+                            extra.push(Connection::new(n.name.clone(), region.clone()));
+                        }
+                    }
+                    DeltaOp::AddNodes(nodes)
+                }
+                other => other,
+            })
+            .collect();
+        if !extra.is_empty() {
+            out.push(DeltaOp::AddConnections(extra));
+        }
+        out
+    }
+
+    /// Sets the vocabulary of the pipeline, the detector thread and the robot's own
+    /// detector backend; an empty list means the default one.
+    fn set_vocabulary(
+        &mut self,
+        labels: &[String],
+        robot: &mut dyn RobotInterface,
+    ) -> Result<(), PipelineError> {
+        let labels: Vec<String> = if labels.iter().all(|l| l.trim().is_empty()) {
+            robot
+                .backend_labels()
+                .filter(|l| !l.is_empty())
+                .unwrap_or_else(|| default_labels(&self.profile))
+        } else {
+            labels.to_vec()
+        };
+        self.vocabulary_set = true;
+        let change = self.pipeline.set_labels(&labels)?;
+        self.labels = self.pipeline.labels().to_vec();
+        robot.set_labels(&self.labels);
+        if let Some(w) = &self.detector {
+            w.set_labels(self.labels.clone());
+        }
+        if !change.added.is_empty() || !change.removed.is_empty() {
+            self.log.push(format!(
+                "perception looks for {} (added {:?}, removed {:?})",
+                self.labels.join(", "),
+                change.added,
+                change.removed
+            ));
         }
         Ok(())
     }
@@ -475,7 +669,13 @@ impl Agent {
                 self.sent_at
                     .retain(|(s, q), _| *s != ack.stream || *q > acked);
             }
-            to_agent::Message::Labels { labels } => self.labels = labels,
+            to_agent::Message::Labels { labels } => {
+                if let Err(e) = self.set_vocabulary(&labels, robot) {
+                    self.log.push(format!(
+                        "labels {labels:?} not used: {e}; vocabulary unchanged"
+                    ));
+                }
+            }
             to_agent::Message::SnapshotRequest { request } => {
                 let mut seqs = BTreeMap::new();
                 seqs.insert(
@@ -578,16 +778,20 @@ impl Agent {
         batches: Vec<u64>,
         now: f64,
     ) -> Result<(), AgentError> {
-        // A behavior ended: the free-space mapper's whole-path repair against its whole grid
-        // (tens of ms on a 1400 s indoor run); its changes go out with the next batch. Only
-        // while the grid's bounding box stays under 4 M cells (the pass holds ~13 bytes a
-        // cell for its window); past that, the map keeps its online repair.
-        if let Some(m) = &mut self.mapper {
-            let cells = m.grid().bounds().map_or(0, |(lo, hi)| {
+        // A behavior ended: the free-space mapper's last graph update and whole-path repair
+        // against its whole grid (tens of ms on a 1400 s indoor run), sent before the
+        // outcome. Only while the grid's bounding box stays under 4 M cells (the pass holds
+        // ~13 bytes a cell for its window); past that, the map keeps its online repair.
+        let mut batches = batches;
+        if self.free_space {
+            let cells = self.pipeline.ugv().grid().bounds().map_or(0, |(lo, hi)| {
                 (hi.0 - lo.0 + 1) as i64 * (hi.1 - lo.1 + 1) as i64
             });
             if cells <= 4 << 20 {
-                m.check_everywhere();
+                let out = self.pipeline.finish(self.last_stamp_ns);
+                let first = self.outbox.next_seq(Stream::Deltas);
+                self.take_output(out, now)?;
+                batches.extend(first..self.outbox.next_seq(Stream::Deltas));
             }
         }
         let seq = self.outbox.next_seq(Stream::Outcomes);
@@ -659,7 +863,7 @@ impl Agent {
                 let left = prev_pos.is_none_or(|p| dist(p, pos) >= spacing);
                 // With the free-space mapper on, a region only once a scan came with a pose
                 // (odometry may arrive before the first scan, and before the map).
-                let sensed = self.mapper.is_none() || self.stats.scans > 0;
+                let sensed = !self.free_space || self.stats.scans > 0;
                 if far && left && sensed {
                     self.tracker.placed += 1;
                     let name = format!(
@@ -728,10 +932,10 @@ impl Agent {
     /// Whether the free-space mapper observed every cell on the segment `a`–`b` free
     /// (`false` without the mapper).
     fn free_line(&self, a: [f64; 2], b: [f64; 2]) -> bool {
-        let Some(mapper) = &self.mapper else {
+        if !self.free_space {
             return false;
-        };
-        let grid = mapper.grid();
+        }
+        let grid = self.pipeline.ugv().grid();
         let n = (dist(a, b) / (grid.cell_size() * 0.5)).ceil().max(1.0) as usize;
         (0..=n).all(|i| {
             let t = i as f64 / n as f64;
@@ -836,8 +1040,7 @@ impl Agent {
             exec.abort(robot, FailureReason::Preempted);
             return Vec::new();
         }
-        let ctx = self.context();
-        let step = exec.step(robot, &self.map, &ctx);
+        let step = exec.step(robot, &self.map, &self.context());
         match step.finished {
             Some(f) => {
                 if !f.success {
@@ -854,11 +1057,11 @@ impl Agent {
         step.ops
     }
 
-    fn context(&self) -> Context {
+    fn context(&self) -> Context<'_> {
         Context {
             robot: self.robot.clone(),
             nominal_speed: self.profile.speeds.nominal,
-            labels: self.labels.clone(),
+            sightings: &self.sightings,
         }
     }
 
@@ -866,6 +1069,7 @@ impl Agent {
     /// batch of what changed, an outcome when it ended, heartbeats and resends when due.
     pub fn tick(&mut self, robot: &mut dyn RobotInterface) -> Result<(), AgentError> {
         let now = robot.time();
+        self.perceive(robot, now)?;
         let pose = robot.pose();
         let mut ops = match pose {
             Some(p) if self.robot.platform.is_ground() => self.track(p, now),
@@ -900,11 +1104,19 @@ impl Agent {
         {
             match BehaviorCall::parse(&subtask.call) {
                 Ok(BehaviorCall::SetLabels { labels, .. }) => {
-                    self.labels = labels;
-                    let f = Finished {
-                        success: true,
-                        reason: None,
-                        answer: None,
+                    let f = match self.set_vocabulary(&labels, robot) {
+                        Ok(()) => Finished {
+                            success: true,
+                            reason: None,
+                            answer: Some(format!("looking for {}", self.labels.join(", "))),
+                        },
+                        Err(e) => Finished {
+                            success: false,
+                            reason: Some(FailureReason::Other {
+                                message: format!("labels {labels:?}: {e}"),
+                            }),
+                            answer: None,
+                        },
                     };
                     self.finish(subtask, f, Vec::new(), now)?;
                 }
@@ -931,8 +1143,7 @@ impl Agent {
         let drive = self.step_join_drive(robot);
         self.emit(drive, now, None)?;
         if let Some(mut running) = self.current.take() {
-            let ctx = self.context();
-            let step = running.exec.step(robot, &self.map, &ctx);
+            let step = running.exec.step(robot, &self.map, &self.context());
             if let Some(seq) = self.emit(step.ops, now, Some(running.subtask.id))? {
                 running.batches.push(seq);
             }
@@ -1008,5 +1219,43 @@ impl Agent {
             ],
         });
         self.send(&hb);
+    }
+}
+
+/// The robot's default vocabulary: the profile's `ros2.labels`, else the pipeline's.
+fn default_labels(profile: &AgentProfile) -> Vec<String> {
+    if profile.ros2.labels.is_empty() {
+        DEFAULT_LABELS.iter().map(|l| l.to_string()).collect()
+    } else {
+        profile.ros2.labels.clone()
+    }
+}
+
+/// The onboard pipeline of `profile`'s robot in boot `boot`: regions and objects named
+/// `<robot>_b<boot>_…`, outdoor free-space settings (20 cm cells, 10 m of scan), camera
+/// frames offered for detection every `ros2.detection_period_s`.
+fn pipeline_config(profile: &AgentProfile, boot: u64, sensor_height: f64) -> PipelineConfig {
+    let prefix = format!("{}_b{boot}", profile.name);
+    PipelineConfig {
+        profile: RobotProfile {
+            robot: prefix.clone(),
+            node_spacing: profile.region_spacing.max(1.0),
+            max_speed: profile.speeds.max * 2.0 + 1.0,
+            sensor_height,
+            publish_period: 2.0,
+            // Outdoor sites: 20 cm cells, 10 m of scan (a quarter of the default's work).
+            cell_size: 0.2,
+            max_range: 10.0,
+            place_range: 5.0,
+            update_period: 1.0,
+            ..RobotProfile::default()
+        },
+        labels: default_labels(profile),
+        objects: MapperConfig {
+            name_prefix: prefix,
+            ..MapperConfig::default()
+        },
+        detection_period: profile.ros2.detection_period_s,
+        ..PipelineConfig::default()
     }
 }

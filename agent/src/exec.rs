@@ -15,9 +15,9 @@ use behaviors::catalog::spec;
 use behaviors::precondition::COORD_TOLERANCE_M;
 use behaviors::{BehaviorCall, FailureReason, Robot};
 use protocol::to_basestation::Pose2;
-use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, NodeKind, NodeUpdate, SemanticMap};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, NodeUpdate, SemanticMap};
 
-use crate::robot::{Detection, Motion, RobotInterface};
+use crate::robot::{Motion, RobotInterface};
 
 /// A leg counts as reached within this distance of its region, metres.
 pub const ARRIVE_TOLERANCE_M: f64 = 1.2;
@@ -120,15 +120,26 @@ pub struct Step {
     pub finished: Option<Finished>,
 }
 
+/// An object node the robot's onboard pipeline mapped, and when the robot last saw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sighting {
+    /// The object node.
+    pub name: String,
+    /// Its label.
+    pub label: String,
+    /// Robot time of the last frame that detected it, seconds.
+    pub seen_at: f64,
+}
+
 /// What the executor knows about the robot running it.
 #[derive(Debug, Clone)]
-pub struct Context {
+pub struct Context<'a> {
     /// The robot.
     pub robot: Robot,
     /// Nominal speed, m/s.
     pub nominal_speed: f64,
-    /// The open-vocabulary labels the detectors look for (empty: everything).
-    pub labels: Vec<String>,
+    /// The objects the robot's perception mapped, with when it last saw each.
+    pub sightings: &'a [Sighting],
 }
 
 #[derive(Debug, Clone)]
@@ -165,9 +176,9 @@ enum Phase {
     },
     LookAround {
         region: String,
+        since: f64,
         until: f64,
-        next_look: f64,
-        seen: Vec<Detection>,
+        next_turn: f64,
     },
     Approach {
         object: String,
@@ -212,9 +223,9 @@ fn phase_after_legs(
         After::Nothing => return None,
         After::LookAround { region } => Phase::LookAround {
             region,
+            since: now,
             until: now + 2.0 * PI / 0.8,
-            next_look: now,
-            seen: Vec::new(),
+            next_turn: now,
         },
         After::Inspect { object, query } => {
             let target = map
@@ -306,7 +317,6 @@ pub struct Execution {
     phase: Phase,
     progress: f64,
     last_pos: Option<[f64; 2]>,
-    new_objects: usize,
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -386,7 +396,6 @@ impl Execution {
             phase: Phase::Start,
             progress: 0.0,
             last_pos: None,
-            new_objects: 0,
         }
     }
 
@@ -764,7 +773,8 @@ impl Execution {
         step
     }
 
-    /// Turns on the spot, collecting detections; at the end, maps what it saw.
+    /// Turns on the spot while the onboard pipeline maps what the camera sees; at the end,
+    /// answers with the objects seen meanwhile.
     fn step_look_around(
         &mut self,
         robot: &mut dyn RobotInterface,
@@ -775,16 +785,15 @@ impl Execution {
         let mut step = Step::default();
         let Phase::LookAround {
             region,
+            since,
             until,
-            next_look,
-            seen,
+            next_turn,
         } = &mut self.phase
         else {
             return step;
         };
-        if now >= *next_look {
-            *next_look = now + 0.5;
-            seen.extend(robot.detections());
+        if now >= *next_turn {
+            *next_turn = now + 0.5;
             if let Some(f) = command(robot.set_velocity(0.0, 0.8)) {
                 step.finished = Some(f);
                 self.phase = Phase::Done;
@@ -793,8 +802,7 @@ impl Execution {
         }
         if now >= *until {
             let _ = robot.stop();
-            let (region, seen) = (region.clone(), std::mem::take(seen));
-            let (ops, answer) = self.discover(map, ctx, &region, &seen, now);
+            let (ops, answer) = in_view(map, ctx, region, *since, now);
             step.ops = ops;
             step.finished = Some(Finished::ok(Some(answer)));
             self.phase = Phase::Done;
@@ -977,108 +985,48 @@ impl Execution {
         }
         step
     }
+}
 
-    /// Turns the detections of a look-around into object nodes connected to `region` and a
-    /// region description.
-    fn discover(
-        &mut self,
-        map: &SemanticMap,
-        ctx: &Context,
-        region: &str,
-        seen: &[Detection],
-        now: f64,
-    ) -> (Vec<DeltaOp>, String) {
-        let wanted = |label: &str| {
-            ctx.labels.is_empty()
-                || ctx.labels.iter().any(|l| {
-                    let (l, label) = (l.to_lowercase(), label.to_lowercase());
-                    label.contains(&l) || l.contains(&label)
-                })
-        };
-        // Cluster by label within 1.5 m.
-        let mut clusters: Vec<(String, [f64; 2], usize, f64)> = Vec::new();
-        for d in seen.iter().filter(|d| wanted(&d.label)) {
-            match clusters
-                .iter_mut()
-                .find(|c| c.0 == d.label && dist(c.1, d.position) < 1.5)
-            {
-                Some(c) => {
-                    let n = c.2 as f64;
-                    c.1 = [
-                        (c.1[0] * n + d.position[0]) / (n + 1.0),
-                        (c.1[1] * n + d.position[1]) / (n + 1.0),
-                    ];
-                    c.2 += 1;
-                    c.3 = c.3.max(d.score);
-                }
-                None => clusters.push((d.label.clone(), d.position, 1, d.score)),
-            }
-        }
-        clusters.retain(|c| c.2 >= 2);
-        let mut add = Vec::new();
-        let mut connect = Vec::new();
-        let mut refresh = Vec::new();
-        let mut names = Vec::new();
-        for (label, p, _, score) in &clusters {
-            let existing = map
-                .nodes()
-                .filter(|n| n.kind == NodeKind::Object && n.label == *label)
-                .map(|n| (dist([n.position.x, n.position.y], *p), n.name.clone()))
-                .filter(|(d, _)| *d < 2.5)
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            let name = match existing {
-                Some((_, name)) => {
-                    refresh.push(NodeUpdate {
-                        name: name.clone(),
-                        last_seen: Some(now),
-                        ..NodeUpdate::default()
-                    });
-                    name
-                }
-                None => {
-                    self.new_objects += 1;
-                    let slug: String = label
-                        .chars()
-                        .map(|c| if c.is_alphanumeric() { c } else { '_' })
-                        .collect();
-                    let name =
-                        format!("{slug}_{}_{}_{}", ctx.robot.name, self.id, self.new_objects);
-                    let mut node = Node::object(&name, p[0], p[1]);
-                    node.label = label.clone();
-                    node.confidence = Some(*score);
-                    node.robot = Some(ctx.robot.name.clone());
-                    node.first_seen = Some(now);
-                    node.last_seen = Some(now);
-                    add.push(node);
-                    name
-                }
-            };
-            if map.edge(&name, region).is_none() {
-                connect.push(Connection::new(name.clone(), region));
-            }
-            names.push(format!("{name} ({label})"));
-        }
-        let description = if names.is_empty() {
-            format!("{region}: no objects in view")
-        } else {
-            format!("{region}: in view: {}", names.join(", "))
-        };
-        refresh.push(NodeUpdate {
-            name: region.to_string(),
-            description: Some(description.clone()),
-            last_seen: Some(now),
-            ..NodeUpdate::default()
-        });
-        let mut ops = Vec::new();
-        if !add.is_empty() {
-            ops.push(DeltaOp::AddNodes(add));
-        }
-        if !connect.is_empty() {
-            ops.push(DeltaOp::AddConnections(connect));
-        }
-        ops.push(DeltaOp::UpdateNodeAttributes(refresh));
-        (ops, description)
+/// The answer of a look-around from `region` that began at `since`: the object nodes the
+/// pipeline mapped and saw meanwhile, each connected to `region` (the camera saw it from
+/// there), and the region's description naming them.
+fn in_view(
+    map: &SemanticMap,
+    ctx: &Context,
+    region: &str,
+    since: f64,
+    now: f64,
+) -> (Vec<DeltaOp>, String) {
+    let seen: Vec<&Sighting> = ctx
+        .sightings
+        .iter()
+        .filter(|s| s.seen_at >= since && map.contains(&s.name))
+        .collect();
+    let connect: Vec<Connection> = seen
+        .iter()
+        .filter(|s| map.edge(&s.name, region).is_none())
+        .map(|s| Connection::new(s.name.clone(), region))
+        .collect();
+    let names: Vec<String> = seen
+        .iter()
+        .map(|s| format!("{} ({})", s.name, s.label))
+        .collect();
+    let description = if names.is_empty() {
+        format!("{region}: no objects in view")
+    } else {
+        format!("{region}: in view: {}", names.join(", "))
+    };
+    let mut ops = Vec::new();
+    if !connect.is_empty() {
+        ops.push(DeltaOp::AddConnections(connect));
     }
+    ops.push(DeltaOp::UpdateNodeAttributes(vec![NodeUpdate {
+        name: region.to_string(),
+        description: Some(description.clone()),
+        last_seen: Some(now),
+        ..NodeUpdate::default()
+    }]));
+    (ops, description)
 }
 
 #[cfg(test)]

@@ -7,13 +7,16 @@
 //! - [`exec`]: behavior execution (paths on the region graph, blocked edges, inspect,
 //!   map_region, explore);
 //! - [`outbox`]: the durable store-and-forward outbox (write-ahead, fsync, survives kill -9);
-//! - [`agent`]: the core tying them together, plain data in and out;
+//! - [`agent`]: the core tying them together, plain data in and out, with the onboard
+//!   perception pipeline (`mapping::pipeline`: free space and objects);
+//! - [`detector`]: the camera detector of a real robot (YOLOX + MiniLM) and its models folder;
 //! - [`link`]: the zenoh session (loopback peer default, multicast scouting off);
 //! - `ros2` (feature `ros2`, on by default): the ROS 2 robot interface over `ros2-client`.
 
 #![warn(missing_docs)]
 
 pub mod agent;
+pub mod detector;
 pub mod exec;
 pub mod link;
 pub mod outbox;
@@ -26,5 +29,5 @@ pub mod uav_map;
 pub use agent::{Agent, AgentError, Timing};
 pub use outbox::Outbox;
 pub use profile::AgentProfile;
-pub use robot::{Motion, OverheadFrame, RobotInterface, SimRobot};
+pub use robot::{Motion, OverheadFrame, RobotInterface, Sensed, SimRobot};
 pub use uav_map::{UavMapper, UavMapperConfig};

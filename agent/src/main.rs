@@ -1,8 +1,9 @@
 //! `agent --profile FILE [--zenoh-config FILE] [--sim WORLD]`: runs one robot's agent.
 //! With `--sim` the robot is simulated (`sim`) in its own copy of the world; the prior map
-//! is `--map FILE` or the world's ground-truth map. Without `--sim` the robot is reached over
-//! ROS 2 (the profile's `topics`, `namespace` and `ros2` section); the prior map is `--map
-//! FILE` or empty.
+//! is `--map FILE` or the world's ground-truth map; the simulated camera's detections are
+//! the detector. Without `--sim` the robot is reached over ROS 2 (the profile's `topics`,
+//! `namespace` and `ros2` section); the prior map is `--map FILE` or empty; with a camera
+//! topic, YOLOX (with MiniLM label matching) from `--models-dir` runs in its own thread.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -49,13 +50,20 @@ struct Args {
     /// Stop after this many robot seconds.
     #[arg(long)]
     duration: Option<f64>,
-    /// Do not run the on-board mappers (neither the LiDAR free-space mapper nor the UAV
-    /// road-graph mapper).
+    /// Do not run the on-board free-space mappers (neither the LiDAR free-space mapper nor
+    /// the UAV road-graph mapper); camera detections still map objects.
     #[arg(long)]
     no_mapper: bool,
     /// Do not run the LiDAR free-space mapper (the UAV road-graph mapper still runs).
     #[arg(long)]
     no_lidar_mapper: bool,
+    /// Folder holding `yolox/` and `minilm/` for the ROS 2 camera's detector (default:
+    /// $SPINE_MODELS_DIR, else ../shared/data/models).
+    #[arg(long)]
+    models_dir: Option<PathBuf>,
+    /// Do not load a detector: the ROS 2 robot maps free space only.
+    #[arg(long)]
+    no_detector: bool,
     /// Heartbeat period, robot seconds.
     #[arg(long, default_value_t = 1.0)]
     heartbeat: f64,
@@ -100,7 +108,7 @@ fn main() -> Result<()> {
             let world = sim::World::new(spec, args.seed);
             let robot = SimRobot::new(world, &profile, start)?;
             let height = robot.lidar_height();
-            run(&args, profile, prior, config, robot, height)
+            run(&args, profile, prior, config, robot, height, None)
         }
         None => ros2(&args, profile, config, read_map),
     }
@@ -132,7 +140,38 @@ fn ros2(
             .join(", ")
     );
     let height = profile.ros2.lidar_height;
-    run(args, profile, prior, config, robot, height)
+    let t = &profile.topics;
+    let camera = !(t.image.is_empty() && t.image_compressed.is_empty())
+        && profile
+            .capabilities()
+            .contains(&behaviors::Capability::Camera);
+    let detector = if camera && !args.no_detector {
+        let dir = agent::detector::models_dir(args.models_dir.clone());
+        if !dir.join("minilm").is_dir() {
+            eprintln!(
+                "[{}] no {}: labels are matched to YOLOX's COCO classes by name only",
+                profile.name,
+                dir.join("minilm").display()
+            );
+        }
+        let d = agent::detector::load_detector(&dir).with_context(|| {
+            format!(
+                "loading the detector from {} (give --models-dir DIR, or --no-detector to map free space only)",
+                dir.display()
+            )
+        })?;
+        eprintln!(
+            "[{}] detector {} from {}, every {} s of camera time",
+            profile.name,
+            d.name(),
+            dir.display(),
+            profile.ros2.detection_period_s
+        );
+        Some(d)
+    } else {
+        None
+    };
+    run(args, profile, prior, config, robot, height, detector)
 }
 
 #[cfg(not(feature = "ros2"))]
@@ -152,6 +191,7 @@ fn run<R: RobotInterface>(
     config: zenoh::Config,
     mut robot: R,
     lidar_height: f64,
+    detector: Option<Box<dyn models::Detector + Send>>,
 ) -> Result<()> {
     let name = profile.name.clone();
     let state = args.state.clone().unwrap_or_else(|| profile.state_dir());
@@ -173,6 +213,9 @@ fn run<R: RobotInterface>(
     }
     if overhead && !args.no_mapper {
         agent.enable_uav_mapper(agent::UavMapperConfig::default(), 10.0);
+    }
+    if let Some(d) = detector {
+        agent.set_detector(d, models::DetectOptions::default());
     }
     let r = agent.recovery().clone();
     eprintln!(
@@ -211,8 +254,7 @@ fn run<R: RobotInterface>(
                 eprintln!("[{name}] {e}");
             }
         }
-        let scans = robot.advance(args.dt);
-        agent.map_scans(&scans, robot.time())?;
+        robot.advance(args.dt);
         agent.tick(&mut robot)?;
         for (key, bytes) in agent.take_outgoing() {
             if let Err(e) = link.publish(&key, bytes) {

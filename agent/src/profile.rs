@@ -37,8 +37,18 @@ pub struct Topics {
     pub scan: String,
     /// `sensor_msgs/PointCloud2`.
     pub points: String,
-    /// `sensor_msgs/Image` of the forward camera.
+    /// `sensor_msgs/Image` of the forward colour camera (empty: none).
     pub image: String,
+    /// `sensor_msgs/CompressedImage` (JPEG or PNG) of the colour camera, used instead of
+    /// `image` when set (`camera/color/image_raw/compressed`).
+    pub image_compressed: String,
+    /// `sensor_msgs/CameraInfo` of the colour camera.
+    pub camera_info: String,
+    /// `sensor_msgs/Image` depth (`16UC1` mm or `32FC1` m) registered to the colour camera
+    /// (empty: none; without depth, boxes are placed with the LiDAR cloud through TF).
+    pub depth: String,
+    /// `sensor_msgs/CameraInfo` of the depth image.
+    pub depth_info: String,
     /// `geometry_msgs/Twist` velocity commands (fallback).
     pub cmd_vel: String,
     /// `geometry_msgs/PoseStamped` goals (when there is no Nav2 action server).
@@ -58,6 +68,10 @@ impl Default for Topics {
             scan: "scan".into(),
             points: "lidar/points".into(),
             image: "camera/color/image_raw".into(),
+            image_compressed: String::new(),
+            camera_info: "camera/color/camera_info".into(),
+            depth: "camera/depth/image_raw".into(),
+            depth_info: "camera/depth/camera_info".into(),
             cmd_vel: "cmd_vel".into(),
             goal_pose: "goal_pose".into(),
             navigate_to_pose: "navigate_to_pose".into(),
@@ -111,6 +125,12 @@ pub struct Ros2Settings {
     pub vlm_base_url: Option<String>,
     /// VLM model name (default: the environment).
     pub vlm_model: Option<String>,
+    /// Seconds of sensor time between colour frames handed to the detector (its thread
+    /// takes the newest; default 0.5, 2 Hz).
+    pub detection_period_s: f64,
+    /// The open vocabulary before the planner sets one (empty: the onboard pipeline's
+    /// default, `mapping::pipeline::DEFAULT_LABELS`).
+    pub labels: Vec<String>,
 }
 
 impl Default for Ros2Settings {
@@ -129,6 +149,8 @@ impl Default for Ros2Settings {
             image_max_age_s: 2.0,
             vlm_base_url: None,
             vlm_model: None,
+            detection_period_s: 0.5,
+            labels: Vec::new(),
         }
     }
 }
@@ -224,6 +246,15 @@ impl AgentProfile {
             if !(v.is_finite() && v > 0.0) {
                 return Err(fail(format!("{what} must be a positive number, found {v}")));
             }
+        }
+        if !(r.detection_period_s.is_finite() && r.detection_period_s >= 0.0) {
+            return Err(fail(format!(
+                "ros2.detection_period_s must be ≥ 0 seconds, found {}",
+                r.detection_period_s
+            )));
+        }
+        if let Some(i) = r.labels.iter().position(|l| l.trim().is_empty()) {
+            return Err(fail(format!("ros2.labels[{i}] is empty")));
         }
         if !(r.lidar_height.is_finite() && r.lidar_height >= 0.0) {
             return Err(fail(format!(

@@ -2,6 +2,7 @@
 //! ([`SimRobot`], on a `sim::World`). The ROS 2 implementation lives in [`crate::ros2`]
 //! when built with the `ros2` feature.
 
+use mapping::pipeline::{LocatedDetection, LocatedFrame, SensorMessage};
 use protocol::to_basestation::Pose2;
 use thiserror::Error;
 
@@ -25,40 +26,31 @@ pub enum Motion {
     NoPath,
 }
 
-/// One object detection in the map frame.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Detection {
-    /// Class label.
-    pub label: String,
-    /// Confidence, 0 to 1.
-    pub score: f64,
-    /// Position in the map frame, metres.
-    pub position: [f64; 2],
-}
-
-/// A LiDAR reading with the sensor pose in the map frame: a planar scan (`ranges`), or a 3D
-/// cloud (`cloud`, sensor frame, x forward and z up) that the free-space mapper's ground
-/// segmentation separates into ground and obstacles.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Scan {
-    /// Robot time, seconds.
-    pub stamp: f64,
-    /// Sensor pose.
-    pub pose: Pose2,
-    /// Sensor height above the ground, metres.
-    pub height: f64,
-    /// Bearing of the first beam, radians.
-    pub angle_min: f32,
-    /// Bearing step, radians.
-    pub angle_increment: f32,
-    /// Shorter ranges are invalid.
-    pub range_min: f32,
-    /// Longer ranges are no return.
-    pub range_max: f32,
-    /// One range per beam (empty for a cloud).
-    pub ranges: Vec<f32>,
-    /// The points of a 3D cloud (empty for a planar scan).
-    pub cloud: Vec<[f32; 3]>,
+/// One thing the robot sensed, in the order it arrived: what the agent's onboard pipeline
+/// (`mapping::pipeline::OnboardPipeline`) maps.
+#[derive(Debug, Clone)]
+pub enum Sensed {
+    /// A time-stamped sensor message on `topic` (odometry, TF, a scan or cloud, a colour
+    /// image raw or compressed, a depth image, their calibrations), received at
+    /// `log_time_ns` (used when its header has no stamp).
+    Message {
+        /// The topic it came on (warnings name it).
+        topic: String,
+        /// Receive time, ns.
+        log_time_ns: u64,
+        /// The message, tagged with its role.
+        msg: Box<SensorMessage>,
+    },
+    /// A frame of detections the robot's own camera backend placed in 3D (the simulator's
+    /// camera): boxes, labels, scores and positions in the camera's optical frame.
+    Located {
+        /// The detection topic.
+        topic: String,
+        /// Receive time, ns.
+        log_time_ns: u64,
+        /// The frame.
+        frame: Box<LocatedFrame>,
+    },
 }
 
 /// One frame of a downward (overhead) camera, already segmented: a class index per pixel,
@@ -126,8 +118,10 @@ pub trait RobotInterface {
     /// Robot time, seconds (sim time in simulation).
     fn time(&self) -> f64;
     /// Advances by `dt` seconds of robot time (simulation: steps the world; real robot:
-    /// waits and takes the messages that arrived) and returns the new laser scans.
-    fn advance(&mut self, dt: f64) -> Vec<Scan>;
+    /// waits and takes the messages that arrived).
+    fn advance(&mut self, dt: f64);
+    /// What the robot sensed since the last call, in arrival order.
+    fn take_sensed(&mut self) -> Vec<Sensed>;
     /// The pose in the map frame, once known.
     fn pose(&self) -> Option<Pose2>;
     /// The motion controller's state.
@@ -138,8 +132,15 @@ pub trait RobotInterface {
     fn set_velocity(&mut self, v: f64, w: f64) -> Result<(), RobotError>;
     /// Stops.
     fn stop(&mut self) -> Result<(), RobotError>;
-    /// The detections of the forward camera now (empty without a camera).
-    fn detections(&mut self) -> Vec<Detection>;
+    /// The vocabulary of the robot's own detector backend (the simulator's camera); a robot
+    /// whose images the agent's detector reads ignores it.
+    fn set_labels(&mut self, _labels: &[String]) {}
+    /// The labels the robot's own detector backend finds when no vocabulary was set (the
+    /// simulator: every object label of its world); `None` when the agent's detector reads
+    /// the robot's images.
+    fn backend_labels(&self) -> Option<Vec<String>> {
+        None
+    }
     /// Captures an image of `object` and asks the VLM `query` about it.
     fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError>;
     /// The latest overhead camera frame since the last call (`None` without an overhead
@@ -186,15 +187,48 @@ impl SimRobot {
 }
 
 /// A robot in the simulator: its own copy of the world with this one robot, stepped in
-/// whole 10 ms ticks. Sensors are thinned for speed (LiDAR at 2 Hz, 4 channels; the camera
-/// is only read on demand).
+/// whole 10 ms ticks. Sensors are thinned for speed (LiDAR at 2 Hz, 4 channels, planar scans
+/// only; no rendered images). What it senses is stamped in robot time: odometry at the true
+/// pose (`map` ← `base_link`) after every step, the sensor mounts on `/tf_static`, the laser
+/// scans, and — its camera being one more detector backend — the simulated detector's boxes,
+/// labels, scores and optical-frame positions every [`SIM_DETECTION_PERIOD_S`].
 pub struct SimRobot {
     world: sim::World,
     id: sim::RobotId,
     name: String,
     lidar_height: f64,
+    camera: Option<sim::CameraSpec>,
     overhead: Option<OverheadFrame>,
     overhead_fov_deg: f64,
+    sensed: Vec<Sensed>,
+    mounts_sent: bool,
+    next_detection: f64,
+    vocabulary: Option<Vec<String>>,
+}
+
+/// Robot seconds between the simulated camera's detection frames.
+pub const SIM_DETECTION_PERIOD_S: f64 = 0.25;
+
+/// The simulated camera counts a tracked object as missed only within this share of its
+/// range: the tracker's view knows nothing of the buildings that hide farther objects.
+const SIM_MISS_RANGE_SHARE: f64 = 0.5;
+
+/// The vocabulary entry an open-vocabulary detector would answer `label` with: the entry
+/// equal to it (ignoring case), else the longest entry that contains it or is contained in
+/// it (`barrel` for `chemical barrel`); `None` when no entry matches.
+pub fn vocabulary_match(label: &str, vocabulary: &[String]) -> Option<String> {
+    let l = label.to_lowercase();
+    if let Some(v) = vocabulary.iter().find(|v| v.to_lowercase() == l) {
+        return Some(v.clone());
+    }
+    vocabulary
+        .iter()
+        .filter(|v| {
+            let v = v.to_lowercase();
+            !v.is_empty() && (l.contains(&v) || v.contains(&l))
+        })
+        .max_by_key(|v| v.len())
+        .cloned()
 }
 
 impl SimRobot {
@@ -230,6 +264,7 @@ impl SimRobot {
             c.rate_hz = 0.01;
         }
         let lidar_height = sim_profile.lidar.as_ref().map_or(0.0, |l| l.height);
+        let camera = sim_profile.camera.clone();
         let overhead_fov_deg = sim_profile.overhead.as_ref().map_or(90.0, |o| o.fov_deg);
         let id = world
             .add_robot(&profile.name, sim_profile, start)
@@ -242,8 +277,117 @@ impl SimRobot {
             id,
             name: profile.name.clone(),
             lidar_height,
+            camera,
             overhead: None,
             overhead_fov_deg,
+            sensed: Vec::new(),
+            mounts_sent: false,
+            next_detection: 0.0,
+            vocabulary: None,
+        })
+    }
+
+    /// `/tf_static`: the LiDAR (`lidar_link`) and the camera's optical frame
+    /// (`camera_optical`: x right, y down, z forward) on `base_link`.
+    fn mounts(&self) -> SensorMessage {
+        let mut transforms = Vec::new();
+        let mount = |child: &str, z: f64, rotation: bags::Quaternion| bags::TransformStamped {
+            header: bags::Header {
+                stamp: bags::Time::default(),
+                frame_id: "base_link".into(),
+            },
+            child_frame_id: child.into(),
+            transform: bags::Transform {
+                translation: bags::Vector3 { x: 0.0, y: 0.0, z },
+                rotation,
+            },
+        };
+        let level = bags::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        };
+        if self.lidar_height > 0.0 {
+            transforms.push(mount("lidar_link", self.lidar_height, level));
+        }
+        if let Some(c) = &self.camera {
+            let optical = bags::Quaternion {
+                x: -0.5,
+                y: 0.5,
+                z: -0.5,
+                w: 0.5,
+            };
+            transforms.push(mount("camera_optical", c.height, optical));
+        }
+        SensorMessage::TfStatic(bags::TfMessage { transforms })
+    }
+
+    /// The true pose as odometry, `map` ← `base_link`, at robot time (the map frame is level:
+    /// heights are above the robot's ground).
+    fn odometry(&self, stamp_ns: u64) -> SensorMessage {
+        let p = self.robot().pose();
+        let (s, c) = (p.yaw / 2.0).sin_cos();
+        SensorMessage::Odometry(bags::Odometry {
+            header: bags::Header {
+                stamp: bags::Time::from_nanos(stamp_ns),
+                frame_id: "map".into(),
+            },
+            child_frame_id: "base_link".into(),
+            pose: bags::Pose {
+                position: bags::Point {
+                    x: p.x,
+                    y: p.y,
+                    z: 0.0,
+                },
+                orientation: bags::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: s,
+                    w: c,
+                },
+            },
+            ..bags::Odometry::default()
+        })
+    }
+
+    /// The simulated detector's frame now, its labels answered in the vocabulary.
+    fn detection_frame(&mut self, stamp_ns: u64) -> Option<LocatedFrame> {
+        let c = self.camera.clone()?;
+        let frame = self.world.detections(self.id);
+        let detections = frame
+            .detections
+            .into_iter()
+            .filter_map(|d| {
+                let label = match &self.vocabulary {
+                    Some(v) => vocabulary_match(&d.label, v)?,
+                    None => d.label.clone(),
+                };
+                let range = d.position[0].hypot(d.position[2]);
+                let b = d.bbox;
+                Some(LocatedDetection {
+                    detection: models::Detection {
+                        label,
+                        class: d.label,
+                        score: d.score as f32,
+                        box_xyxy: [b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32],
+                    },
+                    position_camera: d.position,
+                    sigma: Some(c.position_sigma * range.max(1.0)),
+                    description: None,
+                })
+            })
+            .collect();
+        Some(LocatedFrame {
+            camera: sim::sensors::camera_info(
+                stamp_ns,
+                "camera_optical",
+                c.size.0,
+                c.size.1,
+                c.hfov_deg,
+            ),
+            detections,
+            max_range: c.max_range * SIM_MISS_RANGE_SHARE,
         })
     }
 
@@ -336,38 +480,63 @@ impl RobotInterface for SimRobot {
         self.world.time()
     }
 
-    fn advance(&mut self, dt: f64) -> Vec<Scan> {
+    fn advance(&mut self, dt: f64) {
+        let message = |topic: &str, stamp_ns: u64, msg: SensorMessage| Sensed::Message {
+            topic: topic.to_string(),
+            log_time_ns: stamp_ns,
+            msg: Box::new(msg),
+        };
+        if !self.mounts_sent {
+            self.mounts_sent = true;
+            let t0 = (self.world.time() * 1e9).round() as u64;
+            self.sensed.push(message("tf_static", t0, self.mounts()));
+            self.sensed.push(message("odom", t0, self.odometry(t0)));
+        }
         let outputs = self.world.step(dt);
-        let pose = pose2(self.robot().pose());
-        let t = self.world.time();
+        let now_ns = (self.world.time() * 1e9).round() as u64;
+        // The pose first, so every scan of this step lies within the odometry.
+        self.sensed
+            .push(message("odom", now_ns, self.odometry(now_ns)));
         let mut overhead = None;
-        let scans = outputs
-            .into_iter()
-            .filter_map(|o| match o.msg {
-                sim::Msg::Image(img) if o.topic == "overhead/labels" => {
-                    overhead = Some(img);
-                    None
+        for o in outputs {
+            match o.msg {
+                sim::Msg::Image(img) if o.topic == "overhead/labels" => overhead = Some(img),
+                sim::Msg::Scan(mut s) => {
+                    let stamp = o.stamp_ns.saturating_sub(sim::sim::EPOCH_NS);
+                    s.header.stamp = bags::Time::from_nanos(stamp);
+                    self.sensed
+                        .push(message("scan", stamp, SensorMessage::LaserScan(s)));
                 }
-                sim::Msg::Scan(s) => Some(Scan {
-                    stamp: t,
-                    pose,
-                    height: self.lidar_height,
-                    angle_min: s.angle_min,
-                    angle_increment: s.angle_increment,
-                    range_min: s.range_min,
-                    range_max: s.range_max,
-                    ranges: s.ranges,
-                    cloud: Vec::new(),
-                }),
-                _ => None,
-            })
-            .collect();
+                _ => {}
+            }
+        }
         if let Some(img) = overhead
             && let Some(frame) = self.overhead_frame(&img)
         {
             self.overhead = Some(frame);
         }
-        scans
+        if self.world.time() >= self.next_detection
+            && let Some(frame) = self.detection_frame(now_ns)
+        {
+            self.next_detection = self.world.time() + SIM_DETECTION_PERIOD_S;
+            self.sensed.push(Sensed::Located {
+                topic: "camera/detections".into(),
+                log_time_ns: now_ns,
+                frame: Box::new(frame),
+            });
+        }
+    }
+
+    fn take_sensed(&mut self) -> Vec<Sensed> {
+        std::mem::take(&mut self.sensed)
+    }
+
+    fn set_labels(&mut self, labels: &[String]) {
+        self.vocabulary = Some(labels.to_vec());
+    }
+
+    fn backend_labels(&self) -> Option<Vec<String>> {
+        self.camera.as_ref().map(|_| self.world.spec().labels())
     }
 
     fn take_overhead(&mut self) -> Option<OverheadFrame> {
@@ -407,25 +576,6 @@ impl RobotInterface for SimRobot {
     fn stop(&mut self) -> Result<(), RobotError> {
         self.world.robot_mut(self.id).stop();
         Ok(())
-    }
-
-    fn detections(&mut self) -> Vec<Detection> {
-        let pose = self.robot().pose();
-        let frame = self.world.detections(self.id);
-        frame
-            .detections
-            .into_iter()
-            .map(|d| {
-                // Optical frame: x right, y down, z forward.
-                let (fwd, left) = (d.position[2], -d.position[0]);
-                let (s, c) = pose.yaw.sin_cos();
-                Detection {
-                    label: d.label,
-                    score: d.score,
-                    position: [pose.x + fwd * c - left * s, pose.y + fwd * s + left * c],
-                }
-            })
-            .collect()
     }
 
     fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError> {

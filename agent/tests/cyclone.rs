@@ -1,14 +1,20 @@
 //! Interoperability with a ROS 2 stack we did not write: Eclipse Cyclone DDS from PyPI
 //! (`cyclonedds`, the default RMW of several ROS 2 releases) plays the robot on loopback
-//! (`tests/cyclone_robot.py`: odometry, laser scans, TF, colour and depth camera in; it
-//! drives on `cmd_vel`). The agent, on its own `ros2-client` stack, takes them, maps free
-//! space from the scans and drives the robot to a region with its `cmd_vel` controller.
+//! (`tests/cyclone_robot.py`: odometry, laser scans, TF, and the real 7-Scenes RGB-D camera —
+//! JPEG colour on `…/compressed`, 16UC1 depth, both CameraInfos, the recorded camera poses on
+//! `/tf` — at its recorded rate; it drives on `cmd_vel`). The agent, on its own `ros2-client`
+//! stack, runs its onboard pipeline on them: free space from the scans, YOLOX (with MiniLM
+//! label matching) in its detector thread on the colour frames, the boxes placed with the
+//! depth image through TF, tracked into object nodes; and it drives the robot to a region
+//! with its `cmd_vel` controller.
 //!
-//! Without the `cyclonedds` Python package the test is skipped, loudly; with
-//! `SPINE_REQUIRE_DATA=1` or `CI` set it fails instead (`scripts/setup.sh` installs it).
+//! Without the `cyclonedds` Python package, the 7-Scenes bag or the models the test is
+//! skipped, loudly; with `SPINE_REQUIRE_DATA=1` or `CI` set it fails instead
+//! (`scripts/setup.sh` installs cyclonedds; the data is `../shared/data`).
 #![cfg(feature = "ros2")]
 
 use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -17,7 +23,7 @@ use agent::ros2::Ros2Robot;
 use agent::{Agent, AgentProfile, RobotInterface, Timing};
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation;
-use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, SemanticMap};
+use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, NodeKind, SemanticMap};
 
 /// Loopback only, no multicast, the local host as the one peer.
 const CYCLONE_CONFIG: &str = r#"<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>"#;
@@ -42,7 +48,7 @@ struct CycloneRobot {
 }
 
 impl CycloneRobot {
-    fn start(domain: u16, namespace: &str, seconds: f64) -> CycloneRobot {
+    fn start(domain: u16, namespace: &str, seconds: f64, bag: &Path) -> CycloneRobot {
         let script = format!("{}/tests/cyclone_robot.py", env!("CARGO_MANIFEST_DIR"));
         let mut child = Command::new("python3")
             .arg(script)
@@ -51,6 +57,7 @@ impl CycloneRobot {
                 namespace.to_string(),
                 seconds.to_string(),
             ])
+            .arg(bag)
             .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
             .stdout(Stdio::piped())
             .spawn()
@@ -89,10 +96,16 @@ fn profile(domain: u16) -> AgentProfile {
     let json = format!(
         r#"{{"name":"cyc_1","platform":"jackal","sensors":["lidar","rgbd"],
             "speeds":{{"max":1.0,"nominal":0.8}},"namespace":"/cyc_1",
-            "topics":{{"points":""}},
-            "ros2":{{"domain_id":{domain},"navigation":"cmd_vel","service_mapping":"cyclone"}}}}"#
+            "topics":{{"points":"","image_compressed":"camera/color/image_raw/compressed"}},
+            "ros2":{{"domain_id":{domain},"navigation":"cmd_vel","service_mapping":"cyclone",
+                     "labels":["chair","table","tv","mug"]}}}}"#
     );
     AgentProfile::from_json(&json, "cyclone test").unwrap()
+}
+
+/// The real RGB-D bag the stand-in robot's camera plays.
+fn kitchen_bag() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/bags/7scenes_redkitchen_200.mcap")
 }
 
 fn prior() -> SemanticMap {
@@ -121,6 +134,19 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
         eprintln!("SKIPPED: the cyclonedds Python package is not installed");
         return;
     }
+    let bag = kitchen_bag();
+    let models = agent::detector::models_dir(None);
+    for need in [bag.clone(), models.join("yolox/yolox_nano.onnx")] {
+        if !need.is_file() {
+            assert!(
+                !required(),
+                "{} is missing (../shared/data: the 7-Scenes bag and the models)",
+                need.display()
+            );
+            eprintln!("SKIPPED: {} is missing", need.display());
+            return;
+        }
+    }
     let domain = 151;
     // The agent first, the robot later: discovery must work in this order too.
     let p = profile(domain);
@@ -128,14 +154,16 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
     let dir = tempfile::tempdir().unwrap();
     let mut agent = Agent::new(p, prior(), dir.path(), Timing::default()).unwrap();
     agent.enable_free_space_mapper(0.3).unwrap();
-    let cyclone = CycloneRobot::start(domain, "cyc_1", 90.0);
+    let detector = agent::detector::load_detector(&models)
+        .unwrap_or_else(|e| panic!("the detector from {}: {e}", models.display()));
+    agent.set_detector(detector, models::DetectOptions::default());
+    let cyclone = CycloneRobot::start(domain, "cyc_1", 150.0, &bag);
     let mut logs = Vec::new();
     let step = |agent: &mut Agent,
                 robot: &mut Ros2Robot,
                 outcomes: &mut Vec<bool>,
                 logs: &mut Vec<String>| {
-        let scans = robot.advance(0.05);
-        agent.map_scans(&scans, robot.time()).unwrap();
+        robot.advance(0.05);
         agent.tick(robot).unwrap();
         for (_, bytes) in agent.take_outgoing() {
             if let Ok(to_basestation::Message::Outcome(o)) = to_basestation::decode(&bytes) {
@@ -153,13 +181,13 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
     while t0.elapsed() < Duration::from_secs(30) {
         step(&mut agent, &mut robot, &mut outcomes, &mut logs);
         let r = robot.received();
-        if r.odometry > 0 && r.scans > 0 && r.images > 0 && r.tf > 0 {
+        if r.odometry > 0 && r.scans > 0 && r.images > 0 && r.depth > 0 && r.tf > 0 {
             break;
         }
     }
     let r = robot.received();
     assert!(
-        r.odometry > 0 && r.scans > 0 && r.images > 0 && r.tf > 0,
+        r.odometry > 0 && r.scans > 0 && r.images > 0 && r.depth > 0 && r.tf > 0,
         "from Cyclone DDS: {r:?}"
     );
     let subtask = Subtask {
@@ -192,4 +220,37 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
         .filter(|n| n.name.starts_with("cyc_1_b1_region_"))
         .count();
     assert!(mapped > 0, "no free-space region mapped");
+    // Objects from the real camera: keep the agent running until the detector's tracks of
+    // the kitchen are confirmed (the stand-in robot loops the 20 s recording).
+    let seen = |agent: &Agent| -> Vec<(String, String)> {
+        agent
+            .map()
+            .nodes()
+            .filter(|n| n.kind == NodeKind::Object && n.robot.as_deref() == Some("cyc_1"))
+            .map(|n| (n.name.clone(), n.label.clone()))
+            .collect()
+    };
+    let t2 = Instant::now();
+    while seen(&agent).is_empty() && t2.elapsed() < Duration::from_secs(60) {
+        step(&mut agent, &mut robot, &mut outcomes, &mut logs);
+    }
+    let objects = seen(&agent);
+    let stats = agent.pipeline().stats().clone();
+    eprintln!(
+        "objects {objects:?}; pipeline {stats:?}; received {:?}",
+        robot.received()
+    );
+    assert!(
+        stats.frames_detected > 0,
+        "no camera frame was detected: {stats:?}"
+    );
+    assert!(
+        objects
+            .iter()
+            .any(
+                |(name, label)| ["chair", "table", "tv", "mug"].contains(&label.as_str())
+                    && name.starts_with("cyc_1_b1_")
+            ),
+        "no kitchen object mapped: {objects:?}"
+    );
 }

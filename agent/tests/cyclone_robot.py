@@ -8,17 +8,27 @@ It speaks ROS 2's DDS mapping itself: topic names `rt/<namespace>/<topic>`, type
 scans of a square room (sensor_msgs/LaserScan), TF (`map -> base_link` on /tf, `base_link ->
 camera` and `base_link -> laser` on /tf_static, transient local), and a colour camera with depth and CameraInfo.
 
-Usage: cyclone_robot.py DOMAIN NAMESPACE SECONDS. Prints `pose X Y YAW` lines (about 5 Hz)
-and `cmd_vel N` (the number of velocity commands taken) at the end. Loopback only: set
-CYCLONEDDS_URI to a config with NetworkInterface 127.0.0.1, AllowMulticast false and Peer
-127.0.0.1 (the Rust test does).
+With a 7-Scenes RGB-D bag (BAG, `../shared/data/bags/7scenes_redkitchen_200.mcap`) the camera is
+the real one: its JPEG colour frames (`camera/color/image_raw/compressed`,
+sensor_msgs/CompressedImage), 16UC1 depth (`camera/depth/image_raw`) and both CameraInfos are
+published at the recorded rate (10 Hz, looped), their CDR bytes as recorded with the stamp set
+to now, and the camera's recorded pose rides on /tf as `map -> kitchen_base` with the recorded
+mount `kitchen_base -> camera_color_optical_frame` on /tf_static (the kitchen's floor is the
+room's, z = 0). Without BAG, a synthetic 64x48 camera (a grey ramp, a flat 32FC1 depth).
+
+Usage: cyclone_robot.py DOMAIN NAMESPACE SECONDS [BAG]. Prints `pose X Y YAW` lines (about
+5 Hz), `camera N` (frames published) and `cmd_vel N` (the number of velocity commands taken)
+at the end. Loopback only: set CYCLONEDDS_URI to a config with NetworkInterface 127.0.0.1,
+AllowMulticast false and Peer 127.0.0.1 (the Rust test does).
 """
 
 import math
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
 
+from cyclonedds._clayer import ddspy_write
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
@@ -161,6 +171,13 @@ class CameraInfo(IdlStruct, typename="sensor_msgs::msg::dds_::CameraInfo_"):
     roi: RegionOfInterest = field(default_factory=RegionOfInterest)
 
 
+@dataclass
+class CompressedImage(IdlStruct, typename="sensor_msgs::msg::dds_::CompressedImage_"):
+    header: Header = field(default_factory=Header)
+    format: str = ""
+    data: sequence[uint8] = field(default_factory=list)
+
+
 ROOM = 12.0  # half side of the square room around the origin, metres
 W, H = 64, 48  # camera image size
 F = 50.0  # focal length, pixels
@@ -184,8 +201,49 @@ def room_range(x, y, bearing):
     return best
 
 
+class Kitchen:
+    """The 7-Scenes camera: every recorded frame's colour, depth, CameraInfos and pose, as CDR
+    bytes (XCDR1, as recorded) whose header stamp is rewritten when sent."""
+
+    TOPICS = {
+        "/camera/color/image_raw/compressed": "color",
+        "/camera/depth/image_raw": "depth",
+        "/camera/color/camera_info": "color_info",
+        "/camera/depth/camera_info": "depth_info",
+    }
+
+    def __init__(self, path):
+        from mcap.reader import make_reader
+
+        self.frames = {}  # log time -> {role: bytes, "pose": (translation, rotation)}
+        self.mount = None
+        with open(path, "rb") as f:
+            for _, channel, m in make_reader(f).iter_messages():
+                frame = self.frames.setdefault(m.log_time, {})
+                if channel.topic in self.TOPICS:
+                    frame[self.TOPICS[channel.topic]] = bytearray(m.data)
+                elif channel.topic == "/tf":
+                    t = TFMessage.deserialize(m.data).transforms[0].transform
+                    frame["pose"] = t
+                elif channel.topic == "/tf_static":
+                    self.mount = TFMessage.deserialize(m.data).transforms[0].transform
+        self.order = [
+            t for t in sorted(self.frames) if {"color", "depth", "color_info", "depth_info", "pose"} <= set(self.frames[t])
+        ]
+        if not self.order or self.mount is None:
+            raise SystemExit(f"{path}: no complete RGB-D frames with /tf poses and a /tf_static mount")
+        self.period = (self.order[-1] - self.order[0]) / max(1, len(self.order) - 1) * 1e-9
+
+    @staticmethod
+    def stamped(cdr, t):
+        # After the 4-byte encapsulation header: builtin_interfaces/Time (int32 sec, uint32 nanosec).
+        struct.pack_into("<iI", cdr, 4, int(t), int((t - int(t)) * 1e9))
+        return bytes(cdr)
+
+
 def main():
     domain, ns, seconds = int(sys.argv[1]), sys.argv[2].strip("/"), float(sys.argv[3])
+    kitchen = Kitchen(sys.argv[4]) if len(sys.argv) > 4 else None
     dp = DomainParticipant(domain)
     xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
     reliable = Qos(Policy.Reliability.Reliable(max_blocking_time=0), Policy.History.KeepLast(10), xcdr1)
@@ -206,6 +264,8 @@ def main():
     color = writer(f"rt/{ns}/camera/color/image_raw", Image)
     color_info = writer(f"rt/{ns}/camera/color/camera_info", CameraInfo)
     depth = writer(f"rt/{ns}/camera/depth/image_raw", Image)
+    compressed = writer(f"rt/{ns}/camera/color/image_raw/compressed", CompressedImage)
+    depth_info = writer(f"rt/{ns}/camera/depth/camera_info", CameraInfo)
     cmd_qos = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10), xcdr1)
     cmd = DataReader(dp, Topic(dp, f"rt/{ns}/cmd_vel", Twist, qos=cmd_qos), qos=cmd_qos)
 
@@ -223,7 +283,18 @@ def main():
         child_frame_id="laser",
         transform=Transform(translation=Vector3(z=0.3)),
     )
-    tf_static.write(TFMessage(transforms=[camera, laser]))
+    mounts = [camera, laser]
+    if kitchen is not None:
+        mounts.append(
+            TransformStamped(
+                header=Header(frame_id="kitchen_base"),
+                child_frame_id="camera_color_optical_frame",
+                transform=kitchen.mount,
+            )
+        )
+    tf_static.write(TFMessage(transforms=mounts))
+    frames = 0
+    next_frame = time.monotonic()
 
     x = y = yaw = 0.0
     v = w = 0.0
@@ -272,7 +343,30 @@ def main():
                     ranges=ranges,
                 )
             )
-        if tick % 25 == 0:
+        if kitchen is not None and time.monotonic() >= next_frame:
+            next_frame += kitchen.period
+            f = kitchen.frames[kitchen.order[frames % len(kitchen.order)]]
+            tf.write(
+                TFMessage(
+                    transforms=[
+                        TransformStamped(
+                            header=Header(stamp=stamp(now), frame_id="map"),
+                            child_frame_id="kitchen_base",
+                            transform=f["pose"],
+                        )
+                    ]
+                )
+            )
+            for out, role in (
+                (color_info, "color_info"),
+                (depth_info, "depth_info"),
+                (compressed, "color"),
+                (depth, "depth"),
+            ):
+                ddspy_write(out._ref, Kitchen.stamped(f[role], now))
+            frames += 1
+        elif kitchen is None and tick % 25 == 0:
+            frames += 1
             header = Header(stamp=stamp(now), frame_id="camera")
             k = [F, 0.0, W / 2, 0.0, F, H / 2, 0.0, 0.0, 1.0]
             color_info.write(
@@ -287,12 +381,15 @@ def main():
                     p=[F, 0.0, W / 2, 0.0, 0.0, F, H / 2, 0.0, 0.0, 0.0, 1.0, 0.0],
                 )
             )
+            depth_info.write(
+                CameraInfo(header=header, height=H, width=W, distortion_model="plumb_bob", d=[0.0] * 5, k=k)
+            )
             pixels = [(u * 4) % 256 for _ in range(H) for u in range(W) for _ in range(3)]
             color.write(
                 Image(header=header, height=H, width=W, encoding="rgb8", step=3 * W, data=pixels)
             )
             ahead = room_range(x, y, yaw)
-            metres = list(__import__("struct").pack(f"<{W * H}f", *([ahead] * (W * H))))
+            metres = list(struct.pack(f"<{W * H}f", *([ahead] * (W * H))))
             depth.write(
                 Image(header=header, height=H, width=W, encoding="32FC1", step=4 * W, data=metres)
             )
@@ -300,6 +397,7 @@ def main():
             print(f"pose {x:.3f} {y:.3f} {yaw:.3f}", flush=True)
         tick += 1
         time.sleep(dt)
+    print(f"camera {frames}", flush=True)
     print(f"cmd_vel {commands}", flush=True)
 
 

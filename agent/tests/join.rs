@@ -53,9 +53,10 @@ impl Rig {
     fn run(&mut self, secs: f64, scans: bool) {
         let end = self.robot.time() + secs;
         while self.robot.time() < end {
-            let s = self.robot.advance(0.05);
-            if scans {
-                self.agent.map_scans(&s, self.robot.time()).unwrap();
+            self.robot.advance(0.05);
+            if !scans {
+                // What the robot sensed never reaches the agent.
+                let _ = self.robot.take_sensed();
             }
             self.agent.tick(&mut self.robot).unwrap();
             for (_, bytes) in self.agent.take_outgoing() {

@@ -15,7 +15,8 @@ use agent::ros2::msgs::{
     Header, Image, LaserScan, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult,
     Odometry, Pose, PoseStamped, Time, Twist, quaternion_from_yaw,
 };
-use agent::{Agent, AgentProfile, Motion, RobotInterface, Timing};
+use agent::{Agent, AgentProfile, Motion, RobotInterface, Sensed, Timing};
+use mapping::pipeline::SensorMessage;
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation;
 use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, SendGoalResponse};
@@ -364,7 +365,7 @@ fn nav2_goal_is_accepted_driven_reported_arrived_and_cancelled_by_stop() {
 }
 
 #[test]
-fn scans_come_with_the_odometry_pose_and_sensor_height() {
+fn odometry_scans_and_images_are_handed_on_as_they_came() {
     let _fake = fake_robot(
         142,
         Offer {
@@ -373,17 +374,35 @@ fn scans_come_with_the_odometry_pose_and_sensor_height() {
         },
     );
     let mut robot = connect(142, "cmd_vel");
-    let mut scans = Vec::new();
+    let mut sensed = Vec::new();
+    let has = |sensed: &[Sensed], kind: fn(&SensorMessage) -> bool| {
+        sensed
+            .iter()
+            .any(|s| matches!(s, Sensed::Message { msg, .. } if kind(msg)))
+    };
     assert!(advance_until(&mut robot, 20.0, |r| {
-        scans.extend(r.advance(0.05));
-        !scans.is_empty()
+        sensed.extend(r.take_sensed());
+        has(&sensed, |m| matches!(m, SensorMessage::LaserScan(_)))
+            && has(&sensed, |m| matches!(m, SensorMessage::ColorImage(_)))
     }));
-    let s = &scans[0];
-    assert_eq!(s.height, 0.4);
-    assert_eq!(s.ranges.len(), 180);
-    let ahead = s.ranges[90];
+    assert!(has(&sensed, |m| matches!(m, SensorMessage::Odometry(_))));
+    let (topic, scan) = sensed
+        .iter()
+        .find_map(|s| match s {
+            Sensed::Message { topic, msg, .. } => match msg.as_ref() {
+                SensorMessage::LaserScan(l) => Some((topic.clone(), l.clone())),
+                _ => None,
+            },
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(topic, "scan");
+    assert_eq!(scan.header.frame_id, "base_link");
+    assert_eq!(scan.ranges.len(), 180);
+    let ahead = scan.ranges[90];
     assert!((ahead - 5.0).abs() < 0.05, "range ahead {ahead}");
-    assert!(s.pose.x.abs() < 1e-6);
+    // No TF: the body pose is the sensor's.
+    assert!(robot.pose().unwrap().x.abs() < 1e-6);
 }
 
 #[test]

@@ -5,7 +5,7 @@ use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
 use behaviors::FailureReason;
 use protocol::to_agent::{self, Mode, Subtask};
 use protocol::to_basestation::{self, OutcomeReport};
-use semantic_map::{DeltaBatch, DeltaOp, SemanticMap};
+use semantic_map::{DeltaBatch, DeltaOp, NodeKind, SemanticMap};
 
 fn world_path() -> String {
     format!("{}/worlds/outpost.json", env!("CARGO_MANIFEST_DIR"))
@@ -81,8 +81,7 @@ impl Rig {
         let end = self.robot.time() + max_s;
         let mut outcomes = Vec::new();
         while self.robot.time() < end {
-            let scans = self.robot.advance(0.05);
-            self.agent.map_scans(&scans, self.robot.time()).unwrap();
+            self.robot.advance(0.05);
             self.agent.tick(&mut self.robot).unwrap();
             for (_, bytes) in self.agent.take_outgoing() {
                 if let Ok(to_basestation::Message::Outcome(o)) = to_basestation::decode(&bytes)
@@ -166,10 +165,33 @@ fn spot_maps_a_region_and_inspects_the_barrel() {
     let o = out[0].outcome();
     println!("{}", o.render());
     assert!(o.success, "{o:?}");
+    // The simulated camera's detections went through the tracker and the object mapper:
+    // the barrel 3 m north of the region is one object node of the Spot's, placed within
+    // 1 m, connected to the region, and named in the answer.
+    let map = r.agent.map();
+    let barrels: Vec<&semantic_map::Node> = map
+        .nodes()
+        .filter(|n| n.kind == NodeKind::Object && n.label == "chemical barrel")
+        .filter(|n| n.robot.as_deref() == Some("spot_1"))
+        .collect();
+    assert_eq!(barrels.len(), 1, "{barrels:?}");
+    let barrel = barrels[0];
     assert!(
-        o.answer.as_deref().unwrap_or("").contains("in view"),
-        "{o:?}"
+        barrel.name.starts_with("spot_1_b1_chemical_barrel_"),
+        "{}",
+        barrel.name
     );
+    let off = (barrel.position.x - 10.0).hypot(barrel.position.y - 7.0);
+    assert!(off < 1.0, "the barrel node is {off:.2} m from the barrel");
+    assert!(map.edge(&barrel.name, &viewpoint).is_some());
+    let answer = o.answer.as_deref().unwrap_or("");
+    assert!(
+        answer.contains("in view: ")
+            && answer.contains(&format!("{} (chemical barrel)", barrel.name)),
+        "{answer}"
+    );
+    assert!(r.agent.stats().detection_frames > 0);
+    assert!(!r.agent.pipeline().tracker().tracks().is_empty());
     r.send(
         2,
         "ugv_inspect(object_node='barrel_1', query='is it leaking?')",

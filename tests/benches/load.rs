@@ -347,9 +347,7 @@ fn main() {
                         let _ = r.agent.handle(subtask, &mut r.robot);
                         fed_total.fetch_add(1, Ordering::Relaxed);
                     }
-                    let scans = r.robot.advance(dt);
-                    let now = r.robot.time();
-                    let _ = r.agent.map_scans(&scans, now);
+                    r.robot.advance(dt);
                     let _ = r.agent.tick(&mut r.robot);
                     for (key, bytes) in r.agent.take_outgoing() {
                         let _ = r.link.publish(&key, bytes);

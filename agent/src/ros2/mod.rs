@@ -1,5 +1,8 @@
-//! The ROS 2 robot interface ([`Ros2Robot`]) over `ros2-client` (DDS): odometry, laser scans,
-//! point clouds and camera images in; navigation goals out as a Nav2 `NavigateToPose`
+//! The ROS 2 robot interface ([`Ros2Robot`]) over `ros2-client` (DDS): odometry, `/tf` and
+//! `/tf_static`, laser scans, point clouds, the colour camera (raw or compressed) with its
+//! CameraInfo and the registered depth image with its CameraInfo in, each handed on to the
+//! agent's onboard pipeline as it came ([`RobotInterface::take_sensed`]); navigation goals
+//! out as a Nav2 `NavigateToPose`
 //! action, a `geometry_msgs/PoseStamped` goal topic, or velocity commands on `cmd_vel`
 //! (the fallback when no Nav2 action server answers). Topic names come from the robot
 //! profile (`topics`, relative to `namespace`); the DDS settings from its `ros2` section.
@@ -14,6 +17,7 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
 use bags::{Pixels, TfBuffer};
+use mapping::pipeline::SensorMessage;
 use models::{RgbImage, Vlm};
 use protocol::to_basestation::Pose2;
 use ros2_client::action::ActionClientQosPolicies;
@@ -24,11 +28,11 @@ use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
 use ros2_client::{ActionTypeName, MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId};
 
 use crate::profile::{AgentProfile, Navigation, Ros2Settings, Topics};
-use crate::robot::{Detection, Motion, Observation, RobotError, RobotInterface, Scan};
+use crate::robot::{Motion, Observation, RobotError, RobotInterface, Sensed};
 use msgs::{
-    Header, Image, LaserScan, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult,
-    Odometry, PointCloud2, Pose, PoseStamped, TfMessage, Twist, planar_twist, quaternion_from_yaw,
-    time_from_secs, yaw_of,
+    CameraInfo, CompressedImage, Header, Image, LaserScan, NavigateToPoseFeedback,
+    NavigateToPoseGoal, NavigateToPoseResult, Odometry, PointCloud2, Pose, PoseStamped, TfMessage,
+    Twist, planar_twist, quaternion_from_yaw, time_from_secs, yaw_of,
 };
 
 type NavClient = ActionClient<NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseFeedback>;
@@ -52,8 +56,12 @@ pub struct Received {
     pub scans: u64,
     /// `sensor_msgs/PointCloud2`.
     pub clouds: u64,
-    /// `sensor_msgs/Image`.
+    /// Colour images, `sensor_msgs/Image` or `sensor_msgs/CompressedImage`.
     pub images: u64,
+    /// `sensor_msgs/CameraInfo` of the colour and the depth camera.
+    pub camera_info: u64,
+    /// Depth images.
+    pub depth: u64,
     /// `tf2_msgs/TFMessage` on the dynamic and static topics.
     pub tf: u64,
     /// Scans and clouds placed through their TF mount (not the profile's height).
@@ -98,6 +106,38 @@ enum Drive {
     Ended(Motion),
 }
 
+/// The latest scan or cloud with its sensor pose, for the `cmd_vel` controller's stop check.
+#[derive(Debug, Clone)]
+struct StopScan {
+    stamp: f64,
+    height: f64,
+    angle_min: f32,
+    angle_increment: f32,
+    range_min: f32,
+    ranges: Vec<f32>,
+    /// Cloud points in the sensor frame (empty for a planar scan).
+    cloud: Vec<[f32; 3]>,
+}
+
+/// The latest colour image, as it came.
+#[derive(Debug, Clone)]
+enum ColorFrame {
+    Raw(Image),
+    Compressed(CompressedImage),
+}
+
+impl ColorFrame {
+    fn to_rgb(&self) -> Result<RgbImage, String> {
+        match self {
+            ColorFrame::Raw(i) => image_to_rgb(i),
+            ColorFrame::Compressed(c) => {
+                models::imaging::decode_image(&c.data, std::path::Path::new("CompressedImage"))
+                    .map_err(|e| format!("{} image of {} bytes: {e}", c.format, c.data.len()))
+            }
+        }
+    }
+}
+
 /// A robot reached over ROS 2.
 pub struct Ros2Robot {
     name: String,
@@ -110,6 +150,10 @@ pub struct Ros2Robot {
     scan: Option<Subscription<LaserScan>>,
     points: Option<Subscription<PointCloud2>>,
     image_sub: Option<Subscription<Image>>,
+    compressed_sub: Option<Subscription<CompressedImage>>,
+    color_info_sub: Option<Subscription<CameraInfo>>,
+    depth_sub: Option<Subscription<Image>>,
+    depth_info_sub: Option<Subscription<CameraInfo>>,
     tf_sub: Option<Subscription<TfMessage>>,
     tf_static_sub: Option<Subscription<TfMessage>>,
     cmd_vel: Publisher<Twist>,
@@ -120,9 +164,9 @@ pub struct Ros2Robot {
     start: Instant,
     next_advance: f64,
     pose: Option<Pose2>,
-    latest_scan: Option<Scan>,
-    pending: Vec<Scan>,
-    image: Option<(f64, Image)>,
+    latest_scan: Option<StopScan>,
+    sensed: Vec<Sensed>,
+    image: Option<(f64, ColorFrame)>,
     drive: Drive,
     nav2_missing: bool,
     last_cmd: f64,
@@ -270,18 +314,48 @@ impl Ros2Robot {
                     .map_err(|e| fail(format!("subscribe {}: {e:?}", t.points)))?,
             )
         };
-        let image_sub = if t.image.is_empty() {
-            None
-        } else {
+        // The colour camera: compressed when the profile names that topic, else raw.
+        let (image_sub, compressed_sub) = if !t.image_compressed.is_empty() {
+            let tp = topic!(
+                "image_compressed",
+                t.image_compressed,
+                "sensor_msgs",
+                "CompressedImage",
+                sensor()
+            );
+            let sub = node
+                .create_subscription(&tp, Some(sensor().history(History::KeepLast { depth: 2 })))
+                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image_compressed)))?;
+            (None, Some(sub))
+        } else if !t.image.is_empty() {
             let tp = topic!("image", t.image, "sensor_msgs", "Image", sensor());
-            Some(
-                node.create_subscription(
-                    &tp,
-                    Some(sensor().history(History::KeepLast { depth: 1 })),
-                )
-                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image)))?,
-            )
+            let sub = node
+                .create_subscription(&tp, Some(sensor().history(History::KeepLast { depth: 2 })))
+                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image)))?;
+            (Some(sub), None)
+        } else {
+            (None, None)
         };
+        let camera = image_sub.is_some() || compressed_sub.is_some();
+        macro_rules! optional {
+            ($field:literal, $name:expr, $ty:literal, $depth:expr) => {{
+                if $name.is_empty() || !camera {
+                    None
+                } else {
+                    let tp = topic!($field, $name, "sensor_msgs", $ty, sensor());
+                    Some(
+                        node.create_subscription(
+                            &tp,
+                            Some(sensor().history(History::KeepLast { depth: $depth })),
+                        )
+                        .map_err(|e| fail(format!("subscribe {}: {e:?}", $name)))?,
+                    )
+                }
+            }};
+        }
+        let color_info_sub = optional!("camera_info", t.camera_info, "CameraInfo", 2);
+        let depth_sub = optional!("depth", t.depth, "Image", 4);
+        let depth_info_sub = optional!("depth_info", t.depth_info, "CameraInfo", 2);
         let tf_sub = if t.tf.is_empty() {
             None
         } else {
@@ -304,9 +378,9 @@ impl Ros2Robot {
             )
         };
         let mut log = Vec::new();
-        if t.image.is_empty() {
+        if !camera {
             log.push(
-                "no camera topic (topics.image is empty): free space is mapped, no objects"
+                "no camera topic (topics.image and topics.image_compressed are empty): free space is mapped, no objects"
                     .to_string(),
             );
         }
@@ -374,6 +448,10 @@ impl Ros2Robot {
             scan,
             points,
             image_sub,
+            compressed_sub,
+            color_info_sub,
+            depth_sub,
+            depth_info_sub,
             tf_sub,
             tf_static_sub,
             cmd_vel,
@@ -385,7 +463,7 @@ impl Ros2Robot {
             next_advance: 0.0,
             pose: None,
             latest_scan: None,
-            pending: Vec::new(),
+            sensed: Vec::new(),
             image: None,
             drive: Drive::Idle,
             nav2_missing: false,
@@ -465,159 +543,145 @@ impl Ros2Robot {
         }
     }
 
-    /// Takes every message that arrived.
+    /// Takes every message that arrived: each is handed on to the agent's pipeline as it
+    /// came; the pose, the latest scan (for the stop check) and the latest colour image (for
+    /// the VLM) are kept here.
     fn drain(&mut self) {
         let now = self.now();
-        loop {
-            match self.odom.take() {
-                Ok(Some((o, _))) => {
-                    let p = o.pose;
-                    let pose = Pose2 {
-                        x: p.position.x,
-                        y: p.position.y,
-                        yaw: yaw_of(&p.orientation),
-                    };
-                    if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
-                        if !o.child_frame_id.is_empty() {
-                            self.base_frame = Some(o.child_frame_id.clone());
-                        }
-                        self.pose = Some(pose);
-                        self.received.odometry += 1;
-                    } else {
-                        self.received.bad += 1;
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    self.received.bad += 1;
-                    self.log
-                        .push(format!("odometry {}: {e:?}", self.names.odom));
-                    break;
-                }
-            }
-        }
-        for (sub, is_static) in [(&self.tf_sub, false), (&self.tf_static_sub, true)] {
-            let Some(sub) = sub else { continue };
-            loop {
-                match sub.take() {
-                    Ok(Some((m, _))) => {
-                        self.received.tf += 1;
-                        for t in &m.transforms {
-                            self.tf.add(t, is_static);
+        let log_time_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let mut got: Vec<(String, SensorMessage)> = Vec::new();
+        let mut errors: Vec<String> = Vec::new();
+        macro_rules! take_all {
+            ($sub:expr, $name:expr, |$m:ident| $body:expr) => {
+                if let Some(sub) = $sub {
+                    loop {
+                        match sub.take() {
+                            Ok(Some(($m, _))) => $body,
+                            Ok(None) => break,
+                            Err(e) => {
+                                errors.push(format!("{}: {e:?}", $name));
+                                break;
+                            }
                         }
                     }
-                    Ok(None) => break,
-                    Err(e) => {
-                        self.received.bad += 1;
-                        self.log.push(format!("tf: {e:?}"));
-                        break;
-                    }
                 }
-            }
+            };
         }
+        take_all!(Some(&self.odom), self.names.odom, |o| {
+            let p = &o.pose;
+            let pose = Pose2 {
+                x: p.position.x,
+                y: p.position.y,
+                yaw: yaw_of(&p.orientation),
+            };
+            if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
+                if !o.child_frame_id.is_empty() {
+                    self.base_frame = Some(o.child_frame_id.clone());
+                }
+                self.pose = Some(pose);
+                self.received.odometry += 1;
+                got.push((self.names.odom.clone(), SensorMessage::Odometry(o)));
+            } else {
+                self.received.bad += 1;
+                errors.push(format!("{}: pose {pose:?} is not finite", self.names.odom));
+            }
+        });
+        take_all!(&self.tf_static_sub, self.names.tf_static, |m| {
+            self.received.tf += 1;
+            m.transforms.iter().for_each(|t| self.tf.add(t, true));
+            got.push((self.names.tf_static.clone(), SensorMessage::TfStatic(m)));
+        });
+        take_all!(&self.tf_sub, self.names.tf, |m| {
+            self.received.tf += 1;
+            m.transforms.iter().for_each(|t| self.tf.add(t, false));
+            got.push((self.names.tf.clone(), SensorMessage::Tf(m)));
+        });
         let mut scans = Vec::new();
-        if let Some(sub) = &self.scan {
-            loop {
-                match sub.take() {
-                    Ok(Some((s, _))) => scans.push(Ok(s)),
-                    Ok(None) => break,
-                    Err(e) => {
-                        scans.push(Err(format!("scan {}: {e:?}", self.names.scan)));
-                        break;
-                    }
-                }
-            }
-        }
+        take_all!(&self.scan, self.names.scan, |m| scans.push(m));
         let mut clouds = Vec::new();
-        if let Some(sub) = &self.points {
-            loop {
-                match sub.take() {
-                    Ok(Some((c, _))) => clouds.push(Ok(c)),
-                    Ok(None) => break,
-                    Err(e) => {
-                        clouds.push(Err(format!("{e:?}")));
-                        break;
-                    }
-                }
-            }
-        }
-        if let Some(sub) = &self.image_sub {
-            loop {
-                match sub.take() {
-                    Ok(Some((img, _))) => {
-                        self.received.images += 1;
-                        self.image = Some((now, img));
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        self.received.bad += 1;
-                        self.log.push(format!("image {}: {e:?}", self.names.image));
-                        break;
-                    }
-                }
-            }
-        }
-        let Some(pose) = self.pose else {
-            return; // scans without a pose are of no use
-        };
+        take_all!(&self.points, self.names.points, |m| clouds.push(m));
+        take_all!(&self.color_info_sub, self.names.camera_info, |m| {
+            self.received.camera_info += 1;
+            got.push((self.names.camera_info.clone(), SensorMessage::ColorInfo(m)));
+        });
+        take_all!(&self.depth_info_sub, self.names.depth_info, |m| {
+            self.received.camera_info += 1;
+            got.push((self.names.depth_info.clone(), SensorMessage::DepthInfo(m)));
+        });
+        take_all!(&self.image_sub, self.names.image, |m| {
+            self.received.images += 1;
+            self.image = Some((now, ColorFrame::Raw(m.clone())));
+            got.push((self.names.image.clone(), SensorMessage::ColorImage(m)));
+        });
+        take_all!(&self.compressed_sub, self.names.image_compressed, |m| {
+            self.received.images += 1;
+            self.image = Some((now, ColorFrame::Compressed(m.clone())));
+            got.push((
+                self.names.image_compressed.clone(),
+                SensorMessage::ColorCompressed(m),
+            ));
+        });
+        take_all!(&self.depth_sub, self.names.depth, |m| {
+            self.received.depth += 1;
+            got.push((self.names.depth.clone(), SensorMessage::DepthImage(m)));
+        });
         for s in scans {
-            match s {
-                Ok(s) => {
-                    self.received.scans += 1;
-                    let (pose, height) = self.sensor_pose(pose, &s.header.frame_id);
-                    self.pending.push(Scan {
-                        stamp: now,
-                        pose,
-                        height,
-                        angle_min: s.angle_min,
-                        angle_increment: s.angle_increment,
-                        range_min: s.range_min,
-                        range_max: s.range_max,
-                        ranges: s.ranges,
-                        cloud: Vec::new(),
-                    });
-                }
-                Err(e) => {
-                    self.received.bad += 1;
-                    self.log.push(e);
-                }
-            }
+            self.received.scans += 1;
+            let height = self.sensor_height(&s.header.frame_id);
+            self.latest_scan = Some(StopScan {
+                stamp: now,
+                height,
+                angle_min: s.angle_min,
+                angle_increment: s.angle_increment,
+                range_min: s.range_min,
+                ranges: s.ranges.clone(),
+                cloud: Vec::new(),
+            });
+            got.push((self.names.scan.clone(), SensorMessage::LaserScan(s)));
         }
         for c in clouds {
-            match c.and_then(|c| Ok((cloud_points(&c)?, c.header.frame_id))) {
-                Ok((cloud, frame)) => {
+            match cloud_points(&c) {
+                Ok(cloud) => {
                     self.received.clouds += 1;
-                    let (pose, height) = self.sensor_pose(pose, &frame);
-                    self.pending.push(Scan {
+                    let height = self.sensor_height(&c.header.frame_id);
+                    self.latest_scan = Some(StopScan {
                         stamp: now,
-                        pose,
                         height,
                         angle_min: 0.0,
                         angle_increment: 0.0,
                         range_min: 0.0,
-                        range_max: 0.0,
                         ranges: Vec::new(),
                         cloud,
                     });
+                    got.push((self.names.points.clone(), SensorMessage::PointCloud(c)));
                 }
                 Err(e) => {
                     self.received.bad += 1;
-                    self.log.push(format!("points {}: {e}", self.names.points));
+                    errors.push(format!("points {}: {e}", self.names.points));
                 }
             }
         }
-        if let Some(last) = self.pending.last() {
-            self.latest_scan = Some(last.clone());
+        for e in errors {
+            self.received.bad += 1;
+            self.log.push(e);
         }
+        self.sensed
+            .extend(got.into_iter().map(|(topic, msg)| Sensed::Message {
+                topic,
+                log_time_ns,
+                msg: Box::new(msg),
+            }));
     }
 }
 
 impl Ros2Robot {
-    /// The pose in the map frame and height above the ground of sensor `frame`, from the body
-    /// pose and the TF mount `base ← frame`. Without that transform (no TF, or the frame is the
-    /// body itself), the body pose and the profile's `ros2.lidar_height`; said once per frame.
-    fn sensor_pose(&mut self, body: Pose2, frame: &str) -> (Pose2, f64) {
-        let fallback = (body, self.settings.lidar_height);
+    /// The height above the ground of sensor `frame`, from the TF mount `base ← frame`;
+    /// without one (no TF, or the frame is the body itself), the profile's
+    /// `ros2.lidar_height`, said once per frame.
+    fn sensor_height(&mut self, frame: &str) -> f64 {
+        let fallback = self.settings.lidar_height;
         let Some(base) = self.base_frame.clone() else {
             return fallback;
         };
@@ -628,21 +692,12 @@ impl Ros2Robot {
         match self.tf.lookup(&base, frame, 0) {
             Ok(mount) => {
                 self.received.mounted += 1;
-                let t = mount.translation.vector;
-                let (s, c) = body.yaw.sin_cos();
-                let (_, _, yaw) = mount.rotation.euler_angles();
-                let pose = Pose2 {
-                    x: body.x + c * t.x - s * t.y,
-                    y: body.y + s * t.x + c * t.y,
-                    yaw: wrap(body.yaw + yaw),
-                };
-                (pose, t.z)
+                mount.translation.vector.z
             }
             Err(e) => {
                 if self.untransformed.insert(frame.to_string()) {
                     self.log.push(format!(
-                        "no TF mount {base} ← {frame} ({e}): its scans are placed at the body pose, {:.2} m up (ros2.lidar_height)",
-                        self.settings.lidar_height
+                        "no TF mount {base} ← {frame} ({e}): the stop check takes its scans {fallback:.2} m up (ros2.lidar_height)"
                     ));
                 }
                 fallback
@@ -863,7 +918,7 @@ impl RobotInterface for Ros2Robot {
         self.now()
     }
 
-    fn advance(&mut self, dt: f64) -> Vec<Scan> {
+    fn advance(&mut self, dt: f64) {
         let dt = if dt.is_finite() {
             dt.clamp(0.0, 10.0)
         } else {
@@ -885,7 +940,10 @@ impl RobotInterface for Ros2Robot {
             }
             std::thread::sleep(Duration::from_secs_f64(left.min(0.002)));
         }
-        std::mem::take(&mut self.pending)
+    }
+
+    fn take_sensed(&mut self) -> Vec<Sensed> {
+        std::mem::take(&mut self.sensed)
     }
 
     fn pose(&self) -> Option<Pose2> {
@@ -977,23 +1035,22 @@ impl RobotInterface for Ros2Robot {
         self.publish_twist(0.0, 0.0)
     }
 
-    fn detections(&mut self) -> Vec<Detection> {
-        // No detector runs on the ROS side yet: map_region finds no objects here.
-        Vec::new()
-    }
-
     fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError> {
         let now = self.now();
         let max_age = self.settings.image_max_age_s;
-        let Some((at, image)) = self.image.as_ref().filter(|(t, _)| now - t <= max_age) else {
+        let topic = if self.names.image_compressed.is_empty() {
+            &self.names.image
+        } else {
+            &self.names.image_compressed
+        };
+        let Some((_, image)) = self.image.as_ref().filter(|(t, _)| now - t <= max_age) else {
             return Err(self.refused(format!(
-                "no camera image on {} in the last {max_age:.1} s",
-                self.names.image
+                "no camera image on {topic} in the last {max_age:.1} s"
             )));
         };
-        let _ = at;
-        let rgb = image_to_rgb(image)
-            .map_err(|e| self.refused(format!("image on {}: {e}", self.names.image)))?;
+        let rgb = image
+            .to_rgb()
+            .map_err(|e| self.refused(format!("image on {topic}: {e}")))?;
         let question = format!("The robot is looking at {object}. {query}");
         match self.vlm.ask(&rgb, &question) {
             Ok(answer) => Ok(Observation {
