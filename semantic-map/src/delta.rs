@@ -25,6 +25,16 @@
 //!   batch racing a removal is not lost.
 //! - *Robot locations*: last writer wins per robot; moving to a removed region records
 //!   "unknown" (`None`).
+//! - *One physical object seen by several robots*: each robot names its own object nodes, so
+//!   the same car seen by a ground robot and a UAV is two nodes here. Object nodes of the same
+//!   label from different sources (robots; the prior map is one source) within the gate
+//!   ([`crate::same_object::SameObjectRule`], 1.5 m horizontally by default) are one object:
+//!   [`SemanticMap::with_same_objects_merged`] gives the map with each such group as one node
+//!   (nearest pairs first, at most one node per source in a group; named after the prior
+//!   node, else the first seen; positioned by the members localised in 3-D; every member's
+//!   visibility edges), and the names merged away as aliases. It is a function of the map's
+//!   content, so it is as independent of arrival order as the map; robots keep editing their
+//!   own names in the map ([`crate::same_object`]).
 //!
 //! Under this rule the merged map does not depend on the order in which batches of different
 //! robots arrive, provided each batch only refers to nodes that exist in every order (prior

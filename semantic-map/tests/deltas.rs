@@ -97,13 +97,12 @@ fn last_seen_never_precedes_first_seen_in_any_order() {
     b.first_seen = Some(2.0);
     let x = add("spot_1", 1, 4.0, vec![a]);
     let y = add("jackal_1", 1, 2.0, vec![b]);
-    let z = DeltaBatch::new("husky_1", 1, 0.0).with(DeltaOp::UpdateNodeAttributes(vec![
-        NodeUpdate {
+    let z =
+        DeltaBatch::new("husky_1", 1, 0.0).with(DeltaOp::UpdateNodeAttributes(vec![NodeUpdate {
             name: "barrel_0".into(),
             last_seen: Some(0.0),
             ..NodeUpdate::default()
-        },
-    ]));
+        }]));
     let orders = [[&x, &y, &z], [&x, &z, &y], [&y, &x, &z], [&y, &z, &x]];
     let maps: Vec<SemanticMap> = orders
         .iter()
@@ -119,10 +118,16 @@ fn last_seen_never_precedes_first_seen_in_any_order() {
         assert_eq!(m, &maps[0]);
     }
     let barrel = maps[0].node("barrel_0").unwrap();
-    assert_eq!((barrel.first_seen, barrel.last_seen), (Some(2.0), Some(4.0)));
+    assert_eq!(
+        (barrel.first_seen, barrel.last_seen),
+        (Some(2.0), Some(4.0))
+    );
     // The merged map survives its own serialised form.
     let bytes = postcard::to_allocvec(&maps[0]).unwrap();
-    assert_eq!(postcard::from_bytes::<SemanticMap>(&bytes).unwrap(), maps[0]);
+    assert_eq!(
+        postcard::from_bytes::<SemanticMap>(&bytes).unwrap(),
+        maps[0]
+    );
 }
 
 #[test]
