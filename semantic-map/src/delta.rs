@@ -31,8 +31,9 @@
 //!   ([`crate::same_object::SameObjectRule`], 1.5 m horizontally by default) are one object:
 //!   [`SemanticMap::with_same_objects_merged`] gives the map with each such group as one node
 //!   (nearest pairs first, at most one node per source in a group; named after the prior
-//!   node, else the first seen; positioned by the members localised in 3-D; every member's
-//!   visibility edges), and the names merged away as aliases. It is a function of the map's
+//!   node, else one localised in 3-D, else the first seen; positioned by the members
+//!   localised in 3-D; every member's visibility edges), and the names merged away as
+//!   aliases. It is a function of the map's
 //!   content, so it is as independent of arrival order as the map; robots keep editing their
 //!   own names in the map ([`crate::same_object`]).
 //!

@@ -10,7 +10,8 @@
 //! decided that two of its nodes are two objects. The merged node:
 //!
 //! - is named after the group's *canonical* member: the prior-map node if there is one, else
-//!   the one first seen (earliest `first_seen`), ties by name;
+//!   a member localised in 3-D (a ground robot's, which can drive to it), else any member;
+//!   the first seen (earliest `first_seen`) of those, ties by name;
 //! - stands where the members that carry a height (localised in 3-D, e.g. from depth) are,
 //!   averaged, else where all members are, averaged;
 //! - keeps the canonical member's label and robot; the canonical description, else the first
@@ -135,14 +136,24 @@ fn candidate_pairs(objects: &[&Node], gate: f64) -> Vec<(f64, usize, usize)> {
     pairs
 }
 
-/// The canonical member first (prior node, else first seen, ties by name), then by name.
+/// The canonical member first (the prior node, else one localised in 3-D, else any; the
+/// first seen of those, ties by name), then the others by name.
 fn order_group(members: &mut [&Node]) {
     members.sort_by(|a, b| a.name.cmp(&b.name));
-    let rank = |n: &Node| (n.robot.is_some(), n.first_seen.unwrap_or(f64::INFINITY));
+    let rank = |n: &Node| {
+        (
+            n.robot.is_some(),
+            n.position.z.is_none(),
+            n.first_seen.unwrap_or(f64::INFINITY),
+        )
+    };
     let canonical = (0..members.len())
         .min_by(|&i, &j| {
             let (ri, rj) = (rank(members[i]), rank(members[j]));
-            ri.0.cmp(&rj.0).then(ri.1.total_cmp(&rj.1)).then(i.cmp(&j))
+            (ri.0, ri.1)
+                .cmp(&(rj.0, rj.1))
+                .then(ri.2.total_cmp(&rj.2))
+                .then(i.cmp(&j))
         })
         .expect("a group has members");
     members[..=canonical].rotate_right(1);

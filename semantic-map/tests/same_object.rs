@@ -280,7 +280,7 @@ fn a_uav_and_a_ground_robot_seeing_one_car_give_one_node() {
         let mut n = Node::object(name, x, y);
         n.label = "car".into();
         n.robot = Some("uav_1".into());
-        n.first_seen = Some(15.0);
+        n.first_seen = Some(5.0);
         n.last_seen = Some(15.0);
         n.confidence = Some(0.6);
         n.description = Some("from_uav".into());
@@ -314,7 +314,8 @@ fn a_uav_and_a_ground_robot_seeing_one_car_give_one_node() {
     // The prior car at (4, 2), the merged one, the UAV's far car.
     assert_eq!(cars.len(), 3, "{cars:?}");
     let car = merged.map.node("jackal_1_b1_car_0").unwrap();
-    // Where the 3-D localisation put it, seen by both, from 12 s to 20 s, both edges.
+    // The UAV saw it first, but the node is the ground robot's: named and placed where the
+    // 3-D localisation put it, seen by both, from 5 s to 20 s, with both edges.
     assert_eq!(
         car.position,
         Position {
@@ -325,7 +326,7 @@ fn a_uav_and_a_ground_robot_seeing_one_car_give_one_node() {
     );
     assert_eq!(car.robot.as_deref(), Some("jackal_1"));
     assert_eq!(car.confidence, Some(0.8));
-    assert_eq!((car.first_seen, car.last_seen), (Some(12.0), Some(20.0)));
+    assert_eq!((car.first_seen, car.last_seen), (Some(5.0), Some(20.0)));
     assert_eq!(car.description.as_deref(), Some("from_uav"));
     assert_eq!(car.attributes["area_m2"], serde_json::json!(7.5));
     assert_eq!(
