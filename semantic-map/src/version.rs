@@ -3,13 +3,15 @@
 use std::cmp::Ordering;
 use std::sync::Arc;
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// When and by whom a value was written. Ordered by stamp (seconds, total order on floats),
 /// then by robot name, so two robots never tie.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Version {
-    /// The writing batch's stamp, seconds (clamped to be non-decreasing per robot).
+    /// The writing batch's stamp, seconds (clamped to be non-decreasing per robot). The
+    /// prior's stamp, minus infinity, is `null` in text formats (JSON has no infinities).
+    #[serde(serialize_with = "write_stamp", deserialize_with = "read_stamp")]
     pub stamp: f64,
     /// The writing robot (`""` for the prior map).
     pub robot: Arc<str>,
@@ -22,6 +24,22 @@ impl Version {
             stamp: f64::NEG_INFINITY,
             robot: Arc::from(""),
         }
+    }
+}
+
+fn write_stamp<S: Serializer>(stamp: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if s.is_human_readable() {
+        stamp.is_finite().then_some(*stamp).serialize(s)
+    } else {
+        stamp.serialize(s)
+    }
+}
+
+fn read_stamp<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    if d.is_human_readable() {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+    } else {
+        f64::deserialize(d)
     }
 }
 
