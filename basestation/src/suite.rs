@@ -52,38 +52,63 @@ pub struct ExpertStep {
     /// it (`barrel` matches a discovered `chemical_barrel_spot_1_3_1`).
     pub target: String,
     /// Who an expert assigns: a robot name, a platform, `any`, or a capability (`camera`,
-    /// `radio`, `speaker`, `carrier`); `a|b` for alternatives.
+    /// `radio`, `speaker`, `carrier`); `!x` for a robot that is not `x`; `a|b` for
+    /// alternatives.
     pub robot: String,
 }
 
-/// What must hold at the end of a mission for it to count as a success.
+/// What must hold at the end of a mission for it to count as a success. Goals are checked on
+/// facts of the world and of the end state — what the VLM answered, where the robots stand,
+/// what was mapped — never on the words of the mission or of the planner's queries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Goal {
-    /// A successful `ugv_inspect` of one of `objects` (name patterns) whose answer mentions
-    /// one of `mentions` (case-insensitive; `""` accepts any answer).
+    /// A successful `ugv_inspect` of the world object `object` (its own map node, or a
+    /// discovered node that stands for it) whose answer carries one of `facts`: an attribute
+    /// of the object in the world (`fire`: its whole value) or a phrase of one (`condition:
+    /// smoke and flames`).
     Inspected {
-        /// Object name patterns.
-        objects: Vec<String>,
-        /// Words the answer must contain one of.
-        mentions: Vec<String>,
+        /// A sim world object.
+        object: String,
+        /// `attribute` or `attribute: phrase of its value`.
+        facts: Vec<String>,
     },
-    /// A successful subtask targeting one of `regions`, run by a robot matching `robot`.
+    /// At the end of the mission a robot matching `robot` stands within `within_m` of one of
+    /// `regions` (a robot sent there and still there: a relay, a block, a report point).
     Reached {
-        /// Region names.
+        /// Region names of the mission's map.
         regions: Vec<String>,
         /// Robot selector (see [`ExpertStep::robot`]).
         robot: String,
+        /// Distance from the region's position, metres.
+        #[serde(default = "default_at_region_m")]
+        within_m: f64,
     },
-    /// At least `count` distinct regions among `regions` (`*`: any) mapped successfully.
+    /// At least `count` distinct regions among `regions` (`*`: any) mapped by a successful
+    /// `ugv_map_region`, by a robot matching `robot`.
     Mapped {
         /// Region names or `*`.
         regions: Vec<String>,
         /// How many.
         count: usize,
+        /// Robot selector (see [`ExpertStep::robot`]).
+        #[serde(default = "any_robot")]
+        robot: String,
     },
-    /// At the end, a robot matching `robot` is within `within_m` of the world object.
-    Near {
+    /// The world object `object` is in the mission's map (in the prior, or found by a robot)
+    /// and at the end a robot matching `robot` stands within `within_m` of it (a delivery, a
+    /// pickup).
+    Delivered {
+        /// A sim world object.
+        object: String,
+        /// Robot selector.
+        robot: String,
+        /// Distance, metres.
+        within_m: f64,
+    },
+    /// The world object `object` is in the mission's map and a robot matching `robot` came
+    /// within `within_m` of it at some time during the mission (a pickup).
+    Visited {
         /// A sim world object.
         object: String,
         /// Robot selector.
@@ -103,6 +128,21 @@ pub enum Goal {
     },
 }
 
+/// How close to a region a robot must stand to be there, metres: a navigation ends within
+/// 1.6 m of its region, and a robot that inspected from it stands a few metres off.
+pub const AT_REGION_M: f64 = 5.0;
+
+/// How far a discovered object node may lie from the world object it stands for, metres.
+pub const SAME_OBJECT_M: f64 = 5.0;
+
+fn default_at_region_m() -> f64 {
+    AT_REGION_M
+}
+
+fn any_robot() -> String {
+    "any".into()
+}
+
 /// One mission of the suite.
 #[derive(Debug, Clone)]
 pub struct SuiteMission {
@@ -114,6 +154,8 @@ pub struct SuiteMission {
     pub table: String,
     /// Sim world (built-in name or path).
     pub world: String,
+    /// Objects the suite adds to the world for this mission (world-file object entries).
+    pub world_objects: Vec<serde_json::Value>,
     /// Prior map, relative to the workspace root.
     pub prior: String,
     /// Mission specification.
@@ -154,6 +196,8 @@ struct SuiteEntry {
     world: String,
     #[serde(default)]
     prior: Option<String>,
+    #[serde(default)]
+    world_objects: Vec<serde_json::Value>,
     expert: Vec<ExpertStep>,
     goals: Vec<Goal>,
     success: String,
@@ -190,6 +234,7 @@ pub fn missions() -> Result<Vec<SuiteMission>, SuiteError> {
             name: p.name,
             category: p.category,
             world: s.world.clone(),
+            world_objects: s.world_objects.clone(),
             prior: s.prior.clone().unwrap_or(p.prior),
             mission: p.mission,
             team: p.team,
@@ -284,9 +329,40 @@ pub struct MissionResult {
     pub subtask_log: Vec<SubtaskRecord>,
 }
 
-/// `selector` (a name, platform, capability, `carrier`, `any`; `a|b`) matches `member`.
+/// `selector` (a name, platform, capability, `carrier`, `any`; `!x`: not `x`; `a|b`: either)
+/// matches `member`.
 pub fn robot_matches(selector: &str, member: &TeamMember) -> bool {
-    selector.split('|').any(|s| match s.trim() {
+    selector
+        .split('|')
+        .any(|s| match s.trim().strip_prefix('!') {
+            Some(negated) => !one_selector_matches(negated.trim(), member),
+            None => one_selector_matches(s.trim(), member),
+        })
+}
+
+/// "robot" qualified by a selector, for messages (`any` → `robot`, `!carrier` →
+/// `non-carrier robot`).
+fn robot_of(selector: &str) -> String {
+    if selector.trim() == "any" {
+        return "robot".into();
+    }
+    format!("{} robot", kind(selector))
+}
+
+/// A robot selector in words for messages (`radio` → `radio`, `!carrier` → `non-carrier`).
+fn kind(selector: &str) -> String {
+    selector
+        .split('|')
+        .map(|s| match s.trim().strip_prefix('!') {
+            Some(n) => format!("non-{}", n.trim()),
+            None => s.trim().to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(" or ")
+}
+
+fn one_selector_matches(selector: &str, member: &TeamMember) -> bool {
+    match selector {
         "any" | "*" => true,
         "camera" => member.robot.has(&Capability::Camera),
         "radio" => member.robot.has(&Capability::Radio),
@@ -295,7 +371,7 @@ pub fn robot_matches(selector: &str, member: &TeamMember) -> bool {
         other => {
             member.robot.name == other || Platform::parse(other) == Some(member.robot.platform)
         }
-    })
+    }
 }
 
 /// `pattern` (`a|b`, `*`, or a digit-free substring) matches node `name`.
@@ -313,6 +389,18 @@ struct Robot {
     member: TeamMember,
     agent: Agent,
     sim: SimRobot,
+    /// Where the robot truly stood at each basestation step.
+    track: Vec<[f64; 2]>,
+}
+
+impl Robot {
+    /// Where the robot truly stands now (the simulator's pose, not the robot's estimate).
+    fn true_position(&self) -> Option<[f64; 2]> {
+        let world = self.sim.world();
+        let id = world.robot_id(&self.member.robot.name)?;
+        let p = world.robot(id).pose();
+        Some([p.x, p.y])
+    }
 }
 
 /// The agent profile of a team member (through the profile's JSON, so that fields added to
@@ -345,9 +433,10 @@ pub fn run_mission(
         problem,
     };
     let wall = Instant::now();
-    let spec = sim::WorldSpec::load(&m.world).map_err(|e| setup(e.to_string()))?;
+    let spec = world_of(m, &opts.root)?;
     let prior = semantic_map::read_prior_map_file(&opts.root.join(&m.prior))
         .map_err(|e| setup(e.to_string()))?;
+    check_goals(m, &spec, &prior)?;
     let team = parse_team(&m.team).map_err(|e| setup(e.to_string()))?;
     let state_root =
         std::env::temp_dir().join(format!("spine-suite-{}-{}", std::process::id(), m.name));
@@ -374,6 +463,7 @@ pub fn run_mission(
             member: member.clone(),
             agent,
             sim,
+            track: Vec::new(),
         });
     }
     let mut config = MissionConfig::new(&m.mission);
@@ -388,6 +478,11 @@ pub fn run_mission(
     while now <= opts.max_sim_s {
         if now >= next_step {
             next_step += opts.basestation_dt;
+            for r in &mut robots {
+                if let Some(p) = r.true_position() {
+                    r.track.push(p);
+                }
+            }
             inbox.extend(
                 mission
                     .step(now, planner)
@@ -506,77 +601,159 @@ impl Ending<'_> {
             .any(|r| r.member.robot.name == name && robot_matches(selector, &r.member))
     }
 
+    /// Where each robot matching `selector` truly stands at the end.
+    fn end_positions(&self, selector: &str) -> Vec<(&str, [f64; 2])> {
+        self.robots
+            .iter()
+            .filter(|r| robot_matches(selector, &r.member))
+            .filter_map(|r| Some((r.member.robot.name.as_str(), r.true_position()?)))
+            .collect()
+    }
+
     /// Whether `goal` holds, or what is missing.
     fn check(&self, goal: &Goal) -> Result<(), String> {
         match goal {
-            Goal::Inspected { objects, mentions } => self.inspected(objects, mentions),
-            Goal::Reached { regions, robot } => self.reached(regions, robot),
-            Goal::Mapped { regions, count } => self.mapped(regions, *count),
-            Goal::Near {
+            Goal::Inspected { object, facts } => self.inspected(object, facts),
+            Goal::Reached {
+                regions,
+                robot,
+                within_m,
+            } => self.reached(regions, robot, *within_m),
+            Goal::Mapped {
+                regions,
+                count,
+                robot,
+            } => self.mapped(regions, *count, robot),
+            Goal::Delivered {
                 object,
                 robot,
                 within_m,
-            } => self.near(object, robot, *within_m),
+            } => self.delivered(object, robot, *within_m),
+            Goal::Visited {
+                object,
+                robot,
+                within_m,
+            } => self.visited(object, robot, *within_m),
             Goal::Succeeded { calls } => self.all_succeeded(calls),
             Goal::Any { of } => {
                 let errors: Vec<String> = of.iter().filter_map(|g| self.check(g).err()).collect();
                 if errors.len() < of.len() {
                     Ok(())
                 } else {
-                    Err(errors.join(" and "))
+                    Err(format!("none of: {}", errors.join(" | ")))
                 }
             }
         }
     }
 
-    fn inspected(&self, objects: &[String], mentions: &[String]) -> Result<(), String> {
+    /// A successful inspection of the world object whose answer carries one of its facts.
+    fn inspected(&self, object: &str, facts: &[String]) -> Result<(), String> {
+        let o = self
+            .spec
+            .object(object)
+            .ok_or_else(|| format!("no object {object} in the world"))?;
+        let phrases: Vec<String> = facts
+            .iter()
+            .filter_map(|f| fact_phrase(o, f).ok())
+            .map(|p| p.to_lowercase())
+            .collect();
+        let inspected_without_fact = std::cell::Cell::new(false);
         let ok = self.succeeded(&|call, _, answer| {
-            matches!(call, BehaviorCall::UgvInspect { .. })
-                && target_matches(&objects.join("|"), call.target_node())
-                && mentions.iter().any(|w| {
-                    answer
-                        .unwrap_or("")
-                        .to_lowercase()
-                        .contains(&w.to_lowercase())
-                })
+            let BehaviorCall::UgvInspect { object_node, .. } = call else {
+                return false;
+            };
+            if !stands_for(self.mission.map(), object_node, o) {
+                return false;
+            }
+            let answer = answer.unwrap_or("").to_lowercase();
+            let carried = phrases.iter().any(|p| answer.contains(p.as_str()));
+            if !carried {
+                inspected_without_fact.set(true);
+            }
+            carried
         });
         if ok {
             Ok(())
-        } else {
+        } else if inspected_without_fact.get() {
             Err(format!(
-                "no successful inspection of {} mentioning {}",
-                objects.join("/"),
-                mentions.join("/")
+                "{object} inspected, but no answer carried {}",
+                facts.join(" / ")
             ))
-        }
-    }
-
-    /// A region reached, or an object seen from it (an inspection goes there).
-    fn reached(&self, regions: &[String], robot: &str) -> Result<(), String> {
-        let map = self.mission.map();
-        let ok = self.succeeded(&|call, who, _| {
-            call.target_node().is_some_and(|t| {
-                regions.iter().any(|r| {
-                    r == t
-                        || map
-                            .regions_seeing(t)
-                            .is_ok_and(|rs| rs.iter().any(|n| n.name == *r))
-                })
-            }) && self.member_ok(who, robot)
-        });
-        if ok {
-            Ok(())
         } else {
-            Err(format!("no {robot} robot reached {}", regions.join("/")))
+            Err(format!("{object} not inspected"))
         }
     }
 
-    fn mapped(&self, regions: &[String], count: usize) -> Result<(), String> {
+    /// A robot of the right kind stands at one of the regions at the end.
+    fn reached(&self, regions: &[String], robot: &str, within_m: f64) -> Result<(), String> {
+        let map = self.mission.map();
+        let places: Vec<(&str, [f64; 2])> = regions
+            .iter()
+            .filter_map(|r| {
+                map.node(r)
+                    .map(|n| (r.as_str(), [n.position.x, n.position.y]))
+            })
+            .collect();
+        let robots = self.end_positions(robot);
+        let mut nearest: Option<(f64, &str, &str)> = None;
+        for (who, p) in &robots {
+            for (region, q) in &places {
+                let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+                if nearest.is_none_or(|(best, _, _)| d < best) {
+                    nearest = Some((d, who, region));
+                }
+            }
+        }
+        match nearest {
+            Some((d, _, _)) if d <= within_m => Ok(()),
+            Some((d, who, region)) => {
+                let went: Vec<String> = self
+                    .mission
+                    .subtasks()
+                    .iter()
+                    .filter_map(|s| match &s.state {
+                        SubtaskState::Done(o)
+                            if o.success
+                                && s.call
+                                    .target_node()
+                                    .is_some_and(|t| regions.iter().any(|r| r == t)) =>
+                        {
+                            Some(o.robot.clone())
+                        }
+                        _ => None,
+                    })
+                    .collect();
+                let history: String = went
+                    .iter()
+                    .map(|w| self.whereabouts(w))
+                    .collect::<Vec<_>>()
+                    .concat();
+                Err(format!(
+                    "no {} at {} at the end (nearest: {who}, {d:.0} m from {region}; \
+                     within {within_m} m counts){}",
+                    robot_of(robot),
+                    regions.join("/"),
+                    if history.is_empty() {
+                        "; no robot went there".to_string()
+                    } else {
+                        history
+                    }
+                ))
+            }
+            None if robots.is_empty() => Err(format!("no {} in the team", robot_of(robot))),
+            None => Err(format!("none of {} in the map", regions.join("/"))),
+        }
+    }
+
+    fn mapped(&self, regions: &[String], count: usize, robot: &str) -> Result<(), String> {
         let mut done: Vec<String> = self
             .mission
             .subtasks()
             .iter()
-            .filter(|s| matches!(&s.state, SubtaskState::Done(o) if o.success))
+            .filter(|s| {
+                matches!(&s.state, SubtaskState::Done(o)
+                    if o.success && self.member_ok(&o.robot, robot))
+            })
             .filter(|s| matches!(s.call, BehaviorCall::UgvMapRegion { .. }))
             .filter_map(|s| s.call.target_node().map(str::to_string))
             .filter(|t| regions.iter().any(|r| r == "*" || r == t))
@@ -586,31 +763,99 @@ impl Ending<'_> {
         if done.len() >= count {
             Ok(())
         } else {
+            let by = if robot == "any" {
+                String::new()
+            } else {
+                format!(" by a {}", robot_of(robot))
+            };
             Err(format!(
-                "{} of {count} regions mapped ({})",
+                "{} of {count} regions mapped{by} ({})",
                 done.len(),
                 regions.join("/")
             ))
         }
     }
 
-    fn near(&self, object: &str, robot: &str, within_m: f64) -> Result<(), String> {
+    /// The map node that stands for world object `o` (its own, or one a robot found).
+    fn found(&self, o: &sim::world::Object) -> Result<String, String> {
+        let map = self.mission.map();
+        map.objects()
+            .find(|n| stands_for(map, &n.name, o))
+            .map(|n| n.name.clone())
+            .ok_or_else(|| format!("{} never found (no map node stands for it)", o.name))
+    }
+
+    /// The object is in the map (prior or found) and a robot of the right kind stands by it.
+    fn delivered(&self, object: &str, robot: &str, within_m: f64) -> Result<(), String> {
         let Some(o) = self.spec.object(object) else {
             return Err(format!("no object {object} in the world"));
         };
+        let node = self.found(o)?;
+        let best = self
+            .end_positions(robot)
+            .into_iter()
+            .map(|(who, p)| ((p[0] - o.position[0]).hypot(p[1] - o.position[1]), who))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        match best {
+            Some((d, _)) if d <= within_m => Ok(()),
+            Some((d, who)) => Err(format!(
+                "{object} found (map node {node}), but {who} ({}) ended {d:.0} m from it \
+                 (goal ≤ {within_m} m){}",
+                kind(robot),
+                self.whereabouts(who)
+            )),
+            None => Err(format!("no {} in the team", robot_of(robot))),
+        }
+    }
+
+    /// The object is in the map and a robot of the right kind came by it at some time.
+    fn visited(&self, object: &str, robot: &str, within_m: f64) -> Result<(), String> {
+        let Some(o) = self.spec.object(object) else {
+            return Err(format!("no object {object} in the world"));
+        };
+        let node = self.found(o)?;
         let best = self
             .robots
             .iter()
             .filter(|r| robot_matches(robot, &r.member))
-            .filter_map(|r| r.sim.pose())
-            .map(|p| (p.x - o.position[0]).hypot(p.y - o.position[1]))
-            .fold(f64::INFINITY, f64::min);
-        if best <= within_m {
-            Ok(())
+            .flat_map(|r| {
+                r.track.iter().map(|p| {
+                    (
+                        (p[0] - o.position[0]).hypot(p[1] - o.position[1]),
+                        r.member.robot.name.as_str(),
+                    )
+                })
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        match best {
+            Some((d, _)) if d <= within_m => Ok(()),
+            Some((d, who)) => Err(format!(
+                "{object} (map node {node}): {who} ({}) came no closer than {d:.0} m \
+                 (goal ≤ {within_m} m){}",
+                kind(robot),
+                self.whereabouts(who)
+            )),
+            None => Err(format!("no {} in the team", robot_of(robot))),
+        }
+    }
+
+    /// What robot `who` ran, in order, for a failure message: `; who ran a, then b`.
+    fn whereabouts(&self, who: &str) -> String {
+        let calls: Vec<String> = self
+            .mission
+            .subtasks()
+            .iter()
+            .filter(|s| match &s.state {
+                SubtaskState::Done(o) => o.robot == who,
+                SubtaskState::Dispatched { robot, .. } => robot == who,
+                SubtaskState::Pending => false,
+            })
+            .map(|s| s.call.to_string())
+            .collect();
+        if calls.is_empty() {
+            format!("; {who} ran no subtask")
         } else {
-            Err(format!(
-                "the {robot} robot ended {best:.0} m from {object} (goal ≤ {within_m} m)"
-            ))
+            format!("; {who} ran {}", calls.join(", then "))
         }
     }
 
@@ -626,6 +871,148 @@ impl Ending<'_> {
             Err(format!("not done: {}", missing.join("; ")))
         }
     }
+}
+
+/// The text of a goal's fact about world object `o`: `attribute` (its whole value) or
+/// `attribute: phrase` (a phrase of the value), or why the world does not hold it.
+fn fact_phrase(o: &sim::world::Object, fact: &str) -> Result<String, String> {
+    let (key, phrase) = match fact.split_once(':') {
+        Some((k, p)) => (k.trim(), Some(p.trim())),
+        None => (fact.trim(), None),
+    };
+    let value = o
+        .attributes
+        .get(key)
+        .map(sim::vlm::value_text)
+        .ok_or_else(|| {
+            format!(
+                "{} has no attribute {key:?} (it has {})",
+                o.name,
+                o.attributes.keys().cloned().collect::<Vec<_>>().join(", ")
+            )
+        })?;
+    match phrase {
+        None => Ok(value),
+        Some(p) if !p.is_empty() && value.to_lowercase().contains(&p.to_lowercase()) => {
+            Ok(p.to_string())
+        }
+        Some(p) => Err(format!("{}'s {key} ({value:?}) does not say {p:?}", o.name)),
+    }
+}
+
+/// Whether map node `node` stands for world object `o`: it is the object's own node, or a
+/// discovered node named after the object's label (`chemical_barrel_spot_1_3_1`) within
+/// [`SAME_OBJECT_M`] of where the object truly is.
+fn stands_for(map: &semantic_map::SemanticMap, node: &str, o: &sim::world::Object) -> bool {
+    if node == o.name {
+        return true;
+    }
+    let slug: String = o
+        .label
+        .chars()
+        .map(|c| if c.is_alphanumeric() { c } else { '_' })
+        .collect();
+    format!("_{node}_").contains(&format!("_{slug}_"))
+        && map.node(node).is_some_and(|n| {
+            (n.position.x - o.position[0]).hypot(n.position.y - o.position[1]) <= SAME_OBJECT_M
+        })
+}
+
+/// Checks a mission's goals against its world and prior map: every object and fact a goal
+/// names is in the world, every region in the prior.
+pub fn check_goals(
+    m: &SuiteMission,
+    spec: &sim::WorldSpec,
+    prior: &semantic_map::SemanticMap,
+) -> Result<(), SuiteError> {
+    fn walk(
+        goal: &Goal,
+        spec: &sim::WorldSpec,
+        prior: &semantic_map::SemanticMap,
+        problems: &mut Vec<String>,
+    ) {
+        let object = |name: &str, problems: &mut Vec<String>| {
+            let o = spec.object(name);
+            if o.is_none() {
+                problems.push(format!("no object {name} in world {}", spec.name));
+            }
+            o
+        };
+        let regions = |names: &[String], problems: &mut Vec<String>| {
+            for r in names.iter().filter(|r| *r != "*") {
+                if prior.node(r).is_none() {
+                    problems.push(format!("no region {r} in the prior map"));
+                }
+            }
+        };
+        match goal {
+            Goal::Inspected {
+                object: name,
+                facts,
+            } => {
+                if facts.is_empty() {
+                    problems.push(format!("an inspection of {name} names no fact"));
+                }
+                if let Some(o) = object(name, problems) {
+                    problems.extend(facts.iter().filter_map(|f| fact_phrase(o, f).err()));
+                }
+            }
+            Goal::Reached { regions: r, .. } | Goal::Mapped { regions: r, .. } => {
+                regions(r, problems)
+            }
+            Goal::Delivered { object: name, .. } | Goal::Visited { object: name, .. } => {
+                object(name, problems);
+            }
+            Goal::Succeeded { .. } => {}
+            Goal::Any { of } => of.iter().for_each(|g| walk(g, spec, prior, problems)),
+        }
+    }
+    let mut problems = Vec::new();
+    for g in &m.goals {
+        walk(g, spec, prior, &mut problems);
+    }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(SuiteError::Definition {
+            what: format!("basestation/missions/suite.json, mission {}", m.name),
+            problem: problems.join("; "),
+        })
+    }
+}
+
+/// The mission's world: its built-in or file world, with the objects the suite adds for it.
+pub fn world_of(m: &SuiteMission, root: &Path) -> Result<sim::WorldSpec, SuiteError> {
+    let setup = |problem: String| SuiteError::Setup {
+        mission: m.name.clone(),
+        problem,
+    };
+    if m.world_objects.is_empty() {
+        return sim::WorldSpec::load(&m.world).map_err(|e| setup(e.to_string()));
+    }
+    let builtin = sim::builtin_worlds().iter().any(|(n, _)| *n == m.world);
+    let path = if builtin {
+        root.join("sim/worlds").join(format!("{}.json", m.world))
+    } else {
+        root.join(&m.world)
+    };
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| setup(format!("{}: {e}", path.display())))?;
+    let mut world: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| setup(format!("{}: {e}", path.display())))?;
+    let Some(objects) = world
+        .as_object_mut()
+        .map(|w| w.entry("objects").or_insert_with(|| serde_json::json!([])))
+        .and_then(|o| o.as_array_mut())
+    else {
+        return Err(setup(format!("{}: no objects list", path.display())));
+    };
+    objects.extend(m.world_objects.iter().cloned());
+    sim::WorldSpec::from_json(
+        &world.to_string(),
+        &format!("{} with the suite's objects of {}", path.display(), m.name),
+    )
+    .map_err(|e| setup(e.to_string()))
 }
 
 /// A subtask as the suite logs it, and whether its robot is one the expert would pick

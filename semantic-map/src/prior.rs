@@ -30,7 +30,10 @@ fn err(path: impl Into<String>, message: impl Into<String>) -> PriorMapError {
     }
 }
 
-const TOP_KEYS: [&str; 8] = [
+/// Top-level keys of a prior-map file; `about` is a note for people (where the map comes
+/// from, what was added to it) and is not read into the map.
+const TOP_KEYS: [&str; 9] = [
+    "about",
     "objects",
     "regions",
     "object_connections",
