@@ -1,4 +1,4 @@
-//! Shared fixtures for the map-contract tests.
+//! Shared fixtures for the map-contract tests (the mapping tests use them too).
 #![allow(dead_code)]
 
 use std::path::PathBuf;
