@@ -1,0 +1,143 @@
+//! The whole suite with the MiniLM-grounded offline planner, as `basestation suite --llm
+//! offline` runs it, scores what docs/suite.md records: these missions succeed and those fail,
+//! mission by mission (a change in the planner, the agents or the evaluator that flips one must
+//! update the record and the document). Needs the MiniLM model (`$SPINE_MINILM_DIR` or
+//! `../shared/data/models/minilm`): without it the test says so and stops, and fails under
+//! `SPINE_REQUIRE_DATA=1`; it never falls back to the names-only planner.
+
+use basestation::offline::{EmbeddingSimilarity, OfflinePlanner};
+use basestation::planner::MissionPlanner;
+use basestation::suite::{SuiteOptions, missions, run_mission, summary_json};
+
+/// The missions that succeed (docs/suite.md, "Results").
+const SUCCEED: [&str; 21] = [
+    "sim_overpass_blockade",
+    "sim_office_emergency",
+    "sim_factory_fire",
+    "sim_factory_fire_one_detector",
+    "sim_tsunami_docks_2",
+    "sim_gate_intruder_office",
+    "sim_tsunami_docks_3",
+    "sim_comms_three",
+    "sim_gate_intruder_factory",
+    "sim_tsunami_docks_4",
+    "real_inspect_two_regions",
+    "real_map_north",
+    "real_package_cars",
+    "real_mapping",
+    "real_infrastructure",
+    "real_infrastructure_comms",
+    "real_map_north_three",
+    "real_barrel_containment",
+    "real_find_barrel_containment",
+    "real_triage_spill",
+    "real_triage_missing_person",
+];
+
+/// The missions that fail, and a word of the reason each run gives.
+const FAIL: [(&str, &str); 13] = [
+    (
+        "sim_comms_factory_hq",
+        "no radio robot at region_2/region_3/region_12 at the end",
+    ),
+    ("sim_cargo_container_factory", "0 of 1 regions mapped"),
+    ("sim_ambulance_package", "ambulance_1 found"),
+    ("sim_spill_hq_gate", "no robot at region_6 at the end"),
+    ("sim_spill_office_gate", "no robot at region_6 at the end"),
+    ("sim_spill_containment", "no robot at region_10 at the end"),
+    (
+        "sim_spill_containment_radio30",
+        "no robot at region_10 at the end",
+    ),
+    (
+        "real_package_traffic",
+        "no non-carrier robot at ground_2/ground_3 at the end",
+    ),
+    (
+        "real_barrel_block_road",
+        "no non-carrier robot at ground_2/ground_3/ground_4/ground_5/",
+    ),
+    (
+        "real_find_barrel_traffic",
+        "no non-carrier robot at ground_2/ground_3/ground_4/ground_5/",
+    ),
+    (
+        "real_find_barrel_block",
+        "no non-carrier robot at ground_2/ground_3/ground_4/ground_5/",
+    ),
+    (
+        "real_comms_barrel",
+        "no non-carrier robot at ground_3/ground_4/ground_5 at the en",
+    ),
+    (
+        "real_triage_paper_example",
+        "chemical_barrel_1 not inspected",
+    ),
+];
+
+fn minilm_dir() -> std::path::PathBuf {
+    std::env::var_os("SPINE_MINILM_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
+        })
+}
+
+#[test]
+fn the_suite_scores_what_docs_suite_md_records() {
+    let dir = minilm_dir();
+    let similarity = match EmbeddingSimilarity::load(&dir) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
+            return;
+        }
+    };
+    let mut planner =
+        MissionPlanner::new(OfflinePlanner::with_similarity(Box::new(similarity)), None);
+    let all = missions().unwrap();
+    assert_eq!(all.len(), SUCCEED.len() + FAIL.len());
+    let mut results = Vec::new();
+    for m in &all {
+        let r = run_mission(m, &mut planner, &SuiteOptions::default()).unwrap();
+        println!(
+            "{}: {} ST {:.2}; {}",
+            r.name,
+            if r.success { "success" } else { "FAILED" },
+            r.subtasks_ratio,
+            r.failed_goals.join("; ")
+        );
+        results.push(r);
+    }
+    let mut wrong = Vec::new();
+    for r in &results {
+        if SUCCEED.contains(&r.name.as_str()) && !r.success {
+            wrong.push(format!(
+                "{} now fails: {}",
+                r.name,
+                r.failed_goals.join("; ")
+            ));
+        }
+        if let Some((_, why)) = FAIL.iter().find(|(n, _)| *n == r.name) {
+            let reasons = r.failed_goals.join("; ");
+            if r.success {
+                wrong.push(format!("{} now succeeds", r.name));
+            } else if !reasons.contains(why) {
+                wrong.push(format!("{} fails for another reason: {reasons}", r.name));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "the suite no longer scores what docs/suite.md records (update both):\n{}",
+        wrong.join("\n")
+    );
+    let summary = summary_json(&results);
+    let rate = |t: &str| summary[t]["all"]["success_rate"].as_f64().unwrap();
+    assert_eq!((rate("sim") * 17.0).round(), 10.0);
+    assert_eq!((rate("real") * 17.0).round(), 11.0);
+}
