@@ -1,6 +1,11 @@
 //! Drawing the semantic map for RViz and Foxglove: a `visualization_msgs/MarkerArray` with
 //! region spheres, object cubes, traversable and visibility edges as line lists, text labels
-//! and robot locations; and recording it into an MCAP file with ROS 2 schemas.
+//! and robot locations; and recording it into an MCAP file with ROS 2 schemas. The map image
+//! with labelled objects (`map.png`) is [`map_image`].
+
+mod png;
+
+pub use png::{MIN_SIDE, map_image};
 
 use std::path::Path;
 

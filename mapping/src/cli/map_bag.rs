@@ -641,11 +641,7 @@ fn write_maps(out: &Path, pipeline: &OnboardPipeline) -> Result<()> {
     let path = |name: &str| out.join(name);
     std::fs::write(path("map.json"), write_prior_map(pipeline.map()))
         .with_context(|| format!("writing {}", path("map.json").display()))?;
-    let img = mapping::ugv::render::render_map(
-        pipeline.ugv().grid(),
-        pipeline.map(),
-        pipeline.ugv().path(),
-    );
+    let img = mapping::viz::map_image(pipeline.ugv().grid(), pipeline.map(), pipeline.ugv().path());
     img.save(path("map.png"))
         .with_context(|| format!("writing {}", path("map.png").display()))?;
     let mut csv = String::from("stamp,x,y\n");

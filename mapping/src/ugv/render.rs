@@ -10,23 +10,66 @@ use semantic_map::map::SemanticMap;
 /// Largest image side, pixels; larger grids are drawn with several cells a pixel.
 pub const MAX_SIDE: u32 = 2400;
 
-/// Draws `grid`, `path` and the regions and region edges of `map`. The image covers the
-/// tiles in memory plus the map's nodes; north (+y) is up. Empty grid and map give a 1×1
-/// grey image.
+/// Where map coordinates land in the image of [`render_map`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelFrame {
+    /// Lowest grid cell drawn (x, y).
+    pub lo: (i32, i32),
+    /// Highest grid cell drawn (x, y).
+    pub hi: (i32, i32),
+    /// Grid cells per pixel side.
+    pub scale: u32,
+    /// Grid cell size, metres.
+    pub cell: f64,
+}
+
+impl PixelFrame {
+    /// The frame covering the tiles of `grid` in memory plus every node of `map`; `None`
+    /// for an empty grid.
+    pub fn of(grid: &OccupancyGrid, map: &SemanticMap) -> Option<Self> {
+        let (mut lo, mut hi) = grid.bounds()?;
+        for n in map.nodes() {
+            let cell = grid.cell_of(n.position.x, n.position.y);
+            lo = (lo.0.min(cell.0), lo.1.min(cell.1));
+            hi = (hi.0.max(cell.0), hi.1.max(cell.1));
+        }
+        let (wc, hc) = ((hi.0 - lo.0 + 1) as u32, (hi.1 - lo.1 + 1) as u32);
+        let scale = wc.max(hc).div_ceil(MAX_SIDE).max(1);
+        Some(PixelFrame {
+            lo,
+            hi,
+            scale,
+            cell: grid.cell_size(),
+        })
+    }
+
+    /// Image size, pixels.
+    pub fn size(&self) -> (u32, u32) {
+        let (wc, hc) = (
+            (self.hi.0 - self.lo.0 + 1) as u32,
+            (self.hi.1 - self.lo.1 + 1) as u32,
+        );
+        (wc.div_ceil(self.scale), hc.div_ceil(self.scale))
+    }
+
+    /// The pixel (continuous) of map point (x, y); north (+y) is up.
+    pub fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            (x / self.cell - self.lo.0 as f64) / self.scale as f64,
+            (self.hi.1 as f64 + 1.0 - y / self.cell) / self.scale as f64,
+        )
+    }
+}
+
+/// Draws `grid`, `path` and the regions and region edges of `map` in [`PixelFrame::of`];
+/// north (+y) is up. An empty grid gives a 1×1 grey image.
 pub fn render_map(grid: &OccupancyGrid, map: &SemanticMap, path: &[PathSample]) -> RgbImage {
     let c = grid.cell_size();
-    let Some((lo, hi)) = grid.bounds() else {
+    let Some(frame) = PixelFrame::of(grid, map) else {
         return RgbImage::from_pixel(1, 1, Rgb([128, 128, 128]));
     };
-    let (mut lo, mut hi) = (lo, hi);
-    for n in map.regions() {
-        let cell = grid.cell_of(n.position.x, n.position.y);
-        lo = (lo.0.min(cell.0), lo.1.min(cell.1));
-        hi = (hi.0.max(cell.0), hi.1.max(cell.1));
-    }
-    let (wc, hc) = ((hi.0 - lo.0 + 1) as u32, (hi.1 - lo.1 + 1) as u32);
-    let scale = wc.max(hc).div_ceil(MAX_SIDE).max(1);
-    let (w, h) = (wc.div_ceil(scale), hc.div_ceil(scale));
+    let (lo, hi, scale) = (frame.lo, frame.hi, frame.scale);
+    let (w, h) = frame.size();
     let mut img = RgbImage::from_pixel(w, h, Rgb([160, 160, 160]));
     // Per pixel: occupied wins over free over unknown among its cells.
     for py in 0..h {
@@ -54,12 +97,7 @@ pub fn render_map(grid: &OccupancyGrid, map: &SemanticMap, path: &[PathSample]) 
             img.put_pixel(px, py, Rgb(col));
         }
     }
-    let to_px = |x: f64, y: f64| -> (f64, f64) {
-        (
-            (x / c - lo.0 as f64) / scale as f64,
-            (hi.1 as f64 + 1.0 - y / c) / scale as f64,
-        )
-    };
+    let to_px = |x: f64, y: f64| frame.to_px(x, y);
     let dot = |img: &mut RgbImage, p: (f64, f64), r: i32, col: [u8; 3]| {
         for dy in -r..=r {
             for dx in -r..=r {
