@@ -407,6 +407,7 @@ impl Execution {
     /// Stops the robot and ends the subtask with `reason` (cancel, pre-empt).
     pub fn abort(&mut self, robot: &mut dyn RobotInterface, reason: FailureReason) -> Finished {
         let _ = robot.stop();
+        robot.set_looking(false);
         self.phase = Phase::Done;
         Finished::fail(reason, None)
     }
@@ -794,7 +795,9 @@ impl Execution {
         };
         if now >= *next_turn {
             *next_turn = now + 0.5;
+            robot.set_looking(true);
             if let Some(f) = command(robot.set_velocity(0.0, 0.8)) {
+                robot.set_looking(false);
                 step.finished = Some(f);
                 self.phase = Phase::Done;
                 return step;
@@ -802,6 +805,7 @@ impl Execution {
         }
         if now >= *until {
             let _ = robot.stop();
+            robot.set_looking(false);
             let (ops, answer) = in_view(map, ctx, region, *since, now);
             step.ops = ops;
             step.finished = Some(Finished::ok(Some(answer)));

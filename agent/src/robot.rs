@@ -135,6 +135,10 @@ pub trait RobotInterface {
     /// The vocabulary of the robot's own detector backend (the simulator's camera); a robot
     /// whose images the agent's detector reads ignores it.
     fn set_labels(&mut self, _labels: &[String]) {}
+    /// Whether a behavior is looking (a look-around): a camera that costs much to run (the
+    /// simulator's ray-cast detector) detects only then; a real robot's camera runs anyway
+    /// and ignores it.
+    fn set_looking(&mut self, _on: bool) {}
     /// The labels the robot's own detector backend finds when no vocabulary was set (the
     /// simulator: every object label of its world); `None` when the agent's detector reads
     /// the robot's images.
@@ -191,7 +195,9 @@ impl SimRobot {
 /// only; no rendered images). What it senses is stamped in robot time: odometry at the true
 /// pose (`map` ← `base_link`) after every step, the sensor mounts on `/tf_static`, the laser
 /// scans, and — its camera being one more detector backend — the simulated detector's boxes,
-/// labels, scores and optical-frame positions every [`SIM_DETECTION_PERIOD_S`].
+/// labels, scores and optical-frame positions every [`SIM_DETECTION_PERIOD_S`] while a
+/// behavior looks ([`RobotInterface::set_looking`]: a look-around), as the camera was read
+/// on demand before the onboard pipeline.
 pub struct SimRobot {
     world: sim::World,
     id: sim::RobotId,
@@ -202,6 +208,7 @@ pub struct SimRobot {
     overhead_fov_deg: f64,
     sensed: Vec<Sensed>,
     mounts_sent: bool,
+    looking: bool,
     next_detection: f64,
     vocabulary: Option<Vec<String>>,
 }
@@ -282,6 +289,7 @@ impl SimRobot {
             overhead_fov_deg,
             sensed: Vec::new(),
             mounts_sent: false,
+            looking: false,
             next_detection: 0.0,
             vocabulary: None,
         })
@@ -515,7 +523,8 @@ impl RobotInterface for SimRobot {
         {
             self.overhead = Some(frame);
         }
-        if self.world.time() >= self.next_detection
+        if self.looking
+            && self.world.time() >= self.next_detection
             && let Some(frame) = self.detection_frame(now_ns)
         {
             self.next_detection = self.world.time() + SIM_DETECTION_PERIOD_S;
@@ -533,6 +542,10 @@ impl RobotInterface for SimRobot {
 
     fn set_labels(&mut self, labels: &[String]) {
         self.vocabulary = Some(labels.to_vec());
+    }
+
+    fn set_looking(&mut self, on: bool) {
+        self.looking = on;
     }
 
     fn backend_labels(&self) -> Option<Vec<String>> {

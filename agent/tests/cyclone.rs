@@ -30,7 +30,7 @@ const CYCLONE_CONFIG: &str = r#"<CycloneDDS><Domain id="any"><General><Interface
 
 fn cyclone_available() -> bool {
     Command::new("python3")
-        .args(["-c", "import cyclonedds"])
+        .args(["-c", "import cyclonedds, mcap"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
@@ -129,9 +129,9 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
     if !cyclone_available() {
         assert!(
             !required(),
-            "the cyclonedds Python package is missing (pip install cyclonedds==11.0.1; scripts/setup.sh installs it)"
+            "the cyclonedds or mcap Python package is missing (pip install cyclonedds==11.0.1 mcap==1.6.0; scripts/setup.sh installs them)"
         );
-        eprintln!("SKIPPED: the cyclonedds Python package is not installed");
+        eprintln!("SKIPPED: the cyclonedds or mcap Python package is not installed");
         return;
     }
     let bag = kitchen_bag();

@@ -238,7 +238,8 @@ class Kitchen:
     def stamped(cdr, t):
         # After the 4-byte encapsulation header: builtin_interfaces/Time (int32 sec, uint32 nanosec).
         struct.pack_into("<iI", cdr, 4, int(t), int((t - int(t)) * 1e9))
-        return bytes(cdr)
+        # Padded to 4 bytes, as cyclonedds's own writer does.
+        return bytes(cdr).ljust((len(cdr) + 3) & ~3, b"\0")
 
 
 def main():
