@@ -135,10 +135,7 @@ fn typed_topic(bag: &Bag, flag: &str, t: &str, types: &[&str]) -> Result<String>
     Ok(info.type_name.clone())
 }
 
-fn most_messages<'a>(
-    bag: &'a Bag,
-    pred: impl Fn(&bags::TopicInfo) -> bool,
-) -> Option<&'a bags::TopicInfo> {
+fn most_messages(bag: &Bag, pred: impl Fn(&bags::TopicInfo) -> bool) -> Option<&bags::TopicInfo> {
     bag.topics()
         .iter()
         .filter(|t| pred(t))

@@ -283,7 +283,7 @@ impl Support {
     }
 
     fn push(&mut self, p: [f64; 3]) {
-        if self.offered % self.stride == 0 {
+        if self.offered.is_multiple_of(self.stride) {
             self.points.push(p);
             if self.points.len() >= SUPPORT_CAP {
                 self.thin();

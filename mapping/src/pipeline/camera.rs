@@ -175,6 +175,9 @@ enum Geometry {
     },
 }
 
+/// A frame's tracker observations, and the captions that came with some of them.
+pub(super) type FrameObservations = (Vec<Observation>, Vec<(Observation, String)>);
+
 /// A frame offered for detection, kept until its detections come back.
 pub(super) struct PendingFrame {
     stamp_ns: u64,
@@ -193,7 +196,7 @@ impl PendingFrame {
         d: &FrameDetections,
         opts: &LocalizeOptions,
         noise: &MeasurementNoise,
-    ) -> Result<(Vec<Observation>, Vec<(Observation, String)>), String> {
+    ) -> Result<FrameObservations, String> {
         let mut obs = Vec::new();
         let mut described = Vec::new();
         let located: Vec<Option<([f64; 3], f64)>> = match &self.geometry {

@@ -59,6 +59,10 @@ pub use worker::{DetectorWorker, WorkerResult};
 /// One time-stamped sensor message, tagged with the role it plays. The caller maps its
 /// topics to roles (the profile or the bag names them); the topic travels along for warnings.
 #[derive(Debug, Clone)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "each message is moved once, into `push`; boxing the odometry's covariances would allocate for every message"
+)]
 pub enum SensorMessage {
     /// `nav_msgs/Odometry`: `header.frame_id ← child_frame_id` (odom ← base).
     Odometry(Odometry),
@@ -412,6 +416,11 @@ impl OnboardPipeline {
     /// The free-space mapper (grid, region graph, driven path).
     pub fn ugv(&self) -> &UgvMapper {
         &self.ugv
+    }
+    /// Maps planar scans with 2D SLAM ([`UgvMapper::enable_slam`]); call it before the
+    /// first scan.
+    pub fn enable_slam(&mut self, params: crate::ugv::slam::SlamParams) -> Result<(), UgvError> {
+        self.ugv.enable_slam(params)
     }
     /// The object tracker.
     pub fn tracker(&self) -> &Tracker {

@@ -2,7 +2,7 @@
 //! replaces one still waiting, so the detector always works on the freshest frame and the
 //! caller never blocks), results out through a channel.
 
-use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -132,10 +132,7 @@ impl DetectorWorker {
 
     /// Waits up to `timeout` for a result; `None` on timeout or when the thread has ended.
     pub fn recv_timeout(&self, timeout: Duration) -> Option<WorkerResult> {
-        match self.results.recv_timeout(timeout) {
-            Ok(r) => Some(r),
-            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
-        }
+        self.results.recv_timeout(timeout).ok()
     }
 
     /// `true` while a frame waits for the detector.

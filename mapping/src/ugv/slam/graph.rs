@@ -16,6 +16,9 @@ use nalgebra::{Matrix3, Vector3};
 use super::SlamError;
 use super::pose::{Pose2, wrap};
 
+/// The 3×3 blocks of a sparse symmetric matrix by (row, col) pose, lower triangle.
+type Blocks = HashMap<(usize, usize), Matrix3<f64>>;
+
 /// A relative-pose constraint: `b` seen from `a` is `z`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Constraint {
@@ -133,10 +136,9 @@ impl PoseGraph {
     }
 
     /// The 3×3 blocks of JᵀΩJ (lower triangle, by (row, col) pose) and JᵀΩe.
-    fn normal_equations(&self) -> (HashMap<(usize, usize), Matrix3<f64>>, Vec<f64>) {
+    fn normal_equations(&self) -> (Blocks, Vec<f64>) {
         let n = self.poses.len();
-        let mut blocks: HashMap<(usize, usize), Matrix3<f64>> =
-            HashMap::with_capacity(n + 2 * self.constraints.len());
+        let mut blocks: Blocks = HashMap::with_capacity(n + 2 * self.constraints.len());
         let mut rhs = vec![0.0; 3 * n];
         for c in &self.constraints {
             let (a, b) = (&self.poses[c.a], &self.poses[c.b]);
