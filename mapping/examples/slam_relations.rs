@@ -3,12 +3,15 @@
 //!
 //! ```sh
 //! slam_relations --relations ../shared/data/bags/aces.relations.txt \
-//!     --bag ../shared/data/bags/aces.mcap [--odometry] [--slam OUT.csv] [NAME=path.csv ...]
+//!     --bag ../shared/data/bags/aces.mcap [--odometry] [--slam OUT.csv [--params P.json]] \
+//!     [NAME=path.csv ...] [--density NAME=DIR ...]
 //! ```
 //!
 //! `--odometry` scores the bag's raw wheel odometry (`/odom`, base_link); `--slam OUT.csv`
-//! runs `Slam2d` with its default settings over the bag's `/scan` and odometry, writes the
-//! laser's pose per scan to OUT.csv and scores it; each `NAME=path.csv` (e.g. `map-bag`'s)
+//! runs `Slam2d` with its default settings (or those of `--params`, a JSON
+//! object of `SlamParams` fields) over the bag's `/scan` and odometry, writes the
+//! laser's pose per scan to OUT.csv, the loop closures to OUT.closures.csv and every other
+//! hit of each keyframe in the map frame to OUT.points.csv, and scores it; each `NAME=path.csv` (e.g. `map-bag`'s)
 //! is scored as given. Trajectories with a heading are taken from the laser to base_link
 //! with the bag's static transform; those without one get the length metric only.
 
@@ -46,8 +49,8 @@ fn odometry(bag: &Bag) -> Result<Vec<TimedPose>> {
     Ok(out)
 }
 
-fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf) -> Result<Vec<TimedPose>> {
-    let mut slam = Slam2d::new(SlamParams::default())?;
+fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf, params: SlamParams) -> Result<Vec<TimedPose>> {
+    let mut slam = Slam2d::new(params)?;
     let mut path = Vec::new();
     let started = std::time::Instant::now();
     let (mut first, mut last) = (None, 0.0);
@@ -77,7 +80,7 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf) -> Result<Vec<TimedPose>> {
     let elapsed = started.elapsed().as_secs_f64();
     let st = slam.stats();
     eprintln!(
-        "slam: {} scans, {} keyframes, {} submaps, {} matched; closures: {} searches, {} found, {} rejected by agreement, {} degenerate, {} inconsistent, {} accepted; {} optimisations; {:.1} s ({:.0}x real time), {:.1} MB held",
+        "slam: {} scans, {} keyframes, {} submaps, {} matched; closures: {} searches, {} found, {} rejected by agreement, {} degenerate, {} inconsistent, {} accepted ({} wide-window ones set aside, {} confirmed, {} unconfirmed); {} optimisations; {:.1} s ({:.0}x real time), {:.1} MB held",
         st.scans,
         st.keyframes,
         st.submaps,
@@ -88,6 +91,9 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf) -> Result<Vec<TimedPose>> {
         st.rejected_degenerate,
         st.rejected_inconsistent,
         st.accepted,
+        st.pending,
+        st.confirmed,
+        st.unconfirmed,
         st.optimizations,
         elapsed,
         (last - first.unwrap_or(last)) / elapsed,
@@ -106,6 +112,35 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf) -> Result<Vec<TimedPose>> {
         });
     }
     std::fs::write(out, csv).with_context(|| format!("writing {}", out.display()))?;
+    let points = out.with_extension("points.csv");
+    let mut text = String::from("stamp,x,y\n");
+    for (k, g) in slam.keyframes().iter().zip(slam.keyframe_poses()) {
+        for &q in k.points().iter().step_by(2) {
+            let (x, y) = g.apply(q);
+            text.push_str(&format!("{:.2},{x:.3},{y:.3}\n", k.stamp));
+        }
+    }
+    std::fs::write(&points, text).with_context(|| format!("writing {}", points.display()))?;
+    let closures = out.with_extension("closures.csv");
+    let mut text = String::from(
+        "stamp,anchor_stamp,keyframe,submap,score,agreement,constraint,correction_m,accepted,error\n",
+    );
+    for c in slam.closures() {
+        text.push_str(&format!(
+            "{:.3},{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{},{:.2}\n",
+            c.stamp,
+            slam.keyframes()[c.anchor].stamp,
+            c.keyframe,
+            c.submap,
+            c.score,
+            c.agreement,
+            c.constraint,
+            c.correction_m,
+            c.accepted,
+            c.error
+        ));
+    }
+    std::fs::write(&closures, text).with_context(|| format!("writing {}", closures.display()))?;
     Ok(out_path)
 }
 
@@ -170,6 +205,7 @@ fn main() -> Result<()> {
     let mut bag_path = None;
     let mut odom = false;
     let mut slam_out = None;
+    let mut params_path: Option<PathBuf> = None;
     let mut paths = Vec::new();
     let mut density = Vec::new();
     let mut args = std::env::args().skip(1);
@@ -179,11 +215,12 @@ fn main() -> Result<()> {
             "--bag" => bag_path = args.next().map(PathBuf::from),
             "--odometry" => odom = true,
             "--slam" => slam_out = args.next().map(PathBuf::from),
+            "--params" => params_path = args.next().map(PathBuf::from),
             "--density" => density.push(args.next().context("--density NAME=DIR")?),
             other => match other.split_once('=') {
                 Some((name, p)) => paths.push((name.to_string(), PathBuf::from(p))),
                 None => bail!(
-                    "argument {other:?}: expected --relations, --bag, --odometry, --slam or NAME=path.csv"
+                    "argument {other:?}: expected --relations, --bag, --odometry, --slam, --params or NAME=path.csv"
                 ),
             },
         }
@@ -235,7 +272,14 @@ fn main() -> Result<()> {
             bag.as_ref().context("--slam needs --bag")?,
             tf.as_ref().expect("with the bag"),
         );
-        let p = run_slam(b, t, out)?;
+        let params = match &params_path {
+            Some(p) => serde_json::from_str(
+                &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            )
+            .with_context(|| format!("{}: SLAM parameters", p.display()))?,
+            None => SlamParams::default(),
+        };
+        let p = run_slam(b, t, out, params)?;
         print("slam (Slam2d alone)", &score(&p, &rel, &laser_in_base));
     }
     for (name, p) in &paths {

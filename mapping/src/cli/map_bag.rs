@@ -4,10 +4,14 @@
 //! image; object nodes from its camera (colour + depth, or colour + LiDAR through TF) with the
 //! YOLOX open-vocabulary detector; poses from odometry or TF. Writes `map.json` (prior-map
 //! format), `deltas.jsonl` (one batch a line), `map.png` (grid, path, graph and objects),
-//! `map.mcap` (the map growing, for Foxglove), `path.csv` (the driven path, jumps removed)
+//! `map.mcap` (the map growing, for Foxglove), `path.csv` (the driven path, jumps removed:
+//! `stamp,x,y,yaw`, heading in radians), `trajectory.csv` (the sensor's pose at every scan,
+//! `stamp,x,y,yaw`, with the SLAM's last optimisation under `--slam`; the path's samples
+//! otherwise)
 //! `observations.jsonl` (every localised detection: stamp, label, score, odometry-frame
 //! position) and `summary.json` (counts, speed, stream size, the map checks, frames, detections,
-//! tracks and objects).
+//! tracks and objects; `loop_closures` found and accepted, and `slam` with the SLAM's counters
+//! and closures under `--slam`).
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, IsTerminal, Write};
@@ -23,6 +27,7 @@ use bags::{
 };
 use mapping::pipeline::{OnboardPipeline, Output, PipelineConfig, PipelineWarning, SensorMessage};
 use mapping::ugv::eval::{MapEvaluation, evaluate};
+use mapping::ugv::slam::SlamParams;
 use mapping::ugv::{RobotProfile, UgvMapper};
 use mapping::viz::{MAP_MARKERS_TOPIC, VizStyle, map_markers};
 use models::{DetectOptions, Detector, MiniLmEmbedder, OpenVocabYolox, SessionOptions, Yolox};
@@ -90,6 +95,14 @@ pub struct Args {
     /// ../shared/data/models).
     #[arg(long)]
     models_dir: Option<PathBuf>,
+    /// Poses of planar scans from 2D SLAM (scan-to-submap matching, loop closure, pose
+    /// graph) instead of the grid scan matching; its loop closures go to summary.json.
+    #[arg(long)]
+    slam: bool,
+    /// SLAM settings: a JSON object of `SlamParams` fields (the rest default); implies
+    /// `--slam`.
+    #[arg(long)]
+    slam_params: Option<PathBuf>,
 }
 
 /// The bag's topics in their pipeline roles.
@@ -633,7 +646,35 @@ fn sensor_pass(
     Ok(pass)
 }
 
-/// Writes `map.json`, `map.png` and `path.csv`.
+/// The SLAM settings `--slam` / `--slam-params` ask for, if any.
+fn slam_params(args: &Args) -> Result<Option<SlamParams>> {
+    match &args.slam_params {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let params: SlamParams = serde_json::from_str(&text)
+                .with_context(|| format!("{}: SLAM parameters", p.display()))?;
+            Ok(Some(params))
+        }
+        None if args.slam => Ok(Some(SlamParams::default())),
+        None => Ok(None),
+    }
+}
+
+/// The `slam` object of summary.json: whether it ran, its counters and every closure that
+/// passed the scan checks.
+fn slam_summary(mapper: &UgvMapper) -> serde_json::Value {
+    match mapper.slam_stats() {
+        Some(stats) => serde_json::json!({
+            "enabled": true,
+            "stats": stats,
+            "closures": mapper.loop_closures(),
+        }),
+        None => serde_json::json!({ "enabled": false }),
+    }
+}
+
+/// Writes `map.json`, `map.png`, `path.csv` and `trajectory.csv`.
 fn write_maps(out: &Path, pipeline: &OnboardPipeline) -> Result<()> {
     let path = |name: &str| out.join(name);
     std::fs::write(path("map.json"), write_prior_map(pipeline.map()))
@@ -641,12 +682,21 @@ fn write_maps(out: &Path, pipeline: &OnboardPipeline) -> Result<()> {
     let img = mapping::viz::map_image(pipeline.ugv().grid(), pipeline.map(), pipeline.ugv().path());
     img.save(path("map.png"))
         .with_context(|| format!("writing {}", path("map.png").display()))?;
-    let mut csv = String::from("stamp,x,y\n");
+    let mut csv = String::from("stamp,x,y,yaw\n");
     for p in pipeline.ugv().path() {
-        csv.push_str(&format!("{:.3},{:.3},{:.3}\n", p.stamp, p.pos.0, p.pos.1));
+        csv.push_str(&format!(
+            "{:.3},{:.3},{:.3},{:.5}\n",
+            p.stamp, p.pos.0, p.pos.1, p.yaw
+        ));
     }
     std::fs::write(path("path.csv"), csv)
         .with_context(|| format!("writing {}", path("path.csv").display()))?;
+    let mut csv = String::from("stamp,x,y,yaw\n");
+    for (stamp, p) in pipeline.ugv().trajectory() {
+        csv.push_str(&format!("{stamp:.6},{:.4},{:.4},{:.6}\n", p.x, p.y, p.th));
+    }
+    std::fs::write(path("trajectory.csv"), csv)
+        .with_context(|| format!("writing {}", path("trajectory.csv").display()))?;
     Ok(())
 }
 
@@ -692,6 +742,11 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
         ..PipelineConfig::default()
     };
     let mut pipeline = OnboardPipeline::new(config)?;
+    if let Some(params) = slam_params(&args)? {
+        pipeline
+            .enable_slam(params)
+            .context("enabling the 2D SLAM")?;
+    }
     let pose_source = feed_poses(&bag, &topics, &mut pipeline, &mut warnings)?;
     let mut detector = if topics.has_camera() && !args.no_objects {
         let dir = super::detect::models_dir(args.models_dir.clone());
@@ -836,6 +891,11 @@ fn summarise(
         "graph_updates": st.updates,
         "ground_fraction": if st.cloud_points > 0 { st.ground_points as f64 / st.cloud_points as f64 } else { 0.0 },
         "evaluation": ev,
+        "loop_closures": {
+            "found": mapper.loop_closures().len(),
+            "accepted": mapper.loop_closures().iter().filter(|c| c.accepted).count(),
+        },
+        "slam": slam_summary(mapper),
     });
     let objects = serde_json::json!({
         "camera_topic": topics.color.as_ref().map(|c| c.0.clone()),
@@ -919,6 +979,19 @@ fn print_summary(
             f("objects"),
             s["objects_by_label"],
             f("object_connections")
+        );
+    }
+    if let Some(st) = pipeline.ugv().slam_stats() {
+        println!(
+            "  slam: {} keyframes, {} submaps; loop closures: {} searches, {} found, {} accepted ({} inconsistent with the graph, {} unconfirmed), {} optimisations",
+            st.keyframes,
+            st.submaps,
+            st.searches,
+            s["loop_closures"]["found"],
+            s["loop_closures"]["accepted"],
+            st.rejected_inconsistent,
+            st.unconfirmed,
+            st.optimizations
         );
     }
     if !warnings.counts.is_empty() {

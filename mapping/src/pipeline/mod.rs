@@ -417,6 +417,11 @@ impl OnboardPipeline {
     pub fn ugv(&self) -> &UgvMapper {
         &self.ugv
     }
+    /// Maps planar scans with 2D SLAM ([`UgvMapper::enable_slam`]); call it before the
+    /// first scan.
+    pub fn enable_slam(&mut self, params: crate::ugv::slam::SlamParams) -> Result<(), UgvError> {
+        self.ugv.enable_slam(params)
+    }
     /// The object tracker.
     pub fn tracker(&self) -> &Tracker {
         &self.tracker

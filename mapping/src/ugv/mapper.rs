@@ -189,13 +189,21 @@ struct SlamState {
     path_keyframe: Vec<usize>,
     /// Every integrated scan: stamp and front-end pose.
     trajectory: Vec<(f64, Pose2)>,
+    /// An optimisation moved the keyframes since the map last followed them.
+    follow_due: bool,
+    /// Stamp when the map last followed an optimisation, s.
+    last_follow: f64,
 }
+
+/// Bag seconds between two rebuilds of the map after optimisations: while a loop is being
+/// closed the graph moves every few keyframes, and redrawing the grid each time would cost
+/// more than the SLAM itself.
+const FOLLOW_PERIOD_S: f64 = 5.0;
 
 /// What the SLAM made of one planar scan.
 struct SlamStep {
     pose: Isometry3<f64>,
     keyframe: bool,
-    optimized: bool,
     matched: bool,
 }
 
@@ -265,6 +273,21 @@ impl UgvMapper {
     /// `scan_matching`); the grid, the driven path and the regions follow each optimisation
     /// of the graph.
     pub fn with_slam(mut self, params: SlamParams) -> Result<Self, UgvError> {
+        self.enable_slam(params)?;
+        Ok(self)
+    }
+
+    /// [`UgvMapper::with_slam`] on a mapper in place; call it before the first scan.
+    pub fn enable_slam(&mut self, params: SlamParams) -> Result<(), UgvError> {
+        if self.stats.scans > 0 {
+            return Err(UgvError::Profile {
+                origin: "slam".into(),
+                problem: format!(
+                    "enabled after {} scans; enable it before the first",
+                    self.stats.scans
+                ),
+            });
+        }
         let slam = Slam2d::new(params).map_err(|e| UgvError::Profile {
             origin: "slam".into(),
             problem: e.to_string(),
@@ -276,8 +299,10 @@ impl UgvMapper {
             anchors: std::collections::HashMap::new(),
             path_keyframe: Vec::new(),
             trajectory: Vec::new(),
+            follow_due: false,
+            last_follow: f64::NEG_INFINITY,
         });
-        Ok(self)
+        Ok(())
     }
 
     /// The SLAM's counters, when it runs.
@@ -398,7 +423,9 @@ impl UgvMapper {
         } = scan
             && let Some(step) = self.slam_step(
                 stamp,
-                &pose,
+                // The raw odometry: what looks like a jump (a fast turn between two sparse
+                // odometry messages, e.g. aces.mcap at 543 s) is motion the scans agree with.
+                odom_from_sensor,
                 KeptScan {
                     angle_min,
                     angle_increment,
@@ -413,7 +440,7 @@ impl UgvMapper {
             self.stats.matched += usize::from(step.matched);
             // Only keyframes are drawn (a robot standing still adds no evidence); after an
             // optimisation the rebuilt grid holds this keyframe already.
-            integrate = step.keyframe && !(step.optimized && self.follow_optimisation());
+            integrate = step.keyframe && !(self.follow_due(stamp) && self.follow_optimisation());
         }
         if let ScanData::Planar {
             angle_min,
@@ -496,7 +523,7 @@ impl UgvMapper {
         warnings
     }
 
-    /// The SLAM's pose for a planar scan (`odom`: the odometry pose, jumps removed), and
+    /// The SLAM's pose for a planar scan (`odom`: the raw odometry pose), and
     /// whether it became a keyframe (its scan is kept) and moved the graph; `None` without
     /// SLAM or when the SLAM failed (the odometry pose is used then).
     fn slam_step(
@@ -530,14 +557,28 @@ impl UgvMapper {
             st.scans.push(kept);
             st.used.push(st.slam.keyframe_poses()[k]);
         }
+        st.follow_due |= u.optimized;
         let mut pose = u.pose.to_isometry();
         pose.translation.vector.z = odom.translation.vector.z;
         Some(SlamStep {
             pose,
             keyframe: u.keyframe.is_some(),
-            optimized: u.optimized,
             matched: st.slam.stats().matched > matched_before,
         })
+    }
+
+    /// Whether the map should follow the optimised keyframes now: an optimisation moved them
+    /// and `FOLLOW_PERIOD_S` passed since the last time (marks it done).
+    fn follow_due(&mut self, stamp: f64) -> bool {
+        let Some(st) = self.slam.as_mut() else {
+            return false;
+        };
+        if !st.follow_due || stamp - st.last_follow < FOLLOW_PERIOD_S {
+            return false;
+        }
+        st.follow_due = false;
+        st.last_follow = stamp;
+        true
     }
 
     /// Anchors the regions that have no keyframe yet to the newest one.
@@ -1047,6 +1088,11 @@ impl UgvMapper {
 
     /// A last graph update and the batch of whatever has not been sent.
     pub fn finish(&mut self, stamp: f64) -> Result<Option<DeltaBatch>, UgvError> {
+        if let Some(st) = self.slam.as_mut()
+            && std::mem::take(&mut st.follow_due)
+        {
+            self.follow_optimisation();
+        }
         self.update_graph(stamp);
         self.check_everywhere();
         self.emit(stamp)

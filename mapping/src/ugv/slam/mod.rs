@@ -11,12 +11,17 @@
 //!   `2 × submap_keyframes` keyframes; a new one starts every `submap_keyframes`.
 //! - **Loop closure.** Every `loop_every` keyframes the newest keyframe is searched for in
 //!   the finished submaps older than `loop_min_age` whose keyframes lie near its current
-//!   estimate. The search window grows with the pose uncertainty: `drift_per_metre` times
-//!   the distance driven since the submap (or since the last accepted closure, whichever is
-//!   shorter), plus `loop_window_min`, at most `loop_window_max`. The search is an exhaustive
-//!   branch and bound over the window ([`field::Pyramid`]); its best pose is refined and
-//!   kept only when the scan agrees with the submap (mean field `loop_min_score` and
-//!   `loop_min_agreement` of the points within about 1.5 σ of a hit).
+//!   estimate. The search window grows with the pose uncertainty between the two:
+//!   `drift_per_metre` times their graph distance (the shortest path through the pose
+//!   graph, an odometry edge costing the distance driven, a closure the distance whose drift
+//!   equals its σ), plus `loop_window_min`, at most `loop_window_max`; the most uncertain
+//!   candidates are searched first. The search is an exhaustive branch and bound over the
+//!   window ([`field::Pyramid`]); its best pose is refined and kept only when the scan
+//!   agrees with the submap (mean field `loop_min_score` and `loop_min_agreement` of the
+//!   points within about 1.5 σ of a hit) and pins the translation (`loop_min_constraint`).
+//!   A closure from a window wider than `loop_trust_window` (where a corridor's aliases lie)
+//!   waits until a closure of a keyframe at most `loop_confirm_distance` later agrees with
+//!   it through the front end's motion between the two; only then are both added.
 //! - **Back end.** An accepted closure is a constraint (with a Huber kernel) between the
 //!   submap's anchor and the keyframe; the graph is optimised ([`graph::PoseGraph`]) and a
 //!   closure whose error stays above `loop_max_error` after the optimisation disagrees with
@@ -95,6 +100,13 @@ pub struct SlamParams {
     pub drift_per_metre: f64,
     /// ... at most this, m.
     pub loop_window_max: f64,
+    /// A closure found with a search window wider than this (m) is added only once a closure
+    /// of a later keyframe agrees with it (a wide window is where aliasing lies) ...
+    pub loop_trust_window: f64,
+    /// ... found within this many metres driven ...
+    pub loop_confirm_distance: f64,
+    /// ... agreeing to this (m, rad) plus the front end's drift between the two.
+    pub loop_confirm_tolerance: (f64, f64),
     /// Heading window: at least this, rad, growing by `heading_drift_per_metre`, at most
     /// `loop_heading_max`.
     pub loop_heading_min: f64,
@@ -136,7 +148,10 @@ impl Default for SlamParams {
             loop_candidates: 3,
             loop_window_min: 0.5,
             drift_per_metre: 0.05,
-            loop_window_max: 6.0,
+            loop_window_max: 15.0,
+            loop_trust_window: 1.0,
+            loop_confirm_distance: 10.0,
+            loop_confirm_tolerance: (0.15, 2f64.to_radians()),
             loop_heading_min: 5f64.to_radians(),
             heading_drift_per_metre: 0.5f64.to_radians(),
             loop_heading_max: 25f64.to_radians(),
@@ -163,6 +178,10 @@ impl SlamParams {
             ("loop_window_min", self.loop_window_min),
             ("loop_window_max", self.loop_window_max),
             ("loop_heading_min", self.loop_heading_min),
+            ("loop_trust_window", self.loop_trust_window),
+            ("loop_confirm_distance", self.loop_confirm_distance),
+            ("loop_confirm_tolerance.0", self.loop_confirm_tolerance.0),
+            ("loop_confirm_tolerance.1", self.loop_confirm_tolerance.1),
             ("loop_heading_max", self.loop_heading_max),
             ("loop_huber", self.loop_huber),
             ("loop_max_error", self.loop_max_error),
@@ -252,6 +271,10 @@ pub struct LoopClosure {
     pub constraint: f64,
     /// How far the match put the keyframe from its estimate, m.
     pub correction_m: f64,
+    /// Half-width of the position search that found it, m.
+    pub window_m: f64,
+    /// Graph distance between the keyframe and the submap before the closure, m.
+    pub graph_distance_m: f64,
     /// Kept after the optimisation (`false`: it disagreed with the rest of the graph).
     pub accepted: bool,
     /// Its whitened error after the optimisation.
@@ -279,6 +302,12 @@ pub struct SlamStats {
     pub rejected_degenerate: usize,
     /// Closures rejected after the optimisation (inconsistent with the graph).
     pub rejected_inconsistent: usize,
+    /// Wide-window closures set aside to wait for confirmation.
+    pub pending: usize,
+    /// ... confirmed by a later closure (both added).
+    pub confirmed: usize,
+    /// ... dropped unconfirmed.
+    pub unconfirmed: usize,
     /// Closures kept.
     pub accepted: usize,
     /// Optimisations run.
@@ -325,17 +354,6 @@ struct Submap {
     last_keyframe: usize,
 }
 
-/// A closure added to the graph, before the optimisation judges it.
-struct Added {
-    constraint: usize,
-    submap: usize,
-    anchor: usize,
-    score: f64,
-    agreement: f64,
-    constraint_ratio: f64,
-    correction_m: f64,
-}
-
 /// What one scan did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlamUpdate {
@@ -361,7 +379,8 @@ pub struct Slam2d {
     local: Pose2,
     last_odom: Option<Pose2>,
     travelled: f64,
-    last_closure_travelled: Option<f64>,
+    /// Closures from wide searches waiting for a later one that agrees.
+    pending: Vec<Found>,
     closures: Vec<LoopClosure>,
     stats: SlamStats,
     /// Pyramids of recently searched submaps.
@@ -383,7 +402,7 @@ impl Slam2d {
             local: Pose2::default(),
             last_odom: None,
             travelled: 0.0,
-            last_closure_travelled: None,
+            pending: Vec::new(),
             closures: Vec::new(),
             stats: SlamStats::default(),
             cache: Vec::new(),
@@ -635,132 +654,243 @@ impl Slam2d {
         &self.cache.last().expect("just pushed").1
     }
 
-    /// Searches keyframe `id` in the finished submaps near it; adds and optimises the
-    /// closures found. Returns whether the poses moved.
-    fn close_loops(&mut self, id: usize) -> Result<bool, SlamError> {
+    /// Graph distance (m) from keyframe `from` to every keyframe: the shortest path through
+    /// the constraints, where an odometry edge costs the distance driven and a loop closure
+    /// the distance whose drift equals its standard deviation. Drift accumulates along it,
+    /// so it bounds how far an estimate can be off relative to the keyframe.
+    fn graph_distances(&self, from: usize) -> Vec<f64> {
+        let n = self.graph.poses.len();
+        let mut adj: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+        let closure_cost = if self.params.drift_per_metre > 0.0 {
+            self.params.loop_sigma.0 / self.params.drift_per_metre
+        } else {
+            0.0
+        };
+        for c in &self.graph.constraints {
+            let w = if c.huber.is_some() {
+                closure_cost
+            } else {
+                c.z.x.hypot(c.z.y)
+            };
+            adj[c.a].push((c.b, w));
+            adj[c.b].push((c.a, w));
+        }
+        let mut dist = vec![f64::INFINITY; n];
+        let mut heap = std::collections::BinaryHeap::new();
+        dist[from] = 0.0;
+        heap.push(std::cmp::Reverse((Ordered(0.0), from)));
+        while let Some(std::cmp::Reverse((Ordered(d), u))) = heap.pop() {
+            if d > dist[u] {
+                continue;
+            }
+            for &(v, w) in &adj[u] {
+                let nd = d + w;
+                if nd < dist[v] {
+                    dist[v] = nd;
+                    heap.push(std::cmp::Reverse((Ordered(nd), v)));
+                }
+            }
+        }
+        dist
+    }
+
+    /// The finished submaps old enough to close a loop with keyframe `id` whose keyframes lie
+    /// within the search window of its estimate, most uncertain (largest graph distance)
+    /// first, at most `loop_candidates`.
+    fn loop_candidates(&self, id: usize) -> Vec<Candidate> {
         let kf_pose = self.graph.poses[id];
         let stamp = self.keyframes[id].stamp;
-        let travelled = self.keyframes[id].travelled;
-        let since_closure = self
-            .last_closure_travelled
-            .map_or(f64::INFINITY, |t| travelled - t);
-        let mut candidates: Vec<(f64, usize)> = Vec::new();
+        let dist = self.graph_distances(id);
+        let p = &self.params;
+        let mut out: Vec<Candidate> = Vec::new();
         for (s, sub) in self.submaps.iter().enumerate() {
             let Some(done) = sub.finished_stamp else {
                 continue;
             };
-            if stamp - done < self.params.loop_min_age {
+            if stamp - done < p.loop_min_age {
                 continue;
             }
-            let driven = (travelled - self.keyframes[sub.last_keyframe].travelled)
-                .min(since_closure)
-                .max(0.0);
-            let window = (self.params.loop_window_min + self.params.drift_per_metre * driven)
-                .min(self.params.loop_window_max);
+            let graph_m = dist[sub.anchor..=sub.last_keyframe]
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            if !graph_m.is_finite() {
+                continue;
+            }
+            let window = (p.loop_window_min + p.drift_per_metre * graph_m).min(p.loop_window_max);
+            let heading =
+                (p.loop_heading_min + p.heading_drift_per_metre * graph_m).min(p.loop_heading_max);
             let rel = self.graph.poses[sub.anchor].between(&kf_pose);
             let near = sub
                 .positions
                 .iter()
-                .map(|p| (p.0 - rel.x).hypot(p.1 - rel.y))
+                .map(|q| (q.0 - rel.x).hypot(q.1 - rel.y))
                 .fold(f64::INFINITY, f64::min);
             if near <= window + 1.0 {
-                candidates.push((near, s));
+                out.push(Candidate {
+                    submap: s,
+                    anchor: sub.anchor,
+                    rel,
+                    window,
+                    heading,
+                    graph_m,
+                });
             }
         }
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-        candidates.truncate(self.params.loop_candidates);
-        let mut added = Vec::new();
-        for (_, s) in candidates {
-            self.stats.searches += 1;
-            let sub = &self.submaps[s];
-            let anchor = sub.anchor;
-            let driven = (travelled - self.keyframes[sub.last_keyframe].travelled)
-                .min(since_closure)
-                .max(0.0);
-            let p = &self.params;
-            let window = (p.loop_window_min + p.drift_per_metre * driven).min(p.loop_window_max);
-            let heading =
-                (p.loop_heading_min + p.heading_drift_per_metre * driven).min(p.loop_heading_max);
-            let (min_score, min_agree, sigma) = (p.loop_min_score, p.loop_min_agreement, p.sigma);
-            let rel = self.graph.poses[anchor].between(&kf_pose);
-            let points = std::mem::take(&mut self.keyframes[id].points);
-            let found = self
-                .pyramid(s)
-                .search(&rel, &points, window, heading, min_score);
-            let result = found.map(|(coarse, _)| {
-                let mut f = Field::new(self.params.resolution, sigma);
-                let hits: Vec<(f64, f64)> = self.submaps[s]
-                    .hits
-                    .iter()
-                    .map(|&h| f.fine_center(h))
-                    .collect();
-                f.insert(&hits);
-                let (fine, score) = f.refine(&coarse, &coarse, &points, (0.0, 0.0));
+        out.sort_by(|a, b| b.graph_m.total_cmp(&a.graph_m));
+        out.truncate(p.loop_candidates);
+        out
+    }
+
+    /// Matches keyframe `id` against candidate `c`: the branch-and-bound pose refined on the
+    /// submap's field, with its scan checks; `None` when the search finds nothing.
+    fn match_candidate(&mut self, id: usize, c: &Candidate) -> Option<Found> {
+        let (min_score, sigma, res) = (
+            self.params.loop_min_score,
+            self.params.sigma,
+            self.params.resolution,
+        );
+        let points = std::mem::take(&mut self.keyframes[id].points);
+        let coarse = self
+            .pyramid(c.submap)
+            .search(&c.rel, &points, c.window, c.heading, min_score);
+        let found = coarse.map(|(coarse, _)| {
+            let mut f = Field::new(res, sigma);
+            let hits: Vec<(f64, f64)> = self.submaps[c.submap]
+                .hits
+                .iter()
+                .map(|&h| f.fine_center(h))
+                .collect();
+            f.insert(&hits);
+            let (z, score) = f.refine(&coarse, &coarse, &points, (0.0, 0.0));
+            Found {
+                keyframe: id,
+                candidate: *c,
+                z,
+                score,
                 // "On a hit": within about 1.5 σ.
-                let agreement = f.agreement(&fine, &points, (-1.125f64).exp());
-                let constraint = f.translation_constraint(&fine, &points);
-                (fine, score, agreement, constraint)
-            });
-            self.keyframes[id].points = points;
-            let Some((fine, score, agreement, constraint)) = result else {
+                agreement: f.agreement(&z, &points, (-1.125f64).exp()),
+                constraint: f.translation_constraint(&z, &points),
+                travelled: self.keyframes[id].travelled,
+            }
+        });
+        self.keyframes[id].points = points;
+        found
+    }
+
+    /// Whether closures `a` and `b` (of two keyframes, `b` the later) tell the same story: the
+    /// pose of `b`'s keyframe predicted from `a`'s closure and the front end's motion between
+    /// the two keyframes agrees with `b`'s closure.
+    fn consistent(&self, a: &Found, b: &Found) -> bool {
+        let motion = self.keyframes[a.keyframe]
+            .local
+            .between(&self.keyframes[b.keyframe].local);
+        let predicted = a.z.compose(&motion);
+        let anchors =
+            self.graph.poses[a.candidate.anchor].between(&self.graph.poses[b.candidate.anchor]);
+        let measured = anchors.compose(&b.z);
+        let driven = (b.travelled - a.travelled).abs();
+        let p = &self.params;
+        let tol_t = p.loop_confirm_tolerance.0 + p.odom_sigma_fraction * driven;
+        let tol_r = p.loop_confirm_tolerance.1 + p.odom_sigma_fraction * 0.1 * driven;
+        predicted.dist(&measured) <= tol_t && pose::wrap(predicted.th - measured.th).abs() <= tol_r
+    }
+
+    /// Searches keyframe `id` in the finished submaps near it; adds and optimises the
+    /// closures found. Closures found with a search window wider than `loop_trust_window`
+    /// wait until a closure of a later keyframe agrees with them. Returns whether the poses
+    /// moved.
+    fn close_loops(&mut self, id: usize) -> Result<bool, SlamError> {
+        let travelled = self.keyframes[id].travelled;
+        let confirm = self.params.loop_confirm_distance;
+        let dropped = self.pending.len();
+        self.pending.retain(|f| travelled - f.travelled <= confirm);
+        self.stats.unconfirmed += dropped - self.pending.len();
+        let mut ready: Vec<Found> = Vec::new();
+        for c in self.loop_candidates(id) {
+            self.stats.searches += 1;
+            let Some(f) = self.match_candidate(id, &c) else {
                 continue;
             };
             self.stats.found += 1;
-            if score < min_score || agreement < min_agree {
+            if f.score < self.params.loop_min_score || f.agreement < self.params.loop_min_agreement
+            {
                 self.stats.rejected_agreement += 1;
                 continue;
             }
-            if constraint < self.params.loop_min_constraint {
+            if f.constraint < self.params.loop_min_constraint {
                 self.stats.rejected_degenerate += 1;
                 continue;
             }
-            let (st, sr) = self.params.loop_sigma;
+            if c.window <= self.params.loop_trust_window {
+                ready.push(f);
+                continue;
+            }
+            // A wide search: kept until a later closure agrees with it.
+            if let Some(i) = self
+                .pending
+                .iter()
+                .position(|p| p.keyframe < f.keyframe && self.consistent(p, &f))
+            {
+                let p = self.pending.remove(i);
+                self.stats.confirmed += 1;
+                ready.push(p);
+                ready.push(f);
+            } else {
+                self.stats.pending += 1;
+                self.pending.push(f);
+            }
+        }
+        self.add_closures(id, ready)
+    }
+
+    /// Adds `found` as closures (Huber-kerneled), optimises, and removes those the optimised
+    /// graph disagrees with. Returns whether the poses moved.
+    fn add_closures(&mut self, id: usize, found: Vec<Found>) -> Result<bool, SlamError> {
+        if found.is_empty() {
+            return Ok(false);
+        }
+        let stamp = self.keyframes[id].stamp;
+        let first = self.graph.constraints.len();
+        let (st, sr) = self.params.loop_sigma;
+        for f in &found {
             self.graph.constraints.push(Constraint {
-                a: anchor,
-                b: id,
-                z: fine,
+                a: f.candidate.anchor,
+                b: f.keyframe,
+                z: f.z,
                 info: [1.0 / (st * st), 1.0 / (st * st), 1.0 / (sr * sr)],
                 huber: Some(self.params.loop_huber),
             });
-            added.push(Added {
-                constraint: self.graph.constraints.len() - 1,
-                submap: s,
-                anchor,
-                score,
-                agreement,
-                constraint_ratio: constraint,
-                correction_m: fine.dist(&rel),
-            });
-        }
-        if added.is_empty() {
-            return Ok(false);
         }
         let saved = self.graph.poses.clone();
         self.stats.optimizations += 1;
         if let Err(e) = self.graph.optimize(self.params.iterations) {
-            // The graph as it was: the closures of this keyframe are dropped.
-            self.graph.constraints.truncate(added[0].constraint);
+            // The graph as it was: these closures are dropped.
+            self.graph.constraints.truncate(first);
             self.graph.poses = saved;
             self.stats.solver_failures += 1;
             self.last_error = Some(e.to_string());
             return Ok(false);
         }
         let mut rejected = Vec::new();
-        for a in &added {
-            let error = self.graph.constraints[a.constraint].whitened_error(&self.graph.poses);
+        for (k, f) in found.iter().enumerate() {
+            let ci = first + k;
+            let error = self.graph.constraints[ci].whitened_error(&self.graph.poses);
             let accepted = error <= self.params.loop_max_error;
             if !accepted {
-                rejected.push(a.constraint);
+                rejected.push(ci);
             }
             self.closures.push(LoopClosure {
                 stamp,
-                keyframe: id,
-                submap: a.submap,
-                anchor: a.anchor,
-                score: a.score,
-                agreement: a.agreement,
-                constraint: a.constraint_ratio,
-                correction_m: a.correction_m,
+                keyframe: f.keyframe,
+                submap: f.candidate.submap,
+                anchor: f.candidate.anchor,
+                score: f.score,
+                agreement: f.agreement,
+                constraint: f.constraint,
+                correction_m: f.z.dist(&f.candidate.rel),
+                window_m: f.candidate.window,
+                graph_distance_m: f.candidate.graph_m,
                 accepted,
                 error,
             });
@@ -771,10 +901,10 @@ impl Slam2d {
                 self.graph.constraints.remove(ci);
             }
             self.graph.poses = saved.clone();
-            if rejected.len() < added.len() {
+            if rejected.len() < found.len() {
                 self.stats.optimizations += 1;
                 if let Err(e) = self.graph.optimize(self.params.iterations) {
-                    self.graph.constraints.truncate(added[0].constraint);
+                    self.graph.constraints.truncate(first);
                     self.graph.poses = saved;
                     self.stats.solver_failures += 1;
                     self.last_error = Some(e.to_string());
@@ -782,11 +912,54 @@ impl Slam2d {
                 }
             }
         }
-        let kept = added.len() - rejected.len();
+        let kept = found.len() - rejected.len();
         self.stats.accepted += kept;
-        if kept > 0 {
-            self.last_closure_travelled = Some(travelled);
-        }
         Ok(kept > 0)
+    }
+}
+
+/// A finished submap to search for a keyframe.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    submap: usize,
+    anchor: usize,
+    /// The keyframe's estimate in the anchor's frame.
+    rel: Pose2,
+    /// Search half-widths (m, rad).
+    window: f64,
+    heading: f64,
+    /// Graph distance between the keyframe and the submap, m.
+    graph_m: f64,
+}
+
+/// A match that passed the branch and bound, with its scan checks.
+#[derive(Debug, Clone, Copy)]
+struct Found {
+    keyframe: usize,
+    candidate: Candidate,
+    /// The keyframe in the anchor's frame.
+    z: Pose2,
+    score: f64,
+    agreement: f64,
+    constraint: f64,
+    /// Path length at the keyframe, m.
+    travelled: f64,
+}
+
+/// An `f64` ordered by `total_cmp`, for the graph search's heap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Ordered(f64);
+
+impl Eq for Ordered {}
+
+impl PartialOrd for Ordered {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Ordered {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
     }
 }
