@@ -95,9 +95,8 @@ pub enum Goal {
         #[serde(default = "any_robot")]
         robot: String,
     },
-    /// The world object `object` is in the mission's map (in the prior, or found by a robot)
-    /// and at the end a robot matching `robot` stands within `within_m` of it (a delivery, a
-    /// pickup).
+    /// At the end a robot matching `robot` stands within `within_m` of the world object
+    /// `object`, where it truly is (a delivery).
     Delivered {
         /// A sim world object.
         object: String,
@@ -106,8 +105,8 @@ pub enum Goal {
         /// Distance, metres.
         within_m: f64,
     },
-    /// The world object `object` is in the mission's map and a robot matching `robot` came
-    /// within `within_m` of it at some time during the mission (a pickup).
+    /// A robot matching `robot` came within `within_m` of the world object `object` at some
+    /// time during the mission (a pickup).
     Visited {
         /// A sim world object.
         object: String,
@@ -776,21 +775,13 @@ impl Ending<'_> {
         }
     }
 
-    /// The map node that stands for world object `o` (its own, or one a robot found).
-    fn found(&self, o: &sim::world::Object) -> Result<String, String> {
-        let map = self.mission.map();
-        map.objects()
-            .find(|n| stands_for(map, &n.name, o))
-            .map(|n| n.name.clone())
-            .ok_or_else(|| format!("{} never found (no map node stands for it)", o.name))
-    }
-
-    /// The object is in the map (prior or found) and a robot of the right kind stands by it.
+    /// A robot of the right kind ends by the world object (where it truly is). Whether a map
+    /// node stands for the object is said in the message, not required: a planner may send
+    /// the carrier on what an inspection answer said.
     fn delivered(&self, object: &str, robot: &str, within_m: f64) -> Result<(), String> {
         let Some(o) = self.spec.object(object) else {
             return Err(format!("no object {object} in the world"));
         };
-        let node = self.found(o)?;
         let best = self
             .end_positions(robot)
             .into_iter()
@@ -799,21 +790,20 @@ impl Ending<'_> {
         match best {
             Some((d, _)) if d <= within_m => Ok(()),
             Some((d, who)) => Err(format!(
-                "{object} found (map node {node}), but {who} ({}) ended {d:.0} m from it \
-                 (goal ≤ {within_m} m){}",
+                "{who} ({}) ended {d:.0} m from {object} (goal ≤ {within_m} m; {}){}",
                 kind(robot),
+                self.map_knows(o),
                 self.whereabouts(who)
             )),
             None => Err(format!("no {} in the team", robot_of(robot))),
         }
     }
 
-    /// The object is in the map and a robot of the right kind came by it at some time.
+    /// A robot of the right kind came by the world object at some time (a pickup).
     fn visited(&self, object: &str, robot: &str, within_m: f64) -> Result<(), String> {
         let Some(o) = self.spec.object(object) else {
             return Err(format!("no object {object} in the world"));
         };
-        let node = self.found(o)?;
         let best = self
             .robots
             .iter()
@@ -830,12 +820,47 @@ impl Ending<'_> {
         match best {
             Some((d, _)) if d <= within_m => Ok(()),
             Some((d, who)) => Err(format!(
-                "{object} (map node {node}): {who} ({}) came no closer than {d:.0} m \
-                 (goal ≤ {within_m} m){}",
+                "{who} ({}) came no closer than {d:.0} m to {object} (goal ≤ {within_m} m; {}){}",
                 kind(robot),
+                self.map_knows(o),
                 self.whereabouts(who)
             )),
             None => Err(format!("no {} in the team", robot_of(robot))),
+        }
+    }
+
+    /// What the mission's map holds of world object `o`, for a failure message: the node
+    /// that stands for it and the regions seeing it, or the nearest node of its label.
+    fn map_knows(&self, o: &sim::world::Object) -> String {
+        let map = self.mission.map();
+        if let Some(n) = map.objects().find(|n| stands_for(map, &n.name, o)) {
+            let seen = match map.regions_seeing(&n.name) {
+                Ok(r) if !r.is_empty() => format!(
+                    "seen from {}",
+                    r.iter()
+                        .map(|n| n.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join("/")
+                ),
+                Ok(_) => "seen from no region".to_string(),
+                Err(e) => format!("regions seeing it unknown: {e}"),
+            };
+            return format!("in the map as {}, {seen}", n.name);
+        }
+        let nearest = map
+            .objects()
+            .filter(|n| n.label == o.label)
+            .map(|n| {
+                let d = (n.position.x - o.position[0]).hypot(n.position.y - o.position[1]);
+                (d, n.name.as_str())
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        match nearest {
+            Some((d, name)) => format!(
+                "not in the map: the nearest {} node, {name}, is {d:.0} m from it",
+                o.label
+            ),
+            None => format!("no {} node in the map", o.label),
         }
     }
 
