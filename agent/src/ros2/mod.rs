@@ -667,6 +667,9 @@ impl Ros2Robot {
             self.received.bad += 1;
             self.log.push(e);
         }
+        // In stamp order (transforms first), so a colour frame meets the depth image of its
+        // stamp even when several of each came at once.
+        got.sort_by_key(|(_, m)| m.stamp_ns(log_time_ns).unwrap_or(0));
         self.sensed
             .extend(got.into_iter().map(|(topic, msg)| Sensed::Message {
                 topic,
