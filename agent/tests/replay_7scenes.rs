@@ -4,11 +4,13 @@
 //! the detector on every frame on this thread): the same labels and counts, each position
 //! within 0.3 m.
 //!
-//! Ignored by default: it runs YOLOX on 200 real 640x480 frames twice (about a minute in a
-//! release build, several in a debug one; the live side must keep up with 10 Hz, so run it
-//! with `cargo test --release -p agent --test replay_7scenes -- --ignored`). Without the bag,
-//! the models or cyclonedds it fails under `SPINE_REQUIRE_DATA=1`, else it says what is
-//! missing and passes.
+//! Ignored by default: it runs YOLOX on 200 real 640x480 frames twice, and the live side's
+//! detector thread must keep up with the recorded 10 Hz to see what the offline pass sees
+//! (in a debug build on two busy cores it detected 18 of the 200 frames and mapped 6 of the
+//! 8 objects: 3 of 4 chairs, 1 of 2 mugs; not yet run in release:
+//! `cargo test --release -p agent --test replay_7scenes -- --ignored --nocapture`). Without
+//! the bag, the models or cyclonedds it fails under `SPINE_REQUIRE_DATA=1`, else it says what
+//! is missing and passes.
 #![cfg(feature = "ros2")]
 
 use std::path::{Path, PathBuf};
@@ -163,7 +165,7 @@ fn live(bag: &Path, models: &Path) -> Vec<(String, [f64; 3])> {
 }
 
 #[test]
-#[ignore = "YOLOX on 200 real frames twice; run with --release -- --ignored"]
+#[ignore = "YOLOX on 200 real frames twice, live at 10 Hz: run with --release -- --ignored"]
 fn the_kitchen_replayed_over_ros2_gives_the_objects_of_map_bag() {
     let bag = bag_path();
     let models = agent::detector::models_dir(None);
