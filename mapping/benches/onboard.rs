@@ -39,14 +39,19 @@ fn set_stamp(h: &mut bags::Header, t: u64) {
     h.stamp = Time::from_nanos(t);
 }
 
-fn peak_rss_mb() -> f64 {
+/// A `/proc/self/status` memory line (`VmHWM:` peak, `VmRSS:` now), MB.
+fn status_mb(key: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            let l = s.lines().find(|l| l.starts_with("VmHWM:"))?.to_string();
+            let l = s.lines().find(|l| l.starts_with(key))?.to_string();
             l.split_whitespace().nth(1)?.parse::<f64>().ok()
         })
         .map_or(0.0, |kb| kb / 1024.0)
+}
+
+fn peak_rss_mb() -> f64 {
+    status_mb("VmHWM:")
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -108,6 +113,9 @@ fn main() {
     let ticks = seconds * 10;
     // Poses first for every tick (as TF arrives ahead of the sensors on a robot).
     pipeline.push("/tf_static", t0, SensorMessage::TfStatic(tf_static));
+    // What the bench itself holds before the first message: every input frame decoded from
+    // the bags (200 depth images alone are 123 MB), the detector's session.
+    let held_mb = status_mb("VmRSS:");
     let started = Instant::now();
     let mut latencies = Vec::new();
     let mut detect_ms = Vec::new();
@@ -200,7 +208,10 @@ fn main() {
         "  wall {wall:.2} s → {:.2}× real time (goal ≥ 3×)",
         bag_s / wall
     );
-    println!("  peak RSS {rss:.0} MB (goal ≤ 300)");
+    println!(
+        "  peak RSS {rss:.0} MB (goal ≤ 300); {held_mb:.0} MB of it before the first message (the bench's inputs in memory, the detector), the pipeline's growth {:.0} MB",
+        rss - held_mb
+    );
     println!(
         "  image → object delta latency p50 {p50:.0} ms, p95 {p95:.0} ms (goal ≤ 250); {object_batches} frames produced object batches"
     );
