@@ -362,3 +362,41 @@ fn a_blocked_edge_is_removed_and_the_robot_goes_around_it() {
     assert!(map.edge("north", "pond").is_none(), "blocked edge left");
     assert!(map.edge("pond", "south").is_some() && map.edge("west", "south").is_some());
 }
+
+/// `set_labels` changes the vocabulary live: the simulated camera answers in it (its
+/// "chemical barrel" is the planner's "barrel"), so the look-around maps a `barrel`.
+#[test]
+fn set_labels_changes_what_the_look_around_maps() {
+    let mut r = rig("spot_1");
+    r.send(1, "set_labels(labels=['barrel'])", Mode::Queue);
+    let out = r.run(5.0);
+    let o = out[0].outcome();
+    assert!(o.success, "{}", o.render());
+    assert_eq!(r.agent.labels(), ["barrel".to_string()]);
+    let viewpoint = nearest(r.agent.map(), 10.0, 4.0);
+    r.send(
+        2,
+        &format!("ugv_map_region(region_node='{viewpoint}')"),
+        Mode::Queue,
+    );
+    let out = r.run(120.0);
+    let o = out[0].outcome();
+    println!("{} (at {:.1} s)", o.render(), r.robot.time());
+    assert!(o.success, "{}", o.render());
+    let labels: Vec<String> = r
+        .agent
+        .map()
+        .nodes()
+        .filter(|n| n.kind == NodeKind::Object && n.robot.as_deref() == Some("spot_1"))
+        .map(|n| n.label.clone())
+        .collect();
+    assert_eq!(labels, ["barrel"], "{}", o.render());
+    assert!(
+        o.answer
+            .as_deref()
+            .unwrap_or("")
+            .contains("spot_1_b1_barrel_0 (barrel)"),
+        "{}",
+        o.render()
+    );
+}
