@@ -48,7 +48,8 @@ struct CycloneRobot {
 }
 
 impl CycloneRobot {
-    fn start(domain: u16, namespace: &str, seconds: f64, bag: &Path) -> CycloneRobot {
+    /// The robot, with the real camera of `bag` (or its synthetic one without).
+    fn start(domain: u16, namespace: &str, seconds: f64, bag: Option<&Path>) -> CycloneRobot {
         let script = format!("{}/tests/cyclone_robot.py", env!("CARGO_MANIFEST_DIR"));
         let mut child = Command::new("python3")
             .arg(script)
@@ -57,7 +58,7 @@ impl CycloneRobot {
                 namespace.to_string(),
                 seconds.to_string(),
             ])
-            .arg(bag)
+            .args(bag)
             .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
             .stdout(Stdio::piped())
             .spawn()
@@ -92,11 +93,17 @@ impl Drop for CycloneRobot {
     }
 }
 
-fn profile(domain: u16) -> AgentProfile {
+/// The profile; `compressed`: the colour camera on `…/compressed` (the real one), else raw.
+fn profile(domain: u16, compressed: bool) -> AgentProfile {
+    let image = if compressed {
+        "camera/color/image_raw/compressed"
+    } else {
+        ""
+    };
     let json = format!(
         r#"{{"name":"cyc_1","platform":"jackal","sensors":["lidar","rgbd"],
             "speeds":{{"max":1.0,"nominal":0.8}},"namespace":"/cyc_1",
-            "topics":{{"points":"","image_compressed":"camera/color/image_raw/compressed"}},
+            "topics":{{"points":"","image_compressed":"{image}"}},
             "ros2":{{"domain_id":{domain},"navigation":"cmd_vel","service_mapping":"cyclone",
                      "labels":["chair","table","tv","mug"]}}}}"#
     );
@@ -136,6 +143,8 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
     }
     let bag = kitchen_bag();
     let models = agent::detector::models_dir(None);
+    // Without the real camera the interoperability part still runs, on a synthetic camera.
+    let mut real = true;
     for need in [bag.clone(), models.join("yolox/yolox_nano.onnx")] {
         if !need.is_file() {
             assert!(
@@ -143,21 +152,26 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
                 "{} is missing (../shared/data: the 7-Scenes bag and the models)",
                 need.display()
             );
-            eprintln!("SKIPPED: {} is missing", need.display());
-            return;
+            eprintln!(
+                "SKIPPED (objects): {} is missing; a synthetic camera instead",
+                need.display()
+            );
+            real = false;
         }
     }
     let domain = 151;
     // The agent first, the robot later: discovery must work in this order too.
-    let p = profile(domain);
+    let p = profile(domain, real);
     let mut robot = Ros2Robot::connect(&p).expect("ROS 2 robot interface on loopback");
     let dir = tempfile::tempdir().unwrap();
     let mut agent = Agent::new(p, prior(), dir.path(), Timing::default()).unwrap();
     agent.enable_free_space_mapper(0.3).unwrap();
-    let detector = agent::detector::load_detector(&models)
-        .unwrap_or_else(|e| panic!("the detector from {}: {e}", models.display()));
-    agent.set_detector(detector, models::DetectOptions::default());
-    let cyclone = CycloneRobot::start(domain, "cyc_1", 150.0, &bag);
+    if real {
+        let detector = agent::detector::load_detector(&models)
+            .unwrap_or_else(|e| panic!("the detector from {}: {e}", models.display()));
+        agent.set_detector(detector, models::DetectOptions::default());
+    }
+    let cyclone = CycloneRobot::start(domain, "cyc_1", 150.0, real.then_some(bag.as_path()));
     let mut logs = Vec::new();
     let step = |agent: &mut Agent,
                 robot: &mut Ros2Robot,
@@ -220,6 +234,9 @@ fn the_agent_maps_and_drives_a_cyclone_dds_robot() {
         .filter(|n| n.name.starts_with("cyc_1_b1_region_"))
         .count();
     assert!(mapped > 0, "no free-space region mapped");
+    if !real {
+        return;
+    }
     // Objects from the real camera: keep the agent running until the detector's tracks of
     // the kitchen are confirmed (the stand-in robot loops the 20 s recording).
     let seen = |agent: &Agent| -> Vec<(String, String)> {
