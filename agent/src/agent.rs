@@ -116,7 +116,8 @@ pub const JOIN_FREE_RANGE_M: f64 = 10.0;
 /// robots added). Until its location is connected to a region it did not add itself, the
 /// agent joins it: to the region it stands on, or to one it sees through observed free
 /// space; failing both, while it has no subtask, it drives to the nearest such region itself
-/// (a drive of its own, reported as no subtask). Once joined it stays so.
+/// (a drive of its own, reported as no subtask), and a subtask that arrives meanwhile waits
+/// for that drive. Once joined it stays so.
 #[derive(Default)]
 struct Join {
     done: bool,
@@ -126,6 +127,8 @@ struct Join {
     failed: BTreeSet<String>,
     /// No region left to drive to (said once).
     gave_up: bool,
+    /// A subtask was told to wait for the drive (said once).
+    held: bool,
 }
 
 /// One robot's agent.
@@ -1099,7 +1102,21 @@ impl Agent {
                 r.batches.push(seq);
             }
         }
+        // A subtask that comes while the robot drives to join the given graph waits for the
+        // drive (bounded by its time limit): its path can only be planned from a joined
+        // region.
+        if let Some((anchor, _)) = &self.join.drive
+            && let Some(next) = self.queue.front()
+            && !self.join.held
+        {
+            self.join.held = true;
+            self.log.push(format!(
+                "subtask #{} waits until the robot has joined the map (driving to {anchor})",
+                next.id
+            ));
+        }
         if self.current.is_none()
+            && self.join.drive.is_none()
             && let Some(subtask) = self.queue.pop_front()
         {
             match BehaviorCall::parse(&subtask.call) {

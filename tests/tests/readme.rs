@@ -2,7 +2,8 @@
 //! for one Jackal on the triage prior, with `agent --profile profiles/agents/jackal_1.json
 //! --sim triage_park --map maps/triage_prior.json` started beside it. The Jackal starts
 //! 16.1 m off the prior graph (its profile's `sim_start`): it drives to `ground_1` by itself,
-//! its regions join the prior, and the subtask is dispatched and succeeds.
+//! its regions join the prior, and the subtask (which may arrive during that drive and then
+//! waits for it) succeeds.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -91,7 +92,6 @@ fn run_mission(tag: &str, prior: &Path) -> (serde_json::Value, String) {
 }
 
 #[test]
-#[ignore = "races: under load the subtask can be dispatched before the Jackal's region joins the prior graph; the agent then fails it with 'no path to ground_3 in the map' and the mission ends without a retry (seen in the full workspace run of 2026-12-17)"]
 fn the_readme_run_example_reaches_an_answer_from_off_the_prior_graph() {
     let prior = repo().join("maps/triage_prior.json");
     let (report, log) = run_mission("run", &prior);
