@@ -469,7 +469,7 @@ impl Mission {
                 self.beats.insert(
                     robot.clone(),
                     Beat {
-                        at: at,
+                        at,
                         boot: h.boot,
                         idle: h.state == to_basestation::AgentState::Idle,
                         subtask: h.subtask,

@@ -738,7 +738,7 @@ fn named_places(cx: &RoundInput, d: &mut Draft, comms_only: bool) {
     let Draft {
         tasks, grounding, ..
     } = d;
-    for region in named_nodes(&looked_at, map)
+    for region in named_nodes(looked_at, map)
         .into_iter()
         .filter(|_| !comms_only)
     {
@@ -799,7 +799,7 @@ fn grounded_entities(cx: &RoundInput, d: &mut Draft, comms_only: bool) {
     } = d;
     for entity in ENTITIES
         .iter()
-        .filter(|e| mentions(&looked_at, e) && !comms_only)
+        .filter(|e| mentions(looked_at, e) && !comms_only)
     {
         let matches = ground(entity, map, *scorer, None);
         let best = matches
@@ -858,7 +858,7 @@ fn grounded_by_meaning(cx: &RoundInput, d: &mut Draft, comms_only: bool) {
         ..
     } = d;
     if scorer.semantic() && !comms_only && entity_objects.is_empty() {
-        for term in semantic_terms(&looked_at) {
+        for term in semantic_terms(looked_at) {
             let Some((name, score)) = ground(&term, map, *scorer, Some(NodeKind::Object))
                 .into_iter()
                 .next()
@@ -1008,7 +1008,7 @@ fn block_road(cx: &RoundInput, d: &mut Draft) {
         lower, map, scorer, ..
     } = cx;
     let Draft { tasks, .. } = d;
-    if (words(&lower).contains("block") || lower.contains("oncoming traffic"))
+    if (words(lower).contains("block") || lower.contains("oncoming traffic"))
         && !lower.contains("block the front of")
     {
         let target = ground("gate", map, *scorer, Some(NodeKind::Region))
@@ -1170,7 +1170,7 @@ fn refine(cx: &RoundInput, d: &mut Draft) {
         .find(|p| lower.contains(&format!("use the {p} to map uav")));
     for object in map.objects().filter(|_| !relaying_only) {
         let relevant = ENTITIES.iter().any(|e| {
-            mentions(&looked_at, e)
+            mentions(looked_at, e)
                 && scorer.similarity(
                     e,
                     &format!("{} {}", object.label, object.name.replace('_', " ")),
@@ -1257,7 +1257,7 @@ fn spread_out(cx: &RoundInput, d: &mut Draft) {
             .filter(|t| !t.name().starts_with("uav"))
             .count();
         let uav_tasked = tasks.iter().any(|t| t.name().starts_with("uav"));
-        let wanted = number_in(&lower)
+        let wanted = number_in(lower)
             .unwrap_or(ugvs.len())
             .max(1)
             .saturating_sub(ground_tasks);

@@ -193,14 +193,14 @@ impl Planner for MissionPlanner {
             feedback: Vec::new(),
         };
         let llm_rounds = self.round_tokens.len();
-        let output = match self.plan_with_llm(&input, r) {
+
+        match self.plan_with_llm(&input, r) {
             Some(output) => output,
             // A round the LLM used tokens on counts those; one it never reached, the prompt.
             None => {
                 let counted = self.round_tokens.len() > llm_rounds;
                 self.plan_offline(&input, r, !counted)
             }
-        };
-        output
+        }
     }
 }
