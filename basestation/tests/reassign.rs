@@ -7,7 +7,9 @@
 //!   waiting forever) and the planner gets it back as a failure;
 //! - a subtask lost when its agent restarts is replaced by a new subtask with a new id,
 //!   while one whose outcome survives the restart (durable outbox) is not, and one the agent
-//!   never got (same boot) is sent again with the same id. No id ever starts twice.
+//!   never got (same boot) is sent again with the same id. No id ever starts twice;
+//! - a subtask no robot can reach (its region has no path) fails after `unreachable_s` and
+//!   the planner gets it back as a failure.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -485,4 +487,74 @@ fn a_reassigned_subtask_that_fails_too_is_reported_not_done() {
         "{answer}"
     );
     bots.assert_no_id_started_twice();
+}
+
+/// A planner that sends a robot to a region no path leads to, then ends with what failed.
+struct ToTheIsland {
+    requests: Vec<(usize, Vec<String>)>,
+}
+
+impl Planner for ToTheIsland {
+    fn plan(&mut self, r: &PlanRequest) -> PlannerOutput {
+        self.requests.push((r.round, r.failed.clone()));
+        let tasks = match r.round {
+            0 => vec!["ugv_navigate(region_node='island_1')".to_string()],
+            _ => vec![],
+        };
+        PlannerOutput {
+            tasks,
+            mission_answer: if r.round >= 1 && r.running == 0 {
+                format!("ended; failed: {}", r.failed.join("; "))
+            } else {
+                String::new()
+            },
+            is_extended: r.round > 0,
+            ..PlannerOutput::default()
+        }
+    }
+}
+
+#[test]
+fn a_subtask_no_robot_can_reach_fails_after_the_bound_and_reaches_the_planner() {
+    assert_eq!(
+        MissionConfig::new(MISSION).unreachable_s,
+        300.0,
+        "the documented default"
+    );
+    let team = parse_team(TEAM).unwrap();
+    let mut prior: serde_json::Value = serde_json::from_str(PRIOR).unwrap();
+    prior["regions"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({"name": "island_1", "coords": [200, -200]}));
+    let prior = parse_prior_map(&prior.to_string()).unwrap();
+    let mut config = config();
+    config.unreachable_s = 60.0;
+    let mut mission = Mission::new(config, team, prior, None);
+    let mut bots = Team::new();
+    let mut planner = ToTheIsland {
+        requests: Vec::new(),
+    };
+    let end = run(&mut mission, &mut planner, &mut bots, 1000.0, |_, _, _| {});
+    let answer = mission.answer().expect("the mission ends").to_string();
+    let island = mission
+        .subtasks()
+        .iter()
+        .find(|s| s.call.target_node() == Some("island_1"))
+        .unwrap();
+    let reason = match &island.state {
+        SubtaskState::Done(o) if !o.success => o.reason.as_ref().unwrap().to_string(),
+        other => panic!("not failed: {other:?}"),
+    };
+    assert!(
+        reason.contains("no robot could reach it for 60 s"),
+        "{reason}"
+    );
+    assert!(reason.contains("island_1 is unreachable"), "{reason}");
+    // Never sent; failed within the bound plus one step of the loop (5 s), then re-planned.
+    assert!(!bots.started.iter().any(|s| s.2 == island.id));
+    assert!(end <= 60.0 + 3.0 * 5.0, "the mission ended at {end} s");
+    let (_, failed) = planner.requests.last().unwrap();
+    assert!(failed.iter().any(|f| f.contains("island_1")), "{failed:?}");
+    assert!(answer.contains("island_1"), "{answer}");
 }
