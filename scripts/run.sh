@@ -8,5 +8,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+. scripts/ort_env.sh
 cargo build -q -p basestation -p agent --bins
 ./target/debug/basestation demo "$@"

@@ -3,6 +3,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+. scripts/ort_env.sh
 # Where the real data is laid out (CI, the developers' machines), a test that cannot find it
 # fails instead of skipping.
 if [ -d ../shared/data ]; then

@@ -1,9 +1,9 @@
 //! Neural models behind traits for SPINE-HT: open-vocabulary object detectors, a text
 //! embedder, segmenters and a VLM client.
 //!
-//! Models run on ONNX Runtime through `ort`, loaded dynamically: set `ORT_DYLIB_PATH`, or
-//! install the Python package (`pip install onnxruntime==1.31.1`), whose library the crate
-//! finds by itself ([`runtime::find_onnxruntime_library`]).
+//! Models run on ONNX Runtime through `ort`, loaded dynamically from the library
+//! `ORT_DYLIB_PATH` names ([`runtime::find_onnxruntime_library`]); `scripts/ort_env.sh` sets
+//! it from the Python package (`pip install onnxruntime==1.31.1`, scripts/setup.sh).
 //!
 //! - Detection ([`Detector`]): [`Yolox`] (COCO, closed set), [`OpenVocabYolox`] (labels matched to COCO
 //!   classes by [`MiniLmEmbedder`] similarity), [`OwlVit`] (OWL-ViT/OWLv2 exports),

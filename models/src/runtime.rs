@@ -1,8 +1,7 @@
-//! ONNX Runtime loading (dynamic, from `ORT_DYLIB_PATH` or the Python `onnxruntime` package)
-//! and a checked session wrapper.
+//! ONNX Runtime loading (dynamic, from the library `ORT_DYLIB_PATH` names) and a checked
+//! session wrapper.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
 
 use ort::session::Session;
@@ -17,55 +16,26 @@ static ENVIRONMENT: OnceLock<
     std::result::Result<(PathBuf, ort::environment::Environment), String>,
 > = OnceLock::new();
 
-/// Locates `libonnxruntime.so`: `ORT_DYLIB_PATH` if set, else the `onnxruntime` Python
-/// package's `capi/` folder (found by asking `python3`).
+/// The ONNX Runtime library named by `ORT_DYLIB_PATH` (the variable the `ort` crate's dynamic
+/// loading reads). The library finds nothing by itself: whoever starts the process says where
+/// the library is (scripts/ort_env.sh finds it in the Python `onnxruntime` package that
+/// scripts/setup.sh installs; `scripts/test.sh` and `scripts/run.sh` source it).
 pub fn find_onnxruntime_library() -> Result<PathBuf> {
-    if let Some(p) = std::env::var_os(ORT_DYLIB_ENV) {
-        let p = PathBuf::from(p);
-        if p.is_file() {
-            return Ok(p);
-        }
-        return Err(ModelError::RuntimeMissing {
-            detail: format!("{ORT_DYLIB_ENV}={} is not a file", p.display()),
-        });
-    }
-    let out = Command::new("python3")
-        .args([
-            "-c",
-            "import onnxruntime,os;print(os.path.dirname(onnxruntime.__file__))",
-        ])
-        .output()
-        .map_err(|e| ModelError::RuntimeMissing {
-            detail: format!("{ORT_DYLIB_ENV} is not set and `python3` could not be run: {e}"),
-        })?;
-    if !out.status.success() {
+    let Some(p) = std::env::var_os(ORT_DYLIB_ENV) else {
         return Err(ModelError::RuntimeMissing {
             detail: format!(
-                "{ORT_DYLIB_ENV} is not set and python3 cannot import onnxruntime: {}",
-                String::from_utf8_lossy(&out.stderr).trim()
+                "{ORT_DYLIB_ENV} is not set; `. scripts/ort_env.sh` sets it from the Python package"
             ),
         });
+    };
+    let p = PathBuf::from(p);
+    if p.is_file() {
+        Ok(p)
+    } else {
+        Err(ModelError::RuntimeMissing {
+            detail: format!("{ORT_DYLIB_ENV}={} is not a file", p.display()),
+        })
     }
-    let dir = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()).join("capi");
-    let mut candidates: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(|e| ModelError::RuntimeMissing {
-            detail: format!("cannot list {}: {e}", dir.display()),
-        })?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("libonnxruntime.so") || n == "libonnxruntime.dylib")
-        })
-        .collect();
-    // Prefer the fully versioned file name (the real library, not a link).
-    candidates.sort_by_key(|p| std::cmp::Reverse(p.as_os_str().len()));
-    candidates
-        .into_iter()
-        .next()
-        .ok_or_else(|| ModelError::RuntimeMissing {
-            detail: format!("no libonnxruntime.so* in {}", dir.display()),
-        })
 }
 
 /// The process-wide ONNX Runtime environment, created on first use.

@@ -163,3 +163,37 @@ fn backends_are_send() {
     send::<models::OnnxSemanticSegmenter>();
     send::<models::OpenAiVlm>();
 }
+
+#[test]
+fn ort_dylib_path_unset_says_how_to_set_it() {
+    // As above, in a child process: without ORT_DYLIB_PATH the library looks nowhere else.
+    if std::env::var_os("MODELS_CHILD_CHECK_UNSET").is_some() {
+        let m = models::runtime::environment()
+            .expect_err("must fail")
+            .to_string();
+        assert!(
+            m.contains("ORT_DYLIB_PATH is not set") && m.contains("scripts/ort_env.sh"),
+            "{m}"
+        );
+        return;
+    }
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "ort_dylib_path_unset_says_how_to_set_it",
+            "--exact",
+            "--nocapture",
+        ])
+        .env("MODELS_CHILD_CHECK_UNSET", "1")
+        .env_remove("ORT_DYLIB_PATH")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success() && text.contains("1 passed"),
+        "child failed: {text}"
+    );
+}
