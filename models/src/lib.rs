@@ -22,6 +22,7 @@
 pub mod detector;
 pub mod embed;
 pub mod error;
+pub mod folder;
 pub mod grounding_dino;
 pub mod imaging;
 pub mod localize;

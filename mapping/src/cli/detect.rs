@@ -51,24 +51,7 @@ pub struct Args {
     json: bool,
 }
 
-/// The models folder: `arg`, else $SPINE_MODELS_DIR, else ../shared/data/models.
-pub fn models_dir(arg: Option<PathBuf>) -> PathBuf {
-    if let Some(d) = arg {
-        return d;
-    }
-    if let Some(d) = std::env::var_os("SPINE_MODELS_DIR") {
-        return PathBuf::from(d);
-    }
-    let candidates = [
-        PathBuf::from("../shared/data/models"),
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models"),
-    ];
-    candidates
-        .iter()
-        .find(|p| p.is_dir())
-        .cloned()
-        .unwrap_or_else(|| candidates[0].clone())
-}
+pub use models::folder::models_dir;
 
 /// Splits `--labels` on commas; trims; drops empty and repeated labels.
 pub fn parse_labels(s: &str) -> Result<Vec<String>> {

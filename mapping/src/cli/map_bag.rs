@@ -30,7 +30,7 @@ use mapping::ugv::eval::{MapEvaluation, evaluate};
 use mapping::ugv::slam::SlamParams;
 use mapping::ugv::{RobotProfile, UgvMapper};
 use mapping::viz::{MAP_MARKERS_TOPIC, VizStyle, map_markers};
-use models::{DetectOptions, Detector, MiniLmEmbedder, OpenVocabYolox, SessionOptions, Yolox};
+use models::{DetectOptions, Detector};
 use semantic_map::{DeltaBatch, NodeKind, write_prior_map};
 
 const LASER: &str = "sensor_msgs/msg/LaserScan";
@@ -556,13 +556,7 @@ fn load_profile(args: &Args) -> Result<RobotProfile> {
 /// The detector for `labels`: YOLOX alone when every label is a COCO class, else YOLOX with
 /// MiniLM label matching.
 fn load_detector(dir: &Path, labels: &[String]) -> Result<Box<dyn Detector + Send>> {
-    let session = SessionOptions::default();
-    let yolox = Yolox::from_dir(&dir.join("yolox"), &session)?;
-    if labels.iter().all(|l| yolox.class_index(l).is_some()) {
-        return Ok(Box::new(yolox));
-    }
-    let embedder = MiniLmEmbedder::from_dir(&dir.join("minilm"), &session)?;
-    Ok(Box::new(OpenVocabYolox::new(yolox, Box::new(embedder))?))
+    Ok(models::folder::camera_detector(dir, Some(labels))?)
 }
 
 /// What the sensor pass measured.
