@@ -6,12 +6,13 @@
 //! format), `deltas.jsonl` (one batch a line), `map.png` (grid, path, graph and objects),
 //! `map.mcap` (the map growing, for Foxglove), `path.csv` (the driven path, jumps removed:
 //! `stamp,x,y,yaw`, heading in radians), `trajectory.csv` (the sensor's pose at every scan,
-//! `stamp,x,y,yaw`, with the SLAM's last optimisation under `--slam`; the path's samples
-//! otherwise)
+//! `stamp,x,y,yaw`, with the SLAM's last optimisation; the path's samples under
+//! `--no-slam`)
 //! `observations.jsonl` (every localised detection: stamp, label, score, odometry-frame
 //! position) and `summary.json` (counts, speed, stream size, the map checks, frames, detections,
 //! tracks and objects; `loop_closures` found and accepted, and `slam` with the SLAM's counters
-//! and closures under `--slam`).
+//! and closures). Planar scans are posed by the 2D SLAM (`mapping::ugv::slam`) unless
+//! `--no-slam` asks for the grid scan matching.
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, IsTerminal, Write};
@@ -96,12 +97,15 @@ pub struct Args {
     #[arg(long)]
     models_dir: Option<PathBuf>,
     /// Poses of planar scans from 2D SLAM (scan-to-submap matching, loop closure, pose
-    /// graph) instead of the grid scan matching; its loop closures go to summary.json.
-    #[arg(long)]
+    /// graph; the default), its loop closures in summary.json.
+    #[arg(long, conflicts_with = "no_slam")]
     slam: bool,
-    /// SLAM settings: a JSON object of `SlamParams` fields (the rest default); implies
-    /// `--slam`.
+    /// Poses of planar scans from the grid scan matching instead of the SLAM (no loop
+    /// closure).
     #[arg(long)]
+    no_slam: bool,
+    /// SLAM settings: a JSON object of `SlamParams` fields (the rest default).
+    #[arg(long, conflicts_with = "no_slam")]
     slam_params: Option<PathBuf>,
 }
 
@@ -640,7 +644,7 @@ fn sensor_pass(
     Ok(pass)
 }
 
-/// The SLAM settings `--slam` / `--slam-params` ask for, if any.
+/// The SLAM settings (`--slam-params` or the defaults); `None` under `--no-slam`.
 fn slam_params(args: &Args) -> Result<Option<SlamParams>> {
     match &args.slam_params {
         Some(p) => {
@@ -650,8 +654,8 @@ fn slam_params(args: &Args) -> Result<Option<SlamParams>> {
                 .with_context(|| format!("{}: SLAM parameters", p.display()))?;
             Ok(Some(params))
         }
-        None if args.slam => Ok(Some(SlamParams::default())),
-        None => Ok(None),
+        None if args.no_slam => Ok(None),
+        None => Ok(Some(SlamParams::default())),
     }
 }
 

@@ -193,12 +193,18 @@ struct SlamState {
     follow_due: bool,
     /// Stamp when the map last followed an optimisation, s.
     last_follow: f64,
+    /// Keyframes when the map last followed an optimisation.
+    follow_keyframes: usize,
 }
 
 /// Bag seconds between two rebuilds of the map after optimisations: while a loop is being
 /// closed the graph moves every few keyframes, and redrawing the grid each time would cost
-/// more than the SLAM itself.
+/// more than the SLAM itself ...
 const FOLLOW_PERIOD_S: f64 = 5.0;
+/// ... and a rebuild (every keyframe drawn again) waits until the keyframes grew by this
+/// fraction since the last, so that all rebuilds together draw each keyframe at most about
+/// `1 + 1 / FOLLOW_GROWTH` times however long the run.
+const FOLLOW_GROWTH: f64 = 0.125;
 
 /// What the SLAM made of one planar scan.
 struct SlamStep {
@@ -301,6 +307,7 @@ impl UgvMapper {
             trajectory: Vec::new(),
             follow_due: false,
             last_follow: f64::NEG_INFINITY,
+            follow_keyframes: 0,
         });
         Ok(())
     }
@@ -567,17 +574,24 @@ impl UgvMapper {
         })
     }
 
-    /// Whether the map should follow the optimised keyframes now: an optimisation moved them
-    /// and `FOLLOW_PERIOD_S` passed since the last time (marks it done).
+    /// Whether the map should follow the optimised keyframes now: an optimisation moved them,
+    /// `FOLLOW_PERIOD_S` passed since the last time and the keyframes grew by
+    /// `FOLLOW_GROWTH` (marks it done).
     fn follow_due(&mut self, stamp: f64) -> bool {
         let Some(st) = self.slam.as_mut() else {
             return false;
         };
-        if !st.follow_due || stamp - st.last_follow < FOLLOW_PERIOD_S {
+        let keyframes = st.slam.keyframes().len();
+        let grown = (keyframes - st.follow_keyframes.min(keyframes)) as f64;
+        if !st.follow_due
+            || stamp - st.last_follow < FOLLOW_PERIOD_S
+            || grown < FOLLOW_GROWTH * st.follow_keyframes as f64
+        {
             return false;
         }
         st.follow_due = false;
         st.last_follow = stamp;
+        st.follow_keyframes = keyframes;
         true
     }
 

@@ -27,7 +27,8 @@
 //!   closure whose error stays above `loop_max_error` after the optimisation disagrees with
 //!   the rest of the map: it is removed and the poses restored.
 //!
-//! Poses are those of the sensor; the map frame is the odometry frame of the first scan.
+//! Poses are those of the sensor; the map frame is the odometry frame (the front end starts
+//! at the first odometry pose given; without odometry, at the origin).
 
 pub mod field;
 pub mod graph;
@@ -92,8 +93,11 @@ pub struct SlamParams {
     pub loop_every: usize,
     /// Submaps finished less than this long ago (s) are not closure candidates.
     pub loop_min_age: f64,
-    /// Closure candidates tried per search (nearest first).
+    /// Closure candidates tried per search (most uncertain first).
     pub loop_candidates: usize,
+    /// Submaps closer than this through the graph (m) are not searched: the graph ties
+    /// them to the keyframe already, and a closure would add little but cost.
+    pub loop_min_graph_distance: f64,
     /// Search window: at least this, m ...
     pub loop_window_min: f64,
     /// ... growing by this much per metre driven ...
@@ -146,6 +150,7 @@ impl Default for SlamParams {
             loop_every: 3,
             loop_min_age: 30.0,
             loop_candidates: 3,
+            loop_min_graph_distance: 0.0,
             loop_window_min: 0.5,
             drift_per_metre: 0.05,
             loop_window_max: 15.0,
@@ -203,6 +208,7 @@ impl SlamParams {
             ("prior_weights.1", self.prior_weights.1),
             ("odom_sigma_fraction", self.odom_sigma_fraction),
             ("loop_min_age", self.loop_min_age),
+            ("loop_min_graph_distance", self.loop_min_graph_distance),
             ("drift_per_metre", self.drift_per_metre),
             ("heading_drift_per_metre", self.heading_drift_per_metre),
         ];
@@ -494,6 +500,9 @@ impl Slam2d {
             .collect();
         let step = match (self.last_odom, odom) {
             (Some(a), Some(b)) => a.between(&b),
+            // The map frame is the odometry frame: the first odometry pose seen before any
+            // keyframe starts the front end.
+            (None, Some(b)) if self.keyframes.is_empty() => self.local.between(&b),
             _ => Pose2::default(),
         };
         if odom.is_some() {
@@ -714,7 +723,7 @@ impl Slam2d {
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min);
-            if !graph_m.is_finite() {
+            if !graph_m.is_finite() || graph_m < p.loop_min_graph_distance {
                 continue;
             }
             let window = (p.loop_window_min + p.drift_per_metre * graph_m).min(p.loop_window_max);
