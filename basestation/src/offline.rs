@@ -381,6 +381,11 @@ impl OfflinePlanner {
     pub fn with_similarity(scorer: Box<dyn Similarity + Send + Sync>) -> Self {
         OfflinePlanner { scorer }
     }
+
+    /// The grounding scorer (the prompt builder grounds mission terms with the same one).
+    pub fn similarity(&self) -> &(dyn Similarity + Send + Sync) {
+        self.scorer.as_ref()
+    }
     /// One planning round in the paper's output format. The first round grounds the
     /// mission (comms, coordinates, named places, entities, deliveries, destinations,
     /// blocks); every round retries failed work; later rounds refine from what was found;
