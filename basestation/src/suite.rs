@@ -316,6 +316,8 @@ pub struct MissionResult {
     pub rounds: usize,
     /// Tokens of all generation calls.
     pub tokens_total: usize,
+    /// Tokens of the round that used the most (the offline planner: one call a round).
+    pub tokens_max: usize,
     /// Simulated seconds until the mission ended.
     pub sim_s: f64,
     /// Wall-clock seconds.
@@ -1133,6 +1135,7 @@ fn evaluate(
         expert_subtasks: m.expert.len(),
         rounds,
         tokens_total,
+        tokens_max: generation.round_tokens.iter().copied().max().unwrap_or(0),
         sim_s: now,
         wall_s: wall.as_secs_f64(),
         failed_goals,
