@@ -222,6 +222,153 @@ fn sensor() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// [`sensor`] keeping the last `depth` samples.
+fn keep_last(depth: usize) -> QosProfile {
+    sensor().history(History::KeepLast { depth })
+}
+
+fn transport_error(robot: &str, problem: String) -> RobotError {
+    RobotError::Transport {
+        robot: robot.to_string(),
+        problem,
+    }
+}
+
+/// Creates the agent node's topics, subscriptions and publishers as the profile names them,
+/// and records each one in use as (profile field, `package/Type`).
+struct Wiring<'a> {
+    node: &'a mut Node,
+    robot: &'a str,
+    topics: Vec<(String, String)>,
+}
+
+impl Wiring<'_> {
+    fn fail(&self, problem: String) -> RobotError {
+        transport_error(self.robot, problem)
+    }
+
+    /// Topic `name` of type `(package, Type)`, read from the profile field `field`.
+    fn topic(
+        &mut self,
+        field: &str,
+        name: &str,
+        (package, ty): (&str, &str),
+        qos: &QosProfile,
+    ) -> Result<ros2_client::dds::rustdds::Topic, RobotError> {
+        let full =
+            Name::parse(name).map_err(|e| self.fail(format!("topics.{field} {name:?}: {e:?}")))?;
+        let topic = self
+            .node
+            .create_topic(&full, MessageTypeName::new(package, ty), qos)
+            .map_err(|e| self.fail(format!("topic {name}: {e:?}")))?;
+        self.topics
+            .push((field.to_string(), format!("{package}/{ty}")));
+        Ok(topic)
+    }
+
+    fn subscribe<M: 'static>(
+        &mut self,
+        field: &str,
+        name: &str,
+        ty: (&str, &str),
+        qos: QosProfile,
+    ) -> Result<Subscription<M>, RobotError> {
+        let topic = self.topic(field, name, ty, &qos)?;
+        self.node
+            .create_subscription(&topic, Some(qos))
+            .map_err(|e| self.fail(format!("subscribe {name}: {e:?}")))
+    }
+
+    /// [`Wiring::subscribe`], or `None` when the profile leaves the topic empty.
+    fn subscribe_if<M: 'static>(
+        &mut self,
+        field: &str,
+        name: &str,
+        ty: (&str, &str),
+        qos: QosProfile,
+    ) -> Result<Option<Subscription<M>>, RobotError> {
+        if name.is_empty() {
+            return Ok(None);
+        }
+        self.subscribe(field, name, ty, qos).map(Some)
+    }
+
+    /// A reliable publisher on `name`.
+    fn publish<M: serde::Serialize>(
+        &mut self,
+        field: &str,
+        name: &str,
+        ty: (&str, &str),
+    ) -> Result<Publisher<M>, RobotError> {
+        let topic = self.topic(field, name, ty, &reliable())?;
+        self.node
+            .create_publisher(&topic, Some(reliable()))
+            .map_err(|e| self.fail(format!("publish {name}: {e:?}")))
+    }
+
+    /// The colour camera: compressed when the profile names that topic, else raw, else none.
+    #[allow(clippy::type_complexity)]
+    fn colour_camera(
+        &mut self,
+        t: &Topics,
+    ) -> Result<
+        (
+            Option<Subscription<Image>>,
+            Option<Subscription<CompressedImage>>,
+        ),
+        RobotError,
+    > {
+        if !t.image_compressed.is_empty() {
+            let ty = ("sensor_msgs", "CompressedImage");
+            let sub = self.subscribe("image_compressed", &t.image_compressed, ty, keep_last(2))?;
+            Ok((None, Some(sub)))
+        } else {
+            let ty = ("sensor_msgs", "Image");
+            Ok((
+                self.subscribe_if("image", &t.image, ty, keep_last(2))?,
+                None,
+            ))
+        }
+    }
+
+    /// The Nav2 `NavigateToPose` action client, its services mapped as `service_mapping`
+    /// says (`basic`, `cyclone`, else enhanced).
+    fn nav2_client(
+        &mut self,
+        action: &str,
+        service_mapping: &str,
+    ) -> Result<NavClient, RobotError> {
+        let name = Name::parse(action)
+            .map_err(|e| self.fail(format!("topics.navigate_to_pose {action:?}: {e:?}")))?;
+        let qos = ActionClientQosPolicies {
+            goal_service: reliable(),
+            result_service: reliable(),
+            cancel_service: reliable(),
+            feedback_subscription: reliable(),
+            status_subscription: reliable(),
+        };
+        let mapping = match service_mapping {
+            "basic" => ServiceMapping::Basic,
+            "cyclone" => ServiceMapping::Cyclone,
+            _ => ServiceMapping::Enhanced,
+        };
+        let client = self
+            .node
+            .create_action_client(
+                mapping,
+                &name,
+                &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
+                qos,
+            )
+            .map_err(|e| self.fail(format!("action client {action}: {e:?}")))?;
+        self.topics.push((
+            "navigate_to_pose".into(),
+            "nav2_msgs/action/NavigateToPose".into(),
+        ));
+        Ok(client)
+    }
+}
+
 impl Ros2Robot {
     /// Joins DDS domain `profile.ros2.domain_id` on the profile's networks (loopback by
     /// default), creates node `spine_agent` in the profile's namespace and its topics; the
@@ -269,114 +416,62 @@ impl Ros2Robot {
     ) -> Result<Ros2Robot, RobotError> {
         let name = profile.name.clone();
         let settings = profile.ros2.clone();
-        let fail = |what: String| RobotError::Transport {
-            robot: name.clone(),
-            problem: what,
-        };
         let namespace = profile.namespace.clone().unwrap_or_else(|| "/".to_string());
-        let node_name = NodeName::new(&namespace, "spine_agent")
-            .map_err(|e| fail(format!("node name in namespace {namespace:?}: {e:?}")))?;
+        let node_name = NodeName::new(&namespace, "spine_agent").map_err(|e| {
+            transport_error(
+                &name,
+                format!("node name in namespace {namespace:?}: {e:?}"),
+            )
+        })?;
         let mut node = context
             .new_node(node_name, NodeOptions::new().enable_rosout(false))
-            .map_err(|e| fail(format!("node: {e:?}")))?;
-        let mut topics = Vec::new();
+            .map_err(|e| transport_error(&name, format!("node: {e:?}")))?;
         let t = &profile.topics;
-        macro_rules! topic {
-            ($field:literal, $name:expr, $pkg:literal, $ty:literal, $qos:expr) => {{
-                let full = Name::parse(&$name)
-                    .map_err(|e| fail(format!("topics.{} {:?}: {e:?}", $field, $name)))?;
-                let topic = node
-                    .create_topic(&full, MessageTypeName::new($pkg, $ty), &$qos)
-                    .map_err(|e| fail(format!("topic {}: {e:?}", $name)))?;
-                topics.push(($field.to_string(), format!("{}/{}", $pkg, $ty)));
-                topic
-            }};
-        }
-        let odom_topic = topic!("odom", t.odom, "nav_msgs", "Odometry", sensor());
-        let odom = node
-            .create_subscription(&odom_topic, Some(sensor()))
-            .map_err(|e| fail(format!("subscribe {}: {e:?}", t.odom)))?;
-        let scan = if t.scan.is_empty() {
-            None
-        } else {
-            let tp = topic!("scan", t.scan, "sensor_msgs", "LaserScan", sensor());
-            Some(
-                node.create_subscription(&tp, Some(sensor()))
-                    .map_err(|e| fail(format!("subscribe {}: {e:?}", t.scan)))?,
-            )
+        let mut w = Wiring {
+            node: &mut node,
+            robot: &name,
+            topics: Vec::new(),
         };
-        let points = if t.points.is_empty() {
-            None
-        } else {
-            let tp = topic!("points", t.points, "sensor_msgs", "PointCloud2", sensor());
-            Some(
-                node.create_subscription(&tp, Some(sensor()))
-                    .map_err(|e| fail(format!("subscribe {}: {e:?}", t.points)))?,
-            )
-        };
-        // The colour camera: compressed when the profile names that topic, else raw.
-        let (image_sub, compressed_sub) = if !t.image_compressed.is_empty() {
-            let tp = topic!(
-                "image_compressed",
-                t.image_compressed,
-                "sensor_msgs",
-                "CompressedImage",
-                sensor()
-            );
-            let sub = node
-                .create_subscription(&tp, Some(sensor().history(History::KeepLast { depth: 2 })))
-                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image_compressed)))?;
-            (None, Some(sub))
-        } else if !t.image.is_empty() {
-            let tp = topic!("image", t.image, "sensor_msgs", "Image", sensor());
-            let sub = node
-                .create_subscription(&tp, Some(sensor().history(History::KeepLast { depth: 2 })))
-                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.image)))?;
-            (Some(sub), None)
-        } else {
-            (None, None)
-        };
+        let odom = w.subscribe("odom", &t.odom, ("nav_msgs", "Odometry"), sensor())?;
+        let scan = w.subscribe_if("scan", &t.scan, ("sensor_msgs", "LaserScan"), sensor())?;
+        let points = w.subscribe_if(
+            "points",
+            &t.points,
+            ("sensor_msgs", "PointCloud2"),
+            sensor(),
+        )?;
+        let (image_sub, compressed_sub) = w.colour_camera(t)?;
         let camera = image_sub.is_some() || compressed_sub.is_some();
-        macro_rules! optional {
-            ($field:literal, $name:expr, $ty:literal, $depth:expr) => {{
-                if $name.is_empty() || !camera {
-                    None
-                } else {
-                    let tp = topic!($field, $name, "sensor_msgs", $ty, sensor());
-                    Some(
-                        node.create_subscription(
-                            &tp,
-                            Some(sensor().history(History::KeepLast { depth: $depth })),
-                        )
-                        .map_err(|e| fail(format!("subscribe {}: {e:?}", $name)))?,
-                    )
-                }
-            }};
-        }
-        let color_info_sub = optional!("camera_info", t.camera_info, "CameraInfo", 2);
-        let depth_sub = optional!("depth", t.depth, "Image", 4);
-        let depth_info_sub = optional!("depth_info", t.depth_info, "CameraInfo", 2);
-        let tf_sub = if t.tf.is_empty() {
-            None
-        } else {
-            let tp = topic!("tf", t.tf, "tf2_msgs", "TFMessage", sensor());
-            Some(
-                node.create_subscription(
-                    &tp,
-                    Some(sensor().history(History::KeepLast { depth: 100 })),
-                )
-                .map_err(|e| fail(format!("subscribe {}: {e:?}", t.tf)))?,
-            )
+        // Calibration and depth only mean something beside a colour camera.
+        let with_camera = |name: &str| {
+            if camera {
+                name.to_string()
+            } else {
+                String::new()
+            }
         };
-        let tf_static_sub = if t.tf_static.is_empty() {
-            None
-        } else {
-            let tp = topic!("tf_static", t.tf_static, "tf2_msgs", "TFMessage", latched());
-            Some(
-                node.create_subscription(&tp, Some(latched()))
-                    .map_err(|e| fail(format!("subscribe {}: {e:?}", t.tf_static)))?,
-            )
-        };
+        let info = ("sensor_msgs", "CameraInfo");
+        let color_info_sub = w.subscribe_if(
+            "camera_info",
+            &with_camera(&t.camera_info),
+            info,
+            keep_last(2),
+        )?;
+        let depth_sub = w.subscribe_if(
+            "depth",
+            &with_camera(&t.depth),
+            ("sensor_msgs", "Image"),
+            keep_last(4),
+        )?;
+        let depth_info_sub = w.subscribe_if(
+            "depth_info",
+            &with_camera(&t.depth_info),
+            info,
+            keep_last(2),
+        )?;
+        let tf_msg = ("tf2_msgs", "TFMessage");
+        let tf_sub = w.subscribe_if("tf", &t.tf, tf_msg, keep_last(100))?;
+        let tf_static_sub = w.subscribe_if("tf_static", &t.tf_static, tf_msg, latched())?;
         let mut log = Vec::new();
         if !camera {
             log.push(
@@ -384,60 +479,19 @@ impl Ros2Robot {
                     .to_string(),
             );
         }
-        let cmd_topic = topic!("cmd_vel", t.cmd_vel, "geometry_msgs", "Twist", reliable());
-        let cmd_vel = node
-            .create_publisher(&cmd_topic, Some(reliable()))
-            .map_err(|e| fail(format!("publish {}: {e:?}", t.cmd_vel)))?;
+        let cmd_vel = w.publish("cmd_vel", &t.cmd_vel, ("geometry_msgs", "Twist"))?;
         let goal_pub = if settings.navigation == Navigation::GoalPose {
-            let tp = topic!(
-                "goal_pose",
-                t.goal_pose,
-                "geometry_msgs",
-                "PoseStamped",
-                reliable()
-            );
-            Some(
-                node.create_publisher(&tp, Some(reliable()))
-                    .map_err(|e| fail(format!("publish {}: {e:?}", t.goal_pose)))?,
-            )
+            let pose = ("geometry_msgs", "PoseStamped");
+            Some(w.publish("goal_pose", &t.goal_pose, pose)?)
         } else {
             None
         };
         let nav = if settings.navigation == Navigation::Nav2 {
-            let action = Name::parse(&t.navigate_to_pose).map_err(|e| {
-                fail(format!(
-                    "topics.navigate_to_pose {:?}: {e:?}",
-                    t.navigate_to_pose
-                ))
-            })?;
-            let qos = ActionClientQosPolicies {
-                goal_service: reliable(),
-                result_service: reliable(),
-                cancel_service: reliable(),
-                feedback_subscription: reliable(),
-                status_subscription: reliable(),
-            };
-            let mapping = match settings.service_mapping.as_str() {
-                "basic" => ServiceMapping::Basic,
-                "cyclone" => ServiceMapping::Cyclone,
-                _ => ServiceMapping::Enhanced,
-            };
-            let client = node
-                .create_action_client(
-                    mapping,
-                    &action,
-                    &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
-                    qos,
-                )
-                .map_err(|e| fail(format!("action client {}: {e:?}", t.navigate_to_pose)))?;
-            topics.push((
-                "navigate_to_pose".into(),
-                "nav2_msgs/action/NavigateToPose".into(),
-            ));
-            Some(client)
+            Some(w.nav2_client(&t.navigate_to_pose, &settings.service_mapping)?)
         } else {
             None
         };
+        let topics = w.topics;
         Ok(Ros2Robot {
             name,
             max_speed: profile.speeds.max,
