@@ -259,8 +259,9 @@ impl Agent {
     }
 
     /// Runs `detector` in its own thread on the camera frames the pipeline offers (every
-    /// `ros2.detection_period_s` of sensor time), so control, heartbeats and deltas never
-    /// wait for inference; its vocabulary follows `set_labels`.
+    /// `ros2.detection_period_s` of sensor time; 0: every frame), the newest one whenever
+    /// the thread is free, so control, heartbeats and deltas never wait for inference; its
+    /// vocabulary follows `set_labels`.
     pub fn set_detector(&mut self, detector: Box<dyn Detector + Send>, opts: DetectOptions) {
         self.detector = Some(DetectorWorker::spawn(detector, self.labels.clone(), opts));
     }
@@ -335,10 +336,15 @@ impl Agent {
             }
             return Ok(());
         };
-        if let Some(frame) = self.pipeline.take_detection_frame() {
+        let results: Vec<_> = std::iter::from_fn(|| worker.try_recv()).collect();
+        // The newest due frame goes to the detector once it is free; until then the pipeline
+        // replaces the frame it holds with each newer one, so inference always starts on the
+        // freshest frame and every frame handed over is one whose result will be used.
+        if worker.idle()
+            && let Some(frame) = self.pipeline.take_detection_frame()
+        {
             worker.submit(frame);
         }
-        let results: Vec<_> = std::iter::from_fn(|| worker.try_recv()).collect();
         for r in results {
             let stamp = r.stamp_ns;
             let before = self.pipeline.stats().frames_detected;
@@ -880,7 +886,7 @@ impl Agent {
                     );
                     node.label = "region".into();
                     node.robot = Some(self.robot.name.clone());
-                    node.first_seen = Some(now);
+                    node.first_seen = Some(self.map_time(now));
                     node.description = Some("added along the driven path".into());
                     ops.push(DeltaOp::AddNodes(vec![node]));
                     if let Some(p) = &prev
@@ -1043,7 +1049,8 @@ impl Agent {
             exec.abort(robot, FailureReason::Preempted);
             return Vec::new();
         }
-        let step = exec.step(robot, &self.map, &self.context());
+        let now = robot.time();
+        let step = exec.step(robot, &self.map, &self.context(now));
         match step.finished {
             Some(f) => {
                 if !f.success {
@@ -1060,11 +1067,24 @@ impl Agent {
         step.ops
     }
 
-    fn context(&self) -> Context<'_> {
+    fn context(&self, now: f64) -> Context<'_> {
         Context {
             robot: self.robot.clone(),
             nominal_speed: self.profile.speeds.nominal,
             sightings: &self.sightings,
+            map_time: self.map_time(now),
+        }
+    }
+
+    /// Now on the clock of the map's times: the robot's sensor clock, the newest header
+    /// stamp of its messages in seconds (ROS time on ROS 2, the world's time in the
+    /// simulator), which the pipeline's regions and objects carry as their first and last
+    /// seen; the robot time `now` until a stamped message arrived.
+    fn map_time(&self, now: f64) -> f64 {
+        if self.last_stamp_ns > 0 {
+            self.last_stamp_ns as f64 * 1e-9
+        } else {
+            now
         }
     }
 
@@ -1160,7 +1180,7 @@ impl Agent {
         let drive = self.step_join_drive(robot);
         self.emit(drive, now, None)?;
         if let Some(mut running) = self.current.take() {
-            let step = running.exec.step(robot, &self.map, &self.context());
+            let step = running.exec.step(robot, &self.map, &self.context(now));
             if let Some(seq) = self.emit(step.ops, now, Some(running.subtask.id))? {
                 running.batches.push(seq);
             }

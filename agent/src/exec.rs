@@ -140,6 +140,9 @@ pub struct Context<'a> {
     pub nominal_speed: f64,
     /// The objects the robot's perception mapped, with when it last saw each.
     pub sightings: &'a [Sighting],
+    /// Now on the clock the map's times are on (`first_seen`, `last_seen`): the robot's
+    /// sensor clock, seconds (see `Agent::map_time`).
+    pub map_time: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -806,7 +809,7 @@ impl Execution {
         if now >= *until {
             let _ = robot.stop();
             robot.set_looking(false);
-            let (ops, answer) = in_view(map, ctx, region, *since, now);
+            let (ops, answer) = in_view(map, ctx, region, *since);
             step.ops = ops;
             step.finished = Some(Finished::ok(Some(answer)));
             self.phase = Phase::Done;
@@ -999,7 +1002,6 @@ fn in_view(
     ctx: &Context,
     region: &str,
     since: f64,
-    now: f64,
 ) -> (Vec<DeltaOp>, String) {
     let seen: Vec<&Sighting> = ctx
         .sightings
@@ -1027,7 +1029,7 @@ fn in_view(
     ops.push(DeltaOp::UpdateNodeAttributes(vec![NodeUpdate {
         name: region.to_string(),
         description: Some(description.clone()),
-        last_seen: Some(now),
+        last_seen: Some(ctx.map_time),
         ..NodeUpdate::default()
     }]));
     (ops, description)

@@ -125,8 +125,9 @@ pub struct Ros2Settings {
     pub vlm_base_url: Option<String>,
     /// VLM model name (default: the environment).
     pub vlm_model: Option<String>,
-    /// Seconds of sensor time between colour frames handed to the detector (its thread
-    /// takes the newest; default 0.5, 2 Hz).
+    /// Seconds of sensor time between colour frames due for detection (default 0.5, 2 Hz;
+    /// 0: every frame is due, and the detector thread runs as fast as it can). The thread
+    /// takes the newest due frame whenever it is free.
     pub detection_period_s: f64,
     /// The open vocabulary before the planner sets one (empty: the onboard pipeline's
     /// default, `mapping::pipeline::DEFAULT_LABELS`).

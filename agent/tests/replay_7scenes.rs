@@ -5,10 +5,12 @@
 //! within 0.3 m.
 //!
 //! Ignored by default: it runs YOLOX on 200 real 640x480 frames twice, and the live side's
-//! detector thread must keep up with the recorded 10 Hz to see what the offline pass sees
-//! (in a debug build on two busy cores it detected 18 of the 200 frames and mapped 6 of the
-//! 8 objects: 3 of 4 chairs, 1 of 2 mugs; not yet run in release:
-//! `cargo test --release -p agent --test replay_7scenes -- --ignored --nocapture`). Without
+//! detector thread must keep up with the recorded 10 Hz to see what the offline pass sees.
+//! The agent hands the detector thread the newest frame whenever it is free
+//! (`ros2.detection_period_s` 0 here: every frame is due). In release on two busy cores
+//! (load 3.1–3.8) it detected 199 of the 200 frames live and mapped the same 8 objects as
+//! map-bag, the farthest 0.017 m from its map-bag twin, in 44 s:
+//! `cargo test --release -p agent --test replay_7scenes -- --ignored --nocapture`. Without
 //! the bag, the models or cyclonedds it fails under `SPINE_REQUIRE_DATA=1`, else it says what
 //! is missing and passes.
 #![cfg(feature = "ros2")]

@@ -1,6 +1,9 @@
 //! A detector in its own thread: frames in through a one-slot mailbox (a newer frame
 //! replaces one still waiting, so the detector always works on the freshest frame and the
-//! caller never blocks), results out through a channel.
+//! caller never blocks), results out through a channel. A caller that hands over a frame
+//! only when the worker is [`DetectorWorker::idle`] keeps the pipeline's newest frame for it
+//! instead: the detector then runs as fast as it can on the freshest frame, and no frame is
+//! dropped after its geometry was kept for it.
 
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Condvar, Mutex};
@@ -31,6 +34,8 @@ struct Mailbox {
     labels: Vec<String>,
     closed: bool,
     dropped: usize,
+    /// A frame taken from the mailbox whose result is not sent yet.
+    working: bool,
 }
 
 /// Runs a [`Detector`] on its own thread. Dropping the worker stops the thread.
@@ -53,6 +58,7 @@ impl DetectorWorker {
                 labels,
                 closed: false,
                 dropped: 0,
+                working: false,
             }),
             Condvar::new(),
         ));
@@ -75,6 +81,7 @@ impl DetectorWorker {
                             return;
                         }
                         let (f, t) = m.frame.take().expect("checked above");
+                        m.working = true;
                         (f, t, m.labels.clone())
                     };
                     let started = Instant::now();
@@ -86,9 +93,14 @@ impl DetectorWorker {
                         detect_s: started.elapsed().as_secs_f64(),
                         latency_s: submitted.elapsed().as_secs_f64(),
                     };
+                    // Sent while the mailbox is held: a caller that sees the worker idle
+                    // finds this result in the channel.
+                    let Ok(mut m) = mb.0.lock() else { return };
+                    m.working = false;
                     if tx.send(r).is_err() {
                         return;
                     }
+                    drop(m);
                 }
             })
             .ok();
@@ -139,6 +151,16 @@ impl DetectorWorker {
     pub fn busy(&self) -> bool {
         self.mailbox.0.lock().is_ok_and(|m| m.frame.is_some())
     }
+
+    /// `true` when no frame waits and the detector is not working on one: a frame submitted
+    /// now is detected at once, and the results of every frame before it are ready for
+    /// [`DetectorWorker::try_recv`].
+    pub fn idle(&self) -> bool {
+        self.mailbox
+            .0
+            .lock()
+            .is_ok_and(|m| m.frame.is_none() && !m.working && !m.closed)
+    }
 }
 
 impl Drop for DetectorWorker {
@@ -150,5 +172,77 @@ impl Drop for DetectorWorker {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use models::RgbImage;
+    use std::sync::mpsc::SyncSender;
+
+    /// Detects nothing, once the test lets it (one `()` per frame), and says which frame it
+    /// started on.
+    struct Gated {
+        started: SyncSender<u32>,
+        go: Receiver<()>,
+    }
+
+    impl Detector for Gated {
+        fn name(&self) -> &str {
+            "gated"
+        }
+        fn detect(
+            &mut self,
+            image: &RgbImage,
+            _labels: &[String],
+            _opts: &DetectOptions,
+        ) -> Result<Detections, ModelError> {
+            let _ = self.started.send(image.width());
+            let _ = self.go.recv();
+            Ok(Detections::default())
+        }
+    }
+
+    fn frame(stamp_ns: u64, width: u32) -> DetectionFrame {
+        DetectionFrame {
+            stamp_ns,
+            topic: "/camera".into(),
+            image: Arc::new(RgbImage::new(width, 1)),
+        }
+    }
+
+    #[test]
+    fn idle_only_when_no_frame_waits_or_runs_and_its_result_is_ready() {
+        let (started_tx, started) = std::sync::mpsc::sync_channel(4);
+        let (go, go_rx) = channel();
+        let worker = DetectorWorker::spawn(
+            Box::new(Gated {
+                started: started_tx,
+                go: go_rx,
+            }),
+            vec!["chair".into()],
+            DetectOptions::default(),
+        );
+        assert!(worker.idle());
+        assert!(!worker.submit(frame(1, 1)));
+        assert!(!worker.idle());
+        assert_eq!(started.recv().unwrap(), 1);
+        // Working on frame 1: not idle; a frame submitted now waits, a newer one replaces it.
+        assert!(!worker.idle());
+        assert!(!worker.submit(frame(2, 2)));
+        assert!(worker.submit(frame(3, 3)));
+        assert_eq!(worker.dropped(), 1);
+        go.send(()).unwrap();
+        assert_eq!(started.recv().unwrap(), 3, "the newest waiting frame runs next");
+        assert_eq!(worker.recv_timeout(Duration::from_secs(60)).unwrap().stamp_ns, 1);
+        assert!(!worker.idle());
+        go.send(()).unwrap();
+        let r = worker.recv_timeout(Duration::from_secs(60)).unwrap();
+        assert_eq!(r.stamp_ns, 3);
+        assert!(r.result.is_ok());
+        // The last result received: the worker is idle, nothing else is left to receive.
+        assert!(worker.idle());
+        assert!(worker.try_recv().is_none());
     }
 }
