@@ -234,7 +234,7 @@ fn plan(mission: &str, team: &str, prior: &Path, llm: Llm, as_json: bool) -> Res
     let mut iterations = 1;
     let (output, planner) = match llm {
         Llm::Offline => (
-            OfflinePlanner::default().plan(&mission, &team, &map, &PlanningState::default()),
+            OfflinePlanner::grounded().plan(&mission, &team, &map, &PlanningState::default()),
             "offline",
         ),
         Llm::Openai => {
@@ -303,16 +303,6 @@ fn plan(mission: &str, team: &str, prior: &Path, llm: Llm, as_json: bool) -> Res
     })
 }
 
-/// The MiniLM folder the suite's offline planner grounds with: `$SPINE_MINILM_DIR`, else
-/// the workspace's `../shared/data/models/minilm`.
-fn minilm_dir() -> PathBuf {
-    std::env::var_os("SPINE_MINILM_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
-        })
-}
-
 /// Writes to stdout; a closed pipe (`| head`) ends quietly instead of panicking.
 fn print_out(text: &str) {
     use std::io::Write;
@@ -329,10 +319,12 @@ fn main() -> ExitCode {
             })
             .map_err(anyhow::Error::from),
         Command::Suite(args) => {
-            basestation::suite::run_command(&args, &minilm_dir()).map(|(text, _)| {
-                print_out(&text);
-                ExitCode::SUCCESS
-            })
+            basestation::suite::run_command(&args, &basestation::offline::minilm_dir()).map(
+                |(text, _)| {
+                    print_out(&text);
+                    ExitCode::SUCCESS
+                },
+            )
         }
         Command::Plan {
             mission,

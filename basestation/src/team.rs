@@ -110,7 +110,36 @@ fn roster(text: &str) -> Vec<(Platform, Option<String>)> {
         }
         i += 1;
     }
+    // Robots named anywhere by their platform and number ("jackal_1 carries a radio"), unless
+    // the roster already has them (its unnamed robots are `platform_1`, `platform_2`, …).
+    for name in tokens(text).iter().filter_map(|w| numbered_name(w)) {
+        let (platform, number) = name;
+        let unnamed = out
+            .iter()
+            .filter(|(p, n)| *p == platform && n.is_none())
+            .count();
+        let spelled = format!("{platform}_{number}");
+        let listed = out
+            .iter()
+            .any(|(_, n)| n.as_deref() == Some(spelled.as_str()));
+        if number > unnamed && !listed {
+            out.push((platform, Some(spelled)));
+        }
+    }
     out
+}
+
+/// A robot name made of a platform and a number: `spot_1`, `Jackal_2`, `husky3`.
+fn numbered_name(word: &str) -> Option<(Platform, usize)> {
+    let w = word
+        .trim_matches(|c: char| !c.is_alphanumeric())
+        .trim_end_matches("'s")
+        .to_lowercase();
+    let digits = w.trim_start_matches(|c: char| !c.is_ascii_digit());
+    let number: usize = digits.parse().ok().filter(|n| *n > 0)?;
+    let stem = w[..w.len() - digits.len()].trim_end_matches(['_', '-']);
+    let platform = Platform::parse(stem)?;
+    Some((platform, number))
 }
 
 /// Robots of one platform at most in one mention ("Jackal (x50)"); more are dropped (a
@@ -142,8 +171,18 @@ pub fn parse_team(text: &str) -> Result<Vec<TeamMember>, TeamError> {
             notes: Vec::new(),
         });
     }
-    let after_roster = text.find(". ").map_or("", |i| &text[i + 1..]);
-    for clause in clauses(after_roster) {
+    // The roster sentence carries traits too when it names a robot ("jackal_1 carries a
+    // long-range radio. spot_1 has a camera.").
+    let head_end = text.find(". ").map_or(text.len(), |i| i + 1);
+    let traits = if tokens(&text[..head_end])
+        .iter()
+        .any(|w| numbered_name(w).is_some())
+    {
+        text
+    } else {
+        text.find(". ").map_or("", |i| &text[i + 1..])
+    };
+    for clause in clauses(traits) {
         apply_clause(&mut members, &clause);
     }
     Ok(members)
@@ -222,7 +261,8 @@ fn apply_clause(members: &mut [TeamMember], clause: &str) {
     if who.is_empty() {
         return;
     }
-    let has = |words: &[&str]| words.iter().any(|w| lower.contains(w));
+    let has = |words: &[&str]| stated(&lower, words) == Some(true);
+    let denied = |words: &[&str]| stated(&lower, words) == Some(false);
     let only = lower.contains("only one");
     for &i in &who {
         let member = &mut members[i];
@@ -233,24 +273,16 @@ fn apply_clause(members: &mut [TeamMember], clause: &str) {
                 caps.push(c);
             }
         };
-        if has(&["radio", "relay", "communicat"]) {
-            add(Capability::Radio);
+        for (keys, capability) in CAPABILITY_WORDS {
+            if has(keys) {
+                add(capability.clone());
+            }
         }
-        if has(&["payload", "package", "containment", "carries", "carrying"]) {
-            add(Capability::Payload);
-        }
-        if has(&["speaker", "alarm"]) {
-            add(Capability::Speaker);
-        }
-        if has(&["rugged", "rough"]) {
-            add(Capability::RoughTerrain);
-        }
-        if has(&[
-            "object detection",
-            "scene understanding",
-            "semantic mapping",
-        ]) {
-            add(Capability::Camera);
+        // "The Husky has no radio", "spot_2 cannot traverse rough terrain".
+        for (keys, capability) in CAPABILITY_WORDS {
+            if denied(keys) {
+                caps.retain(|c| c != capability);
+            }
         }
         if has(&["fastest", "faster", " fast"]) {
             member.speed_factor = member.speed_factor.max(1.3);
@@ -262,9 +294,13 @@ fn apply_clause(members: &mut [TeamMember], clause: &str) {
             "containment package",
             "containment device",
             "care package",
+            "first aid kit",
+            "medical kit",
             "package",
+            "supplies",
+            "kit",
         ] {
-            if lower.contains(thing)
+            if has(&[thing])
                 && !member
                     .carries
                     .iter()
@@ -281,6 +317,8 @@ fn apply_clause(members: &mut [TeamMember], clause: &str) {
             "much higher capacity",
             "strong radio",
             "powerful radio",
+            "long-range radio",
+            "long range radio",
         ]) {
             member.radio_range_m = Some(member.radio_range_m.unwrap_or(0.0).max(100.0));
         }
@@ -296,6 +334,59 @@ fn apply_clause(members: &mut [TeamMember], clause: &str) {
             }
         }
     }
+}
+
+/// Words that state a capability, with the capability.
+const CAPABILITY_WORDS: &[(&[&str], Capability)] = &[
+    (&["radio", "relay", "communicat"], Capability::Radio),
+    (
+        &[
+            "payload",
+            "package",
+            "containment",
+            "cargo",
+            "supplies",
+            "kit",
+        ],
+        Capability::Payload,
+    ),
+    (&["speaker", "alarm", "siren"], Capability::Speaker),
+    (&["rugged", "rough"], Capability::RoughTerrain),
+    (
+        &[
+            "object detection",
+            "scene understanding",
+            "semantic mapping",
+            "camera",
+        ],
+        Capability::Camera,
+    ),
+];
+
+/// Words that deny what follows them within a few words ("has no radio", "does not have a
+/// camera", "without a speaker", "cannot traverse rough terrain").
+const NEGATIONS: [&str; 9] = [
+    "no", "not", "without", "lacks", "lacking", "never", "cannot", "can't", "doesn't",
+];
+
+/// Whether a clause states one of `keys`: `Some(true)` when some mention is not denied,
+/// `Some(false)` when every mention is (a negation up to three words before it), `None`
+/// without a mention.
+fn stated(lower: &str, keys: &[&str]) -> Option<bool> {
+    let mut found = None;
+    for key in keys {
+        for (at, _) in lower.match_indices(key) {
+            let before: Vec<&str> = lower[..at].split_whitespace().rev().take(3).collect();
+            let negated = before.iter().any(|w| {
+                NEGATIONS.contains(&w.trim_matches(|c: char| !c.is_alphanumeric() && c != '\''))
+            });
+            if !negated {
+                return Some(true);
+            }
+            found = Some(false);
+        }
+    }
+    found
 }
 
 /// "within a 30 meter radius" / "30 m" → 30.

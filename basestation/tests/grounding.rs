@@ -168,6 +168,13 @@ fn the_paper_missions_stay_valid_with_minilm() {
         let plan = plan_from_output(&out).unwrap_or_else(|f| panic!("{name}: {f:?}"));
         let feedback = validate(&plan, &team, &BTreeMap::new(), &map);
         assert!(feedback.is_empty(), "{name}: {feedback:?}");
+        if let Some(phrase) = m["unresolved"].as_str()
+            && !out.mission_answer.contains(phrase)
+        {
+            misses.push(format!(
+                "{name}: does not say it could not ground {phrase:?}"
+            ));
+        }
         let tasks = plan.task_strings().join(" | ");
         println!("{name}: {tasks}\n    {}", out.grounding_explanation);
         for e in m["expect"].as_array().unwrap() {

@@ -1,6 +1,7 @@
 //! The offline planner on every mission of the paper's two appendix tables: the first round
 //! must parse and validate on the mission's prior map and contain what an expert's first round
-//! contains (the `expect` entries; docs/offline_planner.md).
+//! contains (the `expect` entries; docs/offline_planner.md), or, where the map holds nothing the
+//! mission names, plan nothing and say so.
 
 use std::collections::BTreeMap;
 
@@ -31,7 +32,19 @@ fn offline_planner_on_the_paper_missions() {
             &PlanningState::default(),
         );
         let plan = plan_from_output(&output).unwrap_or_else(|f| panic!("{name}: {f:?}"));
-        assert!(!plan.tasks.is_empty(), "{name}: no tasks");
+        // A map holding nothing the mission names: nothing planned, and the answer says what
+        // could not be grounded.
+        match m["unresolved"].as_str() {
+            Some(phrase) => {
+                assert!(plan.tasks.is_empty(), "{name}: {:?}", plan.task_strings());
+                assert!(
+                    output.mission_answer.contains(phrase),
+                    "{name}: {}",
+                    output.mission_answer
+                );
+            }
+            None => assert!(!plan.tasks.is_empty(), "{name}: no tasks"),
+        }
         let feedback = validate(&plan, &team, &BTreeMap::new(), &map);
         assert!(feedback.is_empty(), "{name}: {feedback:?}");
         let tasks = plan.task_strings().join(" | ");

@@ -58,3 +58,42 @@ fn real_mission_teams() {
     assert_eq!(mixed.len(), 3);
     assert!(parse_team("a bicycle and a boat").is_err());
 }
+
+#[test]
+fn robot_names_are_robots() {
+    let team = parse_team("jackal_1 carries a long-range radio. spot_1 has a camera.").unwrap();
+    let names: Vec<_> = team.iter().map(|m| m.robot.name.as_str()).collect();
+    assert_eq!(names, ["jackal_1", "spot_1"]);
+    assert!(team[0].robot.has(&Capability::Radio));
+    assert!(team[0].radio_range_m.unwrap() >= 100.0);
+    // Carrying a radio is not a payload.
+    assert!(!team[0].robot.has(&Capability::Payload));
+    assert!(team[0].carries.is_empty());
+    assert!(team[1].robot.has(&Capability::Camera));
+    assert!(!team[1].robot.has(&Capability::Radio));
+    // A roster's own robots are not listed twice when the text names them.
+    let two = parse_team("Jackal (x2). jackal_2 has a radio.").unwrap();
+    assert_eq!(two.len(), 2);
+    assert!(two[1].robot.has(&Capability::Radio) && !two[0].robot.has(&Capability::Radio));
+}
+
+#[test]
+fn negations_take_capabilities_away() {
+    let team =
+        parse_team("Husky, Jackal. The Husky has no radio. The Jackal has a radio.").unwrap();
+    assert!(!team[0].robot.has(&Capability::Radio));
+    assert!(team[1].robot.has(&Capability::Radio));
+    let team = parse_team("Jackal (x2). jackal_2 does not have a camera.").unwrap();
+    assert!(team[0].robot.has(&Capability::Camera));
+    assert!(!team[1].robot.has(&Capability::Camera));
+    let team = parse_team("Warthog (x2). warthog_1 cannot traverse rough terrain.").unwrap();
+    assert!(!team[0].robot.has(&Capability::RoughTerrain));
+    assert!(team[1].robot.has(&Capability::RoughTerrain));
+}
+
+#[test]
+fn counts_in_words() {
+    let team = parse_team("Three Spots and a Husky.").unwrap();
+    let names: Vec<_> = team.iter().map(|m| m.robot.name.as_str()).collect();
+    assert_eq!(names, ["spot_1", "spot_2", "spot_3", "husky_1"]);
+}
