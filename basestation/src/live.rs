@@ -461,8 +461,8 @@ impl<'a> Run<'a> {
             eprintln!("warning: {w}");
         }
         let origin = clock_origin(&o.state)?;
-        // The live layer plans with names and descriptions (no text embedder).
-        let mut planner = MissionPlanner::from_choice(&o.planner, OfflinePlanner::default());
+        // MiniLM grounding, as every command plans (names only, warned, without the model).
+        let mut planner = MissionPlanner::from_choice(&o.planner, OfflinePlanner::grounded());
         planner.begin(&o.team);
         let recorder = if o.record_mcap {
             Some(RunRecorder::create(&o.out.join("run.mcap"))?)
