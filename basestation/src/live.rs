@@ -1035,8 +1035,9 @@ impl<'a> Run<'a> {
             report.robots.insert(name.clone(), v.report());
             tracks.insert(name.clone(), v.full_track());
         }
+        report.describe(self.mission.map(), &o.prior);
         let png = o.out.join("map.png");
-        render_png(self.mission.map(), &o.prior, &tracks, 1000)
+        render_png(self.mission.map(), &o.prior, &tracks, &report.notes(), 1000)
             .save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
         report.files.insert("png".into(), png.display().to_string());

@@ -13,7 +13,7 @@ use crate::llm::{ChatBackend, OpenAiChat, OpenAiConfig, generate};
 use crate::mission::{PlanRequest, Planner};
 use crate::offline::OfflinePlanner;
 use crate::plan::PlannerOutput;
-use crate::prompt::{PromptInput, build, count_tokens};
+use crate::prompt::{PromptInput, build, count_tokens, ground_mission};
 use crate::report::TokenReport;
 
 /// Generation calls per round at most (the paper's default).
@@ -179,6 +179,15 @@ fn robot_lines(r: &PlanRequest) -> Vec<String> {
         .collect()
 }
 
+/// The regions the ground robots are at (the prompt's paths start there).
+fn ground_locations(r: &PlanRequest) -> Vec<String> {
+    r.team
+        .iter()
+        .filter(|m| m.robot.platform.is_ground())
+        .filter_map(|m| r.locations.get(&m.robot.name).cloned())
+        .collect()
+}
+
 impl Planner for MissionPlanner {
     fn plan(&mut self, r: &PlanRequest) -> PlannerOutput {
         let team_text = self.team_text.clone();
@@ -187,6 +196,8 @@ impl Planner for MissionPlanner {
             team: &team_text,
             robots: robot_lines(r),
             map: Some(r.map),
+            ground_locations: ground_locations(r),
+            grounding: Some(ground_mission(r.mission, r.map, self.offline.similarity())),
             updates: r.updates.clone(),
             completed: r.outcomes.clone(),
             previous_tasks: r.planned.clone(),

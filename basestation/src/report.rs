@@ -1,7 +1,9 @@
-//! What a live mission leaves behind: the end-of-mission report (answer, subtasks,
-//! assignments, tokens), a PNG drawing of the common map with the robots' tracks, and a
-//! Foxglove MCAP recording of the run (the common map as markers over time, the robots'
-//! poses).
+//! What a live mission leaves behind: the end-of-mission report a person reads (findings per
+//! inspected object — what, where, which robot, the VLM's words —, what was mapped and
+//! discovered, what failed and why; then the subtasks, assignments, tokens and robots), a PNG
+//! of the common map naming the nodes the report talks about, with the robots' tracks, a legend
+//! and a scale bar, and a Foxglove MCAP recording of the run (the common map as markers over
+//! time, the robots' poses).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -11,9 +13,13 @@ use bags::{
     BagError, ColorRgba, Header, Marker, MarkerArray, McapWriter, Point, Pose, PoseStamped,
     Quaternion, Time, Vector3,
 };
-use image::{Rgb, RgbImage};
-use mapping::viz::{MAP_MARKERS_TOPIC, VizStyle, map_markers};
-use semantic_map::{NodeKind, SemanticMap};
+use behaviors::BehaviorCall;
+use image::RgbImage;
+use mapping::viz::{
+    MAP_MARKERS_TOPIC, NodeNote, ReportMapInput, VizStyle, map_markers, report_map,
+};
+use semantic_map::SemanticMap;
+use semantic_map::render::format_coord;
 use serde::Serialize;
 
 /// The frame every recorded message is in.
@@ -85,6 +91,76 @@ pub struct RobotReport {
     pub travelled_m: f64,
 }
 
+/// An object a robot inspected, and what it saw.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Finding {
+    /// The object node.
+    pub object: String,
+    /// What it is (its label).
+    pub label: String,
+    /// Its description in the map, if any.
+    pub description: Option<String>,
+    /// Where it is, `[x, y]` metres (`None` when it left the map).
+    pub position: Option<[f64; 2]>,
+    /// The regions it is seen from.
+    pub seen_from: Vec<String>,
+    /// The robot that inspected it.
+    pub robot: String,
+    /// What the robot was asked.
+    pub query: String,
+    /// The VLM's answer, in its words.
+    pub answer: String,
+    /// The subtask.
+    pub subtask: u64,
+}
+
+/// A place a robot mapped, reached or explored.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MappedPlace {
+    /// The robot.
+    pub robot: String,
+    /// The behavior (`ugv_map_region`, `uav_map`, `ugv_explore_to_coord`, …).
+    pub behavior: String,
+    /// The region, or the coordinate as `(x, y)`.
+    pub target: String,
+    /// What the robot said of it (region description, map updates).
+    pub description: Option<String>,
+    /// The subtask.
+    pub subtask: u64,
+}
+
+/// A node the mission added to the map (not in the prior).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Discovery {
+    /// The node.
+    pub node: String,
+    /// Its label.
+    pub label: String,
+    /// Its description, if any.
+    pub description: Option<String>,
+    /// Where, `[x, y]` metres.
+    pub position: [f64; 2],
+    /// The robot that observed it, if known.
+    pub robot: Option<String>,
+}
+
+/// A subtask that did not succeed.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct FailureReport {
+    /// The subtask.
+    pub subtask: u64,
+    /// Its call.
+    pub call: String,
+    /// The robot it ran on (empty when it never ran).
+    pub robot: String,
+    /// `failed`, or `pending`/`dispatched` when the mission ended before it did.
+    pub state: String,
+    /// Why, in words.
+    pub reason: String,
+    /// A later subtask with the same behavior and target that succeeded.
+    pub retried_by: Option<u64>,
+}
+
 /// The end-of-mission report (`report.json`).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct MissionReport {
@@ -116,18 +192,322 @@ pub struct MissionReport {
     pub files: BTreeMap<String, String>,
     /// Problems seen on the way (bad messages, planner errors), counted by kind.
     pub warnings: BTreeMap<String, u64>,
+    /// What the robots found, per inspected object.
+    pub findings: Vec<Finding>,
+    /// Places mapped, reached or explored.
+    pub mapped: Vec<MappedPlace>,
+    /// Objects the mission added to the map (beyond the prior).
+    pub discoveries: Vec<Discovery>,
+    /// Regions the mission added to the map.
+    pub new_regions: usize,
+    /// Subtasks that failed or never finished, with why.
+    pub failures: Vec<FailureReport>,
+    /// Findings, mapping and failures as text a person reads.
+    pub summary: String,
+}
+
+/// Objects a text names at most, in the summary's lists.
+const SUMMARY_LIST: usize = 12;
+/// Words of the planner's answer the terminal text quotes (`report.json` has all of it).
+const ANSWER_WORDS: usize = 60;
+
+/// The first `n` words of `text`, saying where the rest is when there is more.
+fn shortened(text: &str, n: usize) -> String {
+    let words: Vec<&str> = text.split_whitespace().collect();
+    if words.len() <= n {
+        text.to_string()
+    } else {
+        format!(
+            "{} … ({} more words in report.json)",
+            words[..n].join(" "),
+            words.len() - n
+        )
+    }
+}
+
+fn label_of(node: &semantic_map::Node) -> String {
+    if node.label.is_empty() {
+        semantic_map::node::label_from_name(&node.name)
+    } else {
+        node.label.clone()
+    }
+}
+
+fn xy(node: &semantic_map::Node) -> [f64; 2] {
+    [node.position.x, node.position.y]
+}
+
+/// The subtask's call, parsed (`None` for a call the report cannot read).
+fn parsed(s: &SubtaskReport) -> Option<BehaviorCall> {
+    BehaviorCall::parse(&s.call).ok()
+}
+
+/// Each succeeded inspection with its object as the map holds it at the end.
+pub fn findings(subtasks: &[SubtaskReport], map: &SemanticMap) -> Vec<Finding> {
+    subtasks
+        .iter()
+        .filter(|s| s.state == "succeeded")
+        .filter_map(|s| match parsed(s)? {
+            BehaviorCall::UgvInspect {
+                object_node, query, ..
+            } => {
+                let node = map.node(&object_node);
+                Some(Finding {
+                    label: node
+                        .map(label_of)
+                        .unwrap_or_else(|| semantic_map::node::label_from_name(&object_node)),
+                    description: node.and_then(|n| n.description.clone()),
+                    position: node.map(xy),
+                    seen_from: map
+                        .regions_seeing(&object_node)
+                        .map(|rs| rs.iter().map(|r| r.name.clone()).collect())
+                        .unwrap_or_default(),
+                    object: object_node,
+                    robot: s.robot.clone(),
+                    query,
+                    answer: s.answer.clone().unwrap_or_default(),
+                    subtask: s.id,
+                })
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// Each succeeded subtask that mapped, reached or explored a place.
+pub fn mapped_places(subtasks: &[SubtaskReport]) -> Vec<MappedPlace> {
+    subtasks
+        .iter()
+        .filter(|s| s.state == "succeeded")
+        .filter_map(|s| {
+            let call = parsed(s)?;
+            if matches!(
+                call,
+                BehaviorCall::UgvInspect { .. } | BehaviorCall::SetLabels { .. }
+            ) {
+                return None;
+            }
+            let target = match (call.target_node(), call.target_coord()) {
+                (Some(node), _) => node.to_string(),
+                (None, Some((x, y))) => format!("({}, {})", format_coord(x), format_coord(y)),
+                (None, None) => return None,
+            };
+            Some(MappedPlace {
+                robot: s.robot.clone(),
+                behavior: call.name().to_string(),
+                target,
+                description: s.answer.clone(),
+                subtask: s.id,
+            })
+        })
+        .collect()
+}
+
+/// The objects in `map` that `prior` does not hold, by name.
+pub fn discoveries(map: &SemanticMap, prior: &SemanticMap) -> Vec<Discovery> {
+    map.objects()
+        .filter(|n| !prior.contains(&n.name))
+        .map(|n| Discovery {
+            node: n.name.clone(),
+            label: label_of(n),
+            description: n.description.clone(),
+            position: xy(n),
+            robot: n.robot.clone(),
+        })
+        .collect()
+}
+
+/// Behavior and target of a call, for matching a retry to what it retried.
+fn goal_of(call: &BehaviorCall) -> (String, String) {
+    let target = call
+        .target_node()
+        .map(str::to_string)
+        .or_else(|| call.target_coord().map(|(x, y)| format!("{x},{y}")))
+        .unwrap_or_default();
+    (call.name().to_string(), target)
+}
+
+/// Each subtask that failed or had not finished when the mission ended, with its reason and
+/// the later subtask of the same behavior and target that succeeded, if one did.
+pub fn failures(subtasks: &[SubtaskReport]) -> Vec<FailureReport> {
+    subtasks
+        .iter()
+        .filter(|s| s.state != "succeeded")
+        .map(|s| {
+            let goal = parsed(s).map(|c| goal_of(&c));
+            let retried_by = subtasks
+                .iter()
+                .filter(|t| t.id > s.id && t.state == "succeeded")
+                .find(|t| goal.is_some() && parsed(t).map(|c| goal_of(&c)) == goal)
+                .map(|t| t.id);
+            let reason = match s.state.as_str() {
+                "failed" => s.reason.clone().unwrap_or_else(|| "no reason given".into()),
+                "dispatched" => "still running when the mission ended".into(),
+                _ => "never dispatched before the mission ended".into(),
+            };
+            FailureReport {
+                subtask: s.id,
+                call: s.call.clone(),
+                robot: s.robot.clone(),
+                state: s.state.clone(),
+                reason,
+                retried_by,
+            }
+        })
+        .collect()
+}
+
+fn quoted(text: &str) -> String {
+    format!("\"{}\"", text.trim())
+}
+
+fn place(position: Option<[f64; 2]>, seen_from: &[String]) -> String {
+    let mut text = match position {
+        Some(p) => format!("at ({}, {})", format_coord(p[0]), format_coord(p[1])),
+        None => "no longer in the map".to_string(),
+    };
+    if !seen_from.is_empty() {
+        text.push_str(&format!(", seen from {}", seen_from.join(", ")));
+    }
+    text
 }
 
 impl MissionReport {
-    /// The report as terminal text.
+    /// Fills the findings, mapped places, discoveries, failures and the summary from the
+    /// subtasks and the final map (`prior`: the mission's prior map).
+    pub fn describe(&mut self, map: &SemanticMap, prior: &SemanticMap) {
+        self.findings = findings(&self.subtasks, map);
+        self.mapped = mapped_places(&self.subtasks);
+        self.discoveries = discoveries(map, prior);
+        self.new_regions = map.regions().filter(|n| !prior.contains(&n.name)).count();
+        self.failures = failures(&self.subtasks);
+        self.summary = self.summary_text(map, prior);
+    }
+
+    /// The nodes the report talks about, with what it says of each (for the map PNG).
+    pub fn notes(&self) -> BTreeMap<String, NodeNote> {
+        let mut notes = BTreeMap::new();
+        for f in &self.failures {
+            if f.retried_by.is_none()
+                && let Some(target) = BehaviorCall::parse(&f.call)
+                    .ok()
+                    .and_then(|c| c.target_node().map(str::to_string))
+            {
+                notes.insert(target, NodeNote::Failed);
+            }
+        }
+        for m in &self.mapped {
+            notes.insert(m.target.clone(), NodeNote::Mapped);
+        }
+        for f in &self.findings {
+            notes.insert(f.object.clone(), NodeNote::Inspected);
+        }
+        notes
+    }
+
+    fn summary_text(&self, map: &SemanticMap, prior: &SemanticMap) -> String {
+        let mut out = String::new();
+        if self.findings.is_empty() {
+            out.push_str("Findings: no object was inspected.\n");
+        } else {
+            out.push_str(&format!("Findings ({} inspected):\n", self.findings.len()));
+            for f in &self.findings {
+                out.push_str(&format!(
+                    "- {} ({}) {}: {} asked {} and saw {}\n",
+                    f.label,
+                    f.object,
+                    place(f.position, &f.seen_from),
+                    f.robot,
+                    quoted(&f.query),
+                    if f.answer.trim().is_empty() {
+                        "nothing (no answer)".to_string()
+                    } else {
+                        quoted(&f.answer)
+                    }
+                ));
+            }
+        }
+        out.push_str(&format!(
+            "Mapped: the map grew from {} to {} regions and from {} to {} objects.\n",
+            prior.regions().count(),
+            map.regions().count(),
+            prior.objects().count(),
+            map.objects().count()
+        ));
+        for m in &self.mapped {
+            out.push_str(&format!("- {} {} {}", m.robot, m.behavior, m.target));
+            match &m.description {
+                Some(d) if !d.trim().is_empty() => out.push_str(&format!(": {}\n", quoted(d))),
+                _ => out.push('\n'),
+            }
+        }
+        if !self.discoveries.is_empty() {
+            let listed: Vec<String> = self
+                .discoveries
+                .iter()
+                .take(SUMMARY_LIST)
+                .map(|d| {
+                    let by = d
+                        .robot
+                        .as_ref()
+                        .map(|r| format!(" by {r}"))
+                        .unwrap_or_default();
+                    format!(
+                        "{} ({}) at ({}, {}){by}",
+                        d.label,
+                        d.node,
+                        format_coord(d.position[0]),
+                        format_coord(d.position[1])
+                    )
+                })
+                .collect();
+            let more = self.discoveries.len().saturating_sub(SUMMARY_LIST);
+            out.push_str(&format!(
+                "- objects found: {}{}\n",
+                listed.join("; "),
+                if more > 0 {
+                    format!("; and {more} more (report.json)")
+                } else {
+                    String::new()
+                }
+            ));
+        }
+        if self.failures.is_empty() {
+            out.push_str("Not done: nothing; every subtask succeeded.\n");
+        } else {
+            out.push_str("Not done:\n");
+            for f in &self.failures {
+                let by = if f.robot.is_empty() {
+                    String::new()
+                } else {
+                    format!(" on {}", f.robot)
+                };
+                let retried = f
+                    .retried_by
+                    .map(|id| format!(" (retried as #{id}, which succeeded)"))
+                    .unwrap_or_default();
+                out.push_str(&format!(
+                    "- #{} {}{by}: {}{retried}\n",
+                    f.subtask, f.call, f.reason
+                ));
+            }
+        }
+        out
+    }
+
+    /// The report as terminal text: the summary first, then the planner's answer, rounds,
+    /// subtasks, assignments, tokens, the map's counts, the robots and the files.
     pub fn render(&self) -> String {
         let mut out = String::new();
         out.push_str("\n== mission report ==\n");
+        out.push_str(&format!("mission: {}\n", self.mission));
+        out.push_str(&self.summary);
         out.push_str(&format!(
             "answer: {}\n",
-            self.answer
-                .as_deref()
-                .unwrap_or("(none: the mission did not end)")
+            match self.answer.as_deref() {
+                None => "(none: the mission did not end)".to_string(),
+                Some(a) => shortened(a, ANSWER_WORDS),
+            }
         ));
         out.push_str(&format!(
             "rounds: {}   mission time: {:.0} s   wall time: {:.1} s\n",
@@ -157,12 +537,14 @@ impl MissionReport {
             ));
         }
         let t = &self.tokens;
+        let calls = t.prompt_per_call.len();
         out.push_str(&format!(
-            "tokens ({}): {} generation calls, prompt {} in all (largest {}), completion {}\n",
+            "tokens ({}): {} generation calls, prompt {} in all (largest {}, mean {}), completion {}\n",
             t.planner,
-            t.prompt_per_call.len(),
+            calls,
             t.prompt_total,
             t.prompt_per_call.iter().max().copied().unwrap_or(0),
+            t.prompt_total / calls.max(1),
             t.completion_total
         ));
         out.push_str(&format!(
@@ -212,153 +594,27 @@ pub fn map_counts(map: &SemanticMap) -> BTreeMap<String, usize> {
     ])
 }
 
-const ROBOT_COLORS: [[u8; 3]; 6] = [
-    [220, 40, 40],
-    [150, 60, 200],
-    [20, 160, 160],
-    [230, 180, 0],
-    [90, 90, 90],
-    [200, 90, 150],
-];
-
 fn robot_color(i: usize) -> [u8; 3] {
-    ROBOT_COLORS[i % ROBOT_COLORS.len()]
+    mapping::viz::report_map::robot_color(i)
 }
 
-struct Canvas {
-    img: RgbImage,
-    min: [f64; 2],
-    scale: f64,
-    height: u32,
-}
-
-impl Canvas {
-    fn px(&self, p: [f64; 2]) -> (i64, i64) {
-        let x = ((p[0] - self.min[0]) * self.scale).round() as i64 + 20;
-        let y = self.height as i64 - 20 - ((p[1] - self.min[1]) * self.scale).round() as i64;
-        (x, y)
-    }
-
-    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as u32) < self.img.width() && (y as u32) < self.img.height() {
-            self.img.put_pixel(x as u32, y as u32, Rgb(c));
-        }
-    }
-
-    fn line(&mut self, a: [f64; 2], b: [f64; 2], c: [u8; 3], width: i64) {
-        let (x0, y0) = self.px(a);
-        let (x1, y1) = self.px(b);
-        let steps = (x1 - x0).abs().max((y1 - y0).abs()).max(1);
-        for i in 0..=steps {
-            let x = x0 + (x1 - x0) * i / steps;
-            let y = y0 + (y1 - y0) * i / steps;
-            for dx in -(width / 2)..=(width / 2) {
-                for dy in -(width / 2)..=(width / 2) {
-                    self.put(x + dx, y + dy, c);
-                }
-            }
-        }
-    }
-
-    fn disc(&mut self, p: [f64; 2], r: i64, c: [u8; 3]) {
-        let (x, y) = self.px(p);
-        for dx in -r..=r {
-            for dy in -r..=r {
-                if dx * dx + dy * dy <= r * r {
-                    self.put(x + dx, y + dy, c);
-                }
-            }
-        }
-    }
-
-    fn square(&mut self, p: [f64; 2], r: i64, c: [u8; 3]) {
-        let (x, y) = self.px(p);
-        for dx in -r..=r {
-            for dy in -r..=r {
-                self.put(x + dx, y + dy, c);
-            }
-        }
-    }
-}
-
-/// Draws the common map (regions blue, objects orange, traversable edges green, visibility
-/// edges grey, prior regions ringed black) with each robot's track in its own colour, north
-/// up, about `size` pixels on the longer side.
+/// Draws the report map ([`mapping::viz::report_map`]): the common map, the robots' tracks,
+/// the nodes in `notes` named, a legend and a scale bar, north up, about `size` pixels on the
+/// map's longer side.
 pub fn render_png(
     map: &SemanticMap,
     prior: &SemanticMap,
     tracks: &BTreeMap<String, Vec<[f64; 2]>>,
+    notes: &BTreeMap<String, NodeNote>,
     size: u32,
 ) -> RgbImage {
-    let mut pts: Vec<[f64; 2]> = map.nodes().map(|n| [n.position.x, n.position.y]).collect();
-    pts.extend(tracks.values().flatten().copied());
-    if pts.is_empty() {
-        pts.push([0.0, 0.0]);
-    }
-    let min = [
-        pts.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min) - 2.0,
-        pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min) - 2.0,
-    ];
-    let max = [
-        pts.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max) + 2.0,
-        pts.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max) + 2.0,
-    ];
-    let span = (max[0] - min[0]).max(max[1] - min[1]).max(1.0);
-    let scale = f64::from(size.max(64)) / span;
-    let width = ((max[0] - min[0]) * scale).ceil() as u32 + 40;
-    let height = ((max[1] - min[1]) * scale).ceil() as u32 + 40;
-    let mut c = Canvas {
-        img: RgbImage::from_pixel(width, height, Rgb([250, 250, 245])),
-        min,
-        scale,
-        height,
-    };
-    // A 10 m grid.
-    let grid = [228, 228, 222];
-    let mut gx = (min[0] / 10.0).floor() * 10.0;
-    while gx <= max[0] {
-        c.line([gx, min[1]], [gx, max[1]], grid, 1);
-        gx += 10.0;
-    }
-    let mut gy = (min[1] / 10.0).floor() * 10.0;
-    while gy <= max[1] {
-        c.line([min[0], gy], [max[0], gy], grid, 1);
-        gy += 10.0;
-    }
-    let pos = |name: &str| map.node(name).map(|n| [n.position.x, n.position.y]);
-    for ((a, b), _) in map.object_connections() {
-        if let (Some(a), Some(b)) = (pos(a), pos(b)) {
-            c.line(a, b, [170, 170, 170], 1);
-        }
-    }
-    for ((a, b), _) in map.region_connections() {
-        if let (Some(a), Some(b)) = (pos(a), pos(b)) {
-            c.line(a, b, [60, 170, 80], 3);
-        }
-    }
-    for (i, track) in tracks.values().enumerate() {
-        for w in track.windows(2) {
-            c.line(w[0], w[1], robot_color(i), 1);
-        }
-    }
-    for n in map.nodes() {
-        let p = [n.position.x, n.position.y];
-        match n.kind {
-            NodeKind::Region => {
-                if prior.contains(&n.name) {
-                    c.disc(p, 8, [0, 0, 0]);
-                }
-                c.disc(p, 5, [50, 110, 240]);
-            }
-            NodeKind::Object => c.square(p, 5, [245, 140, 20]),
-        }
-    }
-    for (i, track) in tracks.values().enumerate() {
-        if let Some(last) = track.last() {
-            c.disc(*last, 7, robot_color(i));
-        }
-    }
-    c.img
+    report_map(&ReportMapInput {
+        map,
+        prior,
+        tracks,
+        notes,
+        size,
+    })
 }
 
 fn yaw_quaternion(yaw: f64) -> Quaternion {

@@ -130,7 +130,7 @@ fn prompt_for_the_triage_mission_stays_small() {
     );
     assert!(tokens <= 2500, "{tokens} tokens");
     assert!(system.contains("def ugv_inspect("));
-    assert!(user.contains("terrain_1 (20, -20) \"in rough terrain\""));
+    assert!(user.contains("  terrain_1 region (20, -20) \"in rough terrain\""));
 }
 
 #[test]

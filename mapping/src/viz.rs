@@ -1,11 +1,14 @@
 //! Drawing the semantic map for RViz and Foxglove: a `visualization_msgs/MarkerArray` with
 //! region spheres, object cubes, traversable and visibility edges as line lists, text labels
 //! and robot locations; and recording it into an MCAP file with ROS 2 schemas. The map image
-//! with labelled objects (`map.png`) is [`map_image`].
+//! with labelled objects (`map.png`) is [`map_image`]; the mission report's map, with the
+//! robots' tracks, named nodes, a legend and a scale bar, is [`report_map`].
 
 mod png;
+pub mod report_map;
 
 pub use png::{MIN_SIDE, map_image};
+pub use report_map::{NodeNote, ReportMapInput, report_drawing, report_map};
 
 use std::path::Path;
 

@@ -95,15 +95,15 @@ pub fn map_image(grid: &OccupancyGrid, map: &SemanticMap, path: &[PathSample]) -
 
 /// An axis-aligned pixel rectangle.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Rect {
-    x: i32,
-    y: i32,
-    w: i32,
-    h: i32,
+pub(super) struct Rect {
+    pub(super) x: i32,
+    pub(super) y: i32,
+    pub(super) w: i32,
+    pub(super) h: i32,
 }
 
 impl Rect {
-    fn overlaps(&self, o: &Rect) -> bool {
+    pub(super) fn overlaps(&self, o: &Rect) -> bool {
         self.x < o.x + o.w && o.x < self.x + self.w && self.y < o.y + o.h && o.y < self.y + self.h
     }
 }
@@ -111,7 +111,7 @@ impl Rect {
 /// The label plate beside a marker at `at`: right of it, else left of it, stepping down
 /// then up by a plate height, until it overlaps nothing in `placed` (the first try when
 /// every one does).
-fn place_label(at: (i32, i32), half: i32, size: (i32, i32), placed: &[Rect]) -> Rect {
+pub(super) fn place_label(at: (i32, i32), half: i32, size: (i32, i32), placed: &[Rect]) -> Rect {
     let (w, h) = (size.0 + 4, size.1 + 4);
     let first = Rect {
         x: at.0 + half + 3,
@@ -142,7 +142,7 @@ fn put(img: &mut RgbImage, x: i32, y: i32, col: [u8; 3]) {
     }
 }
 
-fn fill(img: &mut RgbImage, r: Rect, col: [u8; 3]) {
+pub(super) fn fill(img: &mut RgbImage, r: Rect, col: [u8; 3]) {
     for y in r.y..r.y + r.h {
         for x in r.x..r.x + r.w {
             put(img, x, y, col);
@@ -177,12 +177,12 @@ fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), col: [u8; 3]) {
 }
 
 /// Pixel size of `text` at `scale` (6 × 8 pixels a character at scale 1).
-fn text_size(text: &str, scale: i32) -> (i32, i32) {
+pub(super) fn text_size(text: &str, scale: i32) -> (i32, i32) {
     let n = text.chars().count() as i32;
     ((6 * n - 1).max(0) * scale, 7 * scale)
 }
 
-fn draw_text(img: &mut RgbImage, at: (i32, i32), text: &str, scale: i32, col: [u8; 3]) {
+pub(super) fn draw_text(img: &mut RgbImage, at: (i32, i32), text: &str, scale: i32, col: [u8; 3]) {
     for (i, ch) in text.chars().enumerate() {
         let rows = glyph(ch);
         let x0 = at.0 + i as i32 * 6 * scale;
@@ -207,7 +207,7 @@ fn draw_text(img: &mut RgbImage, at: (i32, i32), text: &str, scale: i32, col: [u
 
 /// A 5×7 glyph, one row a byte (bit 4 the leftmost column). Letters are drawn lower case;
 /// a character without a glyph is an outlined box.
-fn glyph(ch: char) -> [u8; 7] {
+pub(super) fn glyph(ch: char) -> [u8; 7] {
     match ch.to_ascii_lowercase() {
         'a' => [0x00, 0x00, 0x0e, 0x01, 0x0f, 0x11, 0x0f],
         'b' => [0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x1e],
@@ -248,6 +248,12 @@ fn glyph(ch: char) -> [u8; 7] {
         '_' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x1f],
         '-' => [0x00, 0x00, 0x00, 0x1f, 0x00, 0x00, 0x00],
         '.' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x0c, 0x0c],
+        ',' => [0x00, 0x00, 0x00, 0x00, 0x0c, 0x04, 0x08],
+        ':' => [0x00, 0x0c, 0x0c, 0x00, 0x0c, 0x0c, 0x00],
+        '(' => [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02],
+        ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
+        '/' => [0x01, 0x01, 0x02, 0x04, 0x08, 0x10, 0x10],
+        '\'' => [0x04, 0x04, 0x08, 0x00, 0x00, 0x00, 0x00],
         ' ' => [0x00; 7],
         _ => [0x1f, 0x11, 0x11, 0x11, 0x11, 0x11, 0x1f],
     }
@@ -326,7 +332,7 @@ mod tests {
     #[test]
     fn every_label_character_has_a_glyph() {
         let unknown = glyph('\u{1}');
-        for c in "abcdefghijklmnopqrstuvwxyz0123456789_-. ".chars() {
+        for c in "abcdefghijklmnopqrstuvwxyz0123456789_-. ,:()/'".chars() {
             assert_ne!(glyph(c), unknown, "{c:?}");
         }
     }
