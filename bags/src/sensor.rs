@@ -263,36 +263,42 @@ impl Image {
             ),
             "mono8" | "8UC1" => Pixels::Mono8(rows.flatten().copied().collect()),
             "mono16" | "16UC1" => {
-                let v: Vec<u16> = rows
-                    .flat_map(|r| {
-                        r.chunks_exact(2).map(|p| {
-                            if big {
-                                u16::from_be_bytes([p[0], p[1]])
-                            } else {
-                                u16::from_le_bytes([p[0], p[1]])
-                            }
-                        })
-                    })
-                    .collect();
+                let u16_of = |p: &[u8]| {
+                    if big {
+                        u16::from_be_bytes([p[0], p[1]])
+                    } else {
+                        u16::from_le_bytes([p[0], p[1]])
+                    }
+                };
+                // Row by row into vectors sized up front (a depth camera's every frame).
                 if self.encoding == "16UC1" {
-                    Pixels::DepthM(v.into_iter().map(|mm| mm as f32 / 1000.0).collect())
+                    let mut v = Vec::with_capacity(w * h);
+                    for r in rows {
+                        v.extend(r.chunks_exact(2).map(|p| u16_of(p) as f32 / 1000.0));
+                    }
+                    Pixels::DepthM(v)
                 } else {
+                    let mut v = Vec::with_capacity(w * h);
+                    for r in rows {
+                        v.extend(r.chunks_exact(2).map(u16_of));
+                    }
                     Pixels::Mono16(v)
                 }
             }
-            _ => Pixels::DepthM(
-                rows.flat_map(|r| {
-                    r.chunks_exact(4).map(|p| {
+            _ => {
+                let mut v = Vec::with_capacity(w * h);
+                for r in rows {
+                    v.extend(r.chunks_exact(4).map(|p| {
                         let a = [p[0], p[1], p[2], p[3]];
                         if big {
                             f32::from_be_bytes(a)
                         } else {
                             f32::from_le_bytes(a)
                         }
-                    })
-                })
-                .collect(),
-            ),
+                    }));
+                }
+                Pixels::DepthM(v)
+            }
         };
         Ok(DecodedImage {
             width: self.width,

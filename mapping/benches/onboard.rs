@@ -13,10 +13,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use bags::{
-    Bag, CameraInfo, CompressedImage, Image, MessageFilter, Odometry, PointCloud2, TfMessage, Time,
+    Bag, CameraInfo, CompressedImage, Image, MessageFilter, MessageRef, Odometry, PointCloud2,
+    TfMessage, Time,
 };
 use mapping::pipeline::{OnboardPipeline, PipelineConfig, SensorMessage};
 use models::{DetectOptions, Detector, SessionOptions, Yolox};
@@ -35,6 +36,58 @@ fn all<T: bags::RosMessage>(bag: &Bag, topic: &str) -> Vec<T> {
         .collect()
 }
 
+/// One topic of a bag read as the bench goes, one message at a time (the bag is memory
+/// mapped; at most a few decompressed chunks are held), starting over at the end.
+struct Stream<'a> {
+    bag: &'a Bag,
+    topic: &'static str,
+    messages: Box<dyn Iterator<Item = MessageRef<'a>> + 'a>,
+}
+
+impl<'a> Stream<'a> {
+    fn new(bag: &'a Bag, topic: &'static str) -> Self {
+        assert!(bag.topic(topic).is_some(), "bench input lacks {topic}");
+        Stream {
+            bag,
+            topic,
+            messages: Box::new(bag.messages(&MessageFilter::all().topics([topic]))),
+        }
+    }
+
+    /// The next message decoded, the first one again after the last.
+    fn next<T: bags::RosMessage>(&mut self) -> T {
+        let m = match self.messages.next() {
+            Some(m) => m,
+            None => {
+                *self = Stream::new(self.bag, self.topic);
+                self.messages.next().expect("bench topic has messages")
+            }
+        };
+        m.decode_as::<T>().expect("bench input decodes")
+    }
+
+    /// Passes over the next message without decoding it.
+    fn skip(&mut self) {
+        if self.messages.next().is_none() {
+            *self = Stream::new(self.bag, self.topic);
+            self.messages.next();
+        }
+    }
+}
+
+/// Where the bench's wall time went.
+#[derive(Default)]
+struct Stages {
+    /// Reading and decoding the bags' messages (a robot's DDS does this).
+    read: Duration,
+    /// Odometry and the cloud: ground segmentation, grid, regions.
+    lidar: Duration,
+    /// Camera infos, depth and colour into the pipeline (depth free space is off: a LiDAR maps).
+    camera: Duration,
+    /// Decoding the colour frame, YOLOX, localisation, tracking, object nodes.
+    detect: Duration,
+}
+
 fn set_stamp(h: &mut bags::Header, t: u64) {
     h.stamp = Time::from_nanos(t);
 }
@@ -50,8 +103,24 @@ fn status_mb(key: &str) -> f64 {
         .map_or(0.0, |kb| kb / 1024.0)
 }
 
+/// The CPU time this thread has run, from `/proc/thread-self/schedstat` (its first field, ns):
+/// on a core shared with other processes, the wall time overstates what the pipeline needs.
+fn thread_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |ns| ns * 1e-9)
+}
+
 fn peak_rss_mb() -> f64 {
     status_mb("VmHWM:")
+}
+
+/// `/proc/loadavg`'s three load averages.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -69,13 +138,15 @@ fn main() {
         .unwrap_or(20);
     let kitti = Bag::open(shared("bags/kitti_00_000000-000005.mcap")).unwrap();
     let scenes = Bag::open(shared("bags/7scenes_redkitchen_200.mcap")).unwrap();
-    let clouds: Vec<PointCloud2> = all(&kitti, "/velodyne_points");
     let kitti_static: Vec<TfMessage> = all(&kitti, "/tf_static");
-    let colors: Vec<CompressedImage> = all(&scenes, "/camera/color/image_raw/compressed");
-    let depths: Vec<Image> = all(&scenes, "/camera/depth/image_raw");
-    let color_info: Vec<CameraInfo> = all(&scenes, "/camera/color/camera_info");
-    let depth_info: Vec<CameraInfo> = all(&scenes, "/camera/depth/camera_info");
-    let odom: Vec<Odometry> = all(&scenes, "/odom");
+    // Every sensor message is read from its bag when the bench's clock reaches it, as a
+    // robot's messages arrive: nothing but the static transforms is held ahead.
+    let mut clouds = Stream::new(&kitti, "/velodyne_points");
+    let mut colors = Stream::new(&scenes, "/camera/color/image_raw/compressed");
+    let mut depths = Stream::new(&scenes, "/camera/depth/image_raw");
+    let mut color_info = Stream::new(&scenes, "/camera/color/camera_info");
+    let mut depth_info = Stream::new(&scenes, "/camera/depth/camera_info");
+    let mut odom = Stream::new(&scenes, "/odom");
     let scene_static: Vec<TfMessage> = all(&scenes, "/tf_static");
     // KITTI's sensor tree hangs under its own base frame; the camera bag's robot is base_link.
     let mut tf_static = kitti_static[0].clone();
@@ -87,7 +158,11 @@ fn main() {
     tf_static
         .transforms
         .extend(scene_static[0].transforms.iter().cloned());
-    let points = clouds[0].point_count();
+    let first_jpeg: Vec<u8> = Stream::new(&scenes, "/camera/color/image_raw/compressed")
+        .next::<CompressedImage>()
+        .data
+        .to_vec();
+    let mut points = 0;
 
     let dir = shared("models/yolox");
     let mut yolox = Yolox::from_dir(
@@ -113,31 +188,47 @@ fn main() {
     let ticks = seconds * 10;
     // Poses first for every tick (as TF arrives ahead of the sensors on a robot).
     pipeline.push("/tf_static", t0, SensorMessage::TfStatic(tf_static));
-    // What the bench itself holds before the first message: every input frame decoded from
-    // the bags (200 depth images alone are 123 MB), the detector's session.
+    // What the bench itself holds before the first message: the detector's session, the
+    // ONNX Runtime library, the two bags' maps (pages are resident once read).
     let held_mb = status_mb("VmRSS:");
     let started = Instant::now();
+    let cpu0 = thread_cpu_s();
     let mut latencies = Vec::new();
     let mut detect_ms = Vec::new();
+    let mut stage = Stages::default();
     let mut object_batches = 0usize;
     for k in 0..ticks {
         let t = t0 + k * tick;
-        let i = k as usize % odom.len();
-        let mut o = odom[i].clone();
+        // The bag is 10 Hz like the LiDAR; the 5 Hz camera takes every other frame of it.
+        let s0 = Instant::now();
+        let mut o: Odometry = odom.next();
         set_stamp(&mut o.header, t);
-        pipeline.push("/odom", t, SensorMessage::Odometry(o));
-        let mut c = clouds[k as usize % clouds.len()].clone();
+        let mut c: PointCloud2 = clouds.next();
         set_stamp(&mut c.header, t);
-        pipeline.push("/velodyne_points", t, SensorMessage::PointCloud(c));
-        if k % 2 == 0 {
-            let mut ci = color_info[i].clone();
+        points = c.point_count();
+        let camera = if k % 2 == 0 {
+            let mut ci: CameraInfo = color_info.next();
             set_stamp(&mut ci.header, t);
-            let mut di = depth_info[i].clone();
+            let mut di: CameraInfo = depth_info.next();
             set_stamp(&mut di.header, t);
-            let mut d = depths[i].clone();
+            let mut d: Image = depths.next();
             set_stamp(&mut d.header, t);
-            let mut col = colors[i].clone();
+            let mut col: CompressedImage = colors.next();
             set_stamp(&mut col.header, t);
+            Some((ci, di, d, col))
+        } else {
+            for s in [&mut color_info, &mut depth_info, &mut depths, &mut colors] {
+                s.skip();
+            }
+            None
+        };
+        let s1 = Instant::now();
+        stage.read += s1 - s0;
+        pipeline.push("/odom", t, SensorMessage::Odometry(o));
+        pipeline.push("/velodyne_points", t, SensorMessage::PointCloud(c));
+        let s2 = Instant::now();
+        stage.lidar += s2 - s1;
+        if let Some((ci, di, d, col)) = camera {
             let arrived = Instant::now();
             pipeline.push("/camera/color/camera_info", t, SensorMessage::ColorInfo(ci));
             pipeline.push("/camera/depth/camera_info", t, SensorMessage::DepthInfo(di));
@@ -148,7 +239,9 @@ fn main() {
                 SensorMessage::ColorCompressed(col),
             );
             let d0 = Instant::now();
+            stage.camera += d0 - arrived;
             let out = pipeline.detect_now(&mut yolox as &mut dyn Detector, &opts);
+            stage.detect += d0.elapsed();
             detect_ms.push(d0.elapsed().as_secs_f64() * 1e3);
             if !out.batches.is_empty() {
                 object_batches += 1;
@@ -158,6 +251,7 @@ fn main() {
     }
     let out = pipeline.finish(t0 + ticks * tick);
     let wall = started.elapsed().as_secs_f64();
+    let cpu = thread_cpu_s() - cpu0;
     let rss = peak_rss_mb();
     let bag_s = ticks as f64 * 0.1;
     let p95 = percentile(&mut latencies.clone(), 0.95);
@@ -166,7 +260,7 @@ fn main() {
 
     // YOLOX alone on one frame, Rust and Python, same process tree and core.
     let jpeg = std::env::temp_dir().join("onboard_bench_frame.jpg");
-    std::fs::write(&jpeg, &colors[0].data).unwrap();
+    std::fs::write(&jpeg, &first_jpeg).unwrap();
     let img = models::imaging::load_image(&jpeg).unwrap();
     let n = 30;
     let idx: Vec<usize> = labels
@@ -209,13 +303,25 @@ fn main() {
         bag_s / wall
     );
     println!(
-        "  peak RSS {rss:.0} MB (goal ≤ 300); {held_mb:.0} MB of it before the first message (the bench's inputs in memory, the detector), the pipeline's growth {:.0} MB",
+        "  cpu {cpu:.2} s on this thread → {:.2}× real time per CPU second (the core is shared: load {})",
+        bag_s / cpu,
+        load_average()
+    );
+    println!(
+        "  peak RSS {rss:.0} MB (goal ≤ 300); {held_mb:.0} MB of it before the first message (the detector's session, ONNX Runtime, the bags' maps), the pipeline's growth {:.0} MB",
         rss - held_mb
     );
     println!(
         "  image → object delta latency p50 {p50:.0} ms, p95 {p95:.0} ms (goal ≤ 250); {object_batches} frames produced object batches"
     );
     println!("  detector step (decode + YOLOX + localise + track) median {frame_ms:.1} ms");
+    println!(
+        "  wall by stage: reading the bags {:.2} s, odometry + cloud {:.2} s, camera messages {:.2} s, detection {:.2} s",
+        stage.read.as_secs_f64(),
+        stage.lidar.as_secs_f64(),
+        stage.camera.as_secs_f64(),
+        stage.detect.as_secs_f64()
+    );
     match py_ms {
         Some(p) => println!(
             "  YOLOX frame (640x480, pre + inference + post): rust {rust_ms:.1} ms, python onnxruntime {p:.1} ms, ratio {:.2} (goal ≤ 1.1)",

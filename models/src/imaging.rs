@@ -123,27 +123,43 @@ pub fn resize_bilinear(img: &RgbImage, w: u32, h: u32) -> RgbImage {
     let ys = axis_taps(img.height(), h);
     let src = img.as_raw();
     let stride = img.width() as usize * 3;
+    let row_of = |sy: usize| &src[sy * stride..(sy + 1) * stride];
     let mut out = vec![0u8; w as usize * h as usize * 3];
-    let mut row0 = vec![0f32; w as usize * 3];
-    let mut row1 = vec![0f32; w as usize * 3];
+    // The two source rows of the current output row, resized across; an output row whose
+    // source rows the previous one used takes them over instead of resizing them again.
+    let mut rows = [vec![0f32; w as usize * 3], vec![0f32; w as usize * 3]];
+    let mut have = [usize::MAX; 2];
     for (y, &(y0, y1, wy)) in ys.iter().enumerate() {
-        for (rowbuf, sy) in [(&mut row0, y0), (&mut row1, y1)] {
-            let r = &src[sy * stride..(sy + 1) * stride];
-            for (x, &(x0, x1, wx)) in xs.iter().enumerate() {
-                for c in 0..3 {
-                    let a = r[x0 * 3 + c] as f32;
-                    let b = r[x1 * 3 + c] as f32;
-                    rowbuf[x * 3 + c] = a + (b - a) * wx;
-                }
+        if have[0] != y0 && have[1] == y0 {
+            rows.swap(0, 1);
+            have.swap(0, 1);
+        }
+        for (k, sy) in [(0, y0), (1, y1)] {
+            if have[k] != sy {
+                resize_row(row_of(sy), &xs, &mut rows[k]);
+                have[k] = sy;
             }
         }
         let o = &mut out[y * w as usize * 3..(y + 1) * w as usize * 3];
-        for i in 0..o.len() {
-            let v = row0[i] + (row1[i] - row0[i]) * wy;
-            o[i] = (v + 0.5).floor().clamp(0.0, 255.0) as u8;
+        for ((o, &r0), &r1) in o.iter_mut().zip(&rows[0]).zip(&rows[1]) {
+            let v = r0 + (r1 - r0) * wy;
+            // `v` lies in 0..=255 (a convex combination of bytes), so the float-to-int cast
+            // (truncating, saturating at 255) is `floor(v + 0.5)` clamped to the byte range.
+            *o = (v + 0.5) as u8;
         }
     }
     RgbImage::from_raw(w, h, out).expect("buffer sized for dimensions")
+}
+
+/// One source row resized across to `xs.len()` pixels (interleaved RGB, unrounded).
+fn resize_row(row: &[u8], xs: &[(usize, usize, f32)], out: &mut [f32]) {
+    for (o, &(x0, x1, wx)) in out.chunks_exact_mut(3).zip(xs) {
+        let (a, b) = (&row[x0 * 3..x0 * 3 + 3], &row[x1 * 3..x1 * 3 + 3]);
+        for c in 0..3 {
+            let (a, b) = (a[c] as f32, b[c] as f32);
+            o[c] = a + (b - a) * wx;
+        }
+    }
 }
 
 /// Channel order of a planar tensor.
@@ -262,6 +278,42 @@ mod tests {
         let (r, lb) = letterbox(&RgbImage::new(1242, 375), 416, 416);
         assert_eq!((r.width(), r.height()), (416, 125));
         assert!((lb.ratio - 416.0 / 1242.0).abs() < 1e-6);
+    }
+
+    /// Bilinear resizing pixel by pixel: both source rows across, then down, rounded.
+    fn resize_reference(img: &RgbImage, w: u32, h: u32) -> RgbImage {
+        let (xs, ys) = (axis_taps(img.width(), w), axis_taps(img.height(), h));
+        RgbImage::from_fn(w, h, |x, y| {
+            let (x0, x1, wx) = xs[x as usize];
+            let (y0, y1, wy) = ys[y as usize];
+            let across = |sy: usize, c: usize| {
+                let a = img.get_pixel(x0 as u32, sy as u32).0[c] as f32;
+                let b = img.get_pixel(x1 as u32, sy as u32).0[c] as f32;
+                a + (b - a) * wx
+            };
+            image::Rgb(std::array::from_fn(|c| {
+                let (r0, r1) = (across(y0, c), across(y1, c));
+                (r0 + (r1 - r0) * wy + 0.5).floor().clamp(0.0, 255.0) as u8
+            }))
+        })
+    }
+
+    #[test]
+    fn resize_equals_the_pixel_by_pixel_formula() {
+        let mut seed = 12345u32;
+        let img = RgbImage::from_fn(64, 48, |_, _| {
+            image::Rgb(std::array::from_fn(|_| {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (seed >> 24) as u8
+            }))
+        });
+        for (w, h) in [(41, 31), (64, 20), (100, 77), (7, 48), (1, 1), (128, 96)] {
+            assert_eq!(
+                resize_bilinear(&img, w, h),
+                resize_reference(&img, w, h),
+                "{w}x{h}"
+            );
+        }
     }
 
     #[test]

@@ -916,6 +916,9 @@ enum ScanInput {
 
 /// `x y z` of every point of a cloud (non-finite ones kept: the mapper counts them).
 pub fn cloud_points(msg: &PointCloud2) -> Result<Vec<[f32; 3]>, String> {
+    if let Some(points) = float32_xyz(msg) {
+        return Ok(points);
+    }
     let table = msg.points().map_err(|e| e.to_string())?;
     let (Some(x), Some(y), Some(z)) = (table.index("x"), table.index("y"), table.index("z")) else {
         return Err(format!("fields are {:?}, without x y z", table.names));
@@ -926,6 +929,41 @@ pub fn cloud_points(msg: &PointCloud2) -> Result<Vec<[f32; 3]>, String> {
         .chunks_exact(k)
         .map(|r| [r[x] as f32, r[y] as f32, r[z] as f32])
         .collect())
+}
+
+/// `x y z` read straight from the bytes when they are little-endian `FLOAT32` fields of one
+/// element that fit the point and the data holds every row (what LiDAR drivers publish);
+/// `None` for any other layout, which the general field decoder then reads or rejects.
+fn float32_xyz(msg: &PointCloud2) -> Option<Vec<[f32; 3]>> {
+    const FLOAT32: u8 = 7;
+    let step = msg.point_step as usize;
+    let offset = |name: &str| {
+        let f = msg.fields.iter().find(|f| f.name == name)?;
+        let off = f.offset as usize;
+        (f.datatype == FLOAT32 && f.count <= 1 && off + 4 <= step).then_some(off)
+    };
+    let (x, y, z) = (offset("x")?, offset("y")?, offset("z")?);
+    let (h, w) = (msg.height as usize, msg.width as usize);
+    let row_step = msg.row_step as usize;
+    if msg.is_bigendian || step == 0 || (h > 1 && row_step < w * step) {
+        return None;
+    }
+    if h * w == 0 {
+        return Some(Vec::new());
+    }
+    if msg.data.len() < (h - 1) * row_step + w * step {
+        return None;
+    }
+    let read = |p: &[u8], o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
+    let mut out = Vec::with_capacity(h * w);
+    for r in 0..h {
+        let row = &msg.data[r * row_step..r * row_step + w * step];
+        out.extend(
+            row.chunks_exact(step)
+                .map(|p| [read(p, x), read(p, y), read(p, z)]),
+        );
+    }
+    Some(out)
 }
 
 /// The summary name of a mapper warning.
@@ -951,5 +989,89 @@ pub(crate) fn to_pose(iso: &Isometry3<f64>) -> models::localize::Pose {
             [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
         ],
         translation: [t.x, t.y, t.z],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bags::PointField;
+
+    /// A 2-row cloud of `fields` (name, offset, datatype) with padded points and rows.
+    fn cloud(fields: &[(&str, u32, u8)], point_step: u32, big: bool) -> PointCloud2 {
+        let (h, w) = (2u32, 3u32);
+        let row_step = w * point_step + 5;
+        let mut data = vec![0u8; (h * row_step) as usize];
+        for r in 0..h {
+            for i in 0..w {
+                for (k, &(_, off, dt)) in fields.iter().enumerate() {
+                    let v = (r * 10 + i) as f64 + 0.25 * k as f64 - 3.0;
+                    let at = (r * row_step + i * point_step + off) as usize;
+                    let bytes: Vec<u8> = match (dt, big) {
+                        (7, false) => (v as f32).to_le_bytes().into(),
+                        (7, true) => (v as f32).to_be_bytes().into(),
+                        (8, false) => v.to_le_bytes().into(),
+                        _ => v.to_be_bytes().into(),
+                    };
+                    data[at..at + bytes.len()].copy_from_slice(&bytes);
+                }
+            }
+        }
+        PointCloud2 {
+            height: h,
+            width: w,
+            fields: fields
+                .iter()
+                .map(|&(name, offset, datatype)| PointField {
+                    name: name.into(),
+                    offset,
+                    datatype,
+                    count: 1,
+                })
+                .collect(),
+            is_bigendian: big,
+            point_step,
+            row_step,
+            data: data.into(),
+            ..Default::default()
+        }
+    }
+
+    /// What the general field decoder gives.
+    fn decoded(c: &PointCloud2) -> Vec<[f32; 3]> {
+        let t = c.points().unwrap();
+        let (x, y, z) = (
+            t.index("x").unwrap(),
+            t.index("y").unwrap(),
+            t.index("z").unwrap(),
+        );
+        t.values
+            .chunks_exact(t.names.len())
+            .map(|r| [r[x] as f32, r[y] as f32, r[z] as f32])
+            .collect()
+    }
+
+    #[test]
+    fn float32_clouds_read_directly_equal_the_general_decoder() {
+        let lidar = [("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("intensity", 16, 7)];
+        let c = cloud(&lidar, 32, false);
+        assert!(float32_xyz(&c).is_some());
+        assert_eq!(cloud_points(&c).unwrap(), decoded(&c));
+        let shuffled = [("z", 0, 7), ("intensity", 4, 7), ("x", 8, 7), ("y", 12, 7)];
+        let c = cloud(&shuffled, 16, false);
+        assert_eq!(cloud_points(&c).unwrap(), decoded(&c));
+        // Other layouts take the general decoder.
+        for c in [
+            cloud(&lidar, 32, true),
+            cloud(&[("x", 0, 8), ("y", 8, 8), ("z", 16, 8)], 24, false),
+        ] {
+            assert!(float32_xyz(&c).is_none());
+            assert_eq!(cloud_points(&c).unwrap(), decoded(&c));
+        }
+        // Short data is the decoder's error, not a panic.
+        let mut c = cloud(&lidar, 32, false);
+        c.data = c.data.slice(..40);
+        assert!(float32_xyz(&c).is_none());
+        assert!(cloud_points(&c).is_err());
     }
 }
