@@ -512,38 +512,23 @@ pub fn distance_transform(state: &[CellState], w: usize, h: usize, cell: f64) ->
 mod tests {
     use super::*;
 
-    // The transform as this module computed it before it moved to the `raster` crate, kept
-    // as the oracle that the clearances (and so the maps) did not change.
-    fn previous(state: &[CellState], w: usize, h: usize, cell: f64) -> Vec<f32> {
-        const INF: f32 = 1e20;
-        let mut f: Vec<f32> = state
-            .iter()
-            .map(|s| if *s == CellState::Occupied { 0.0 } else { INF })
+    // The transform by its definition: every cell against every occupied cell. Squared
+    // distances between cells are integers, exact in f32 at these sizes, so the result must
+    // equal the fast transform bit for bit.
+    fn brute_force(state: &[CellState], w: usize, h: usize, cell: f64) -> Vec<f32> {
+        let occupied: Vec<(usize, usize)> = (0..w * h)
+            .filter(|&i| state[i] == CellState::Occupied)
+            .map(|i| (i % w, i / w))
             .collect();
-        let n = w.max(h);
-        let mut d = vec![0f32; n];
-        let mut v = vec![0usize; n];
-        let mut z = vec![0f32; n + 1];
-        let mut line = vec![0f32; n];
-        // Columns then rows.
-        for x in 0..w {
-            for y in 0..h {
-                line[y] = f[y * w + x];
-            }
-            previous_dt1(&line[..h], &mut d[..h], &mut v, &mut z, INF);
-            for y in 0..h {
-                f[y * w + x] = d[y];
-            }
-        }
-        for y in 0..h {
-            line[..w].copy_from_slice(&f[y * w..(y + 1) * w]);
-            previous_dt1(&line[..w], &mut d[..w], &mut v, &mut z, INF);
-            f[y * w..(y + 1) * w].copy_from_slice(&d[..w]);
-        }
         let c = cell as f32;
-        f.iter()
-            .map(|&d2| {
-                if d2 >= INF / 2.0 {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let d2 = occupied
+                    .iter()
+                    .map(|&(ox, oy)| (x.abs_diff(ox).pow(2) + y.abs_diff(oy).pow(2)) as f32)
+                    .fold(f32::INFINITY, f32::min);
+                if d2.is_infinite() {
                     f32::INFINITY
                 } else {
                     (d2.sqrt() * c - 0.5 * c).max(0.0)
@@ -552,62 +537,8 @@ mod tests {
             .collect()
     }
 
-    /// One line of the squared distance transform: `d[q] = min_p (q - p)² + f[p]` over the
-    /// finite sources `p` (`f[p] < inf / 2`; the others can never be nearest); all `inf` when the
-    /// line has none.
-    fn previous_dt1(f: &[f32], d: &mut [f32], v: &mut [usize], z: &mut [f32], inf: f32) {
-        let n = f.len();
-        let mut k = usize::MAX;
-        for q in 0..n {
-            if f[q] >= inf / 2.0 {
-                continue;
-            }
-            if k == usize::MAX {
-                k = 0;
-                v[0] = q;
-                z[0] = f32::NEG_INFINITY;
-                z[1] = f32::INFINITY;
-                continue;
-            }
-            let fq = f[q] + (q * q) as f32;
-            loop {
-                let p = v[k];
-                let s = (fq - (f[p] + (p * p) as f32)) / (2.0 * (q as f32 - p as f32));
-                if s <= z[k] && k > 0 {
-                    k -= 1;
-                    continue;
-                }
-                if s <= z[k] {
-                    // k == 0: replace the first parabola.
-                    v[0] = q;
-                    z[0] = f32::NEG_INFINITY;
-                    z[1] = f32::INFINITY;
-                    break;
-                }
-                k += 1;
-                v[k] = q;
-                z[k] = s;
-                z[k + 1] = f32::INFINITY;
-                break;
-            }
-        }
-        if k == usize::MAX {
-            d[..n].fill(inf);
-            return;
-        }
-        k = 0;
-        for (q, dq) in d.iter_mut().enumerate().take(n) {
-            while z[k + 1] < q as f32 {
-                k += 1;
-            }
-            let p = v[k];
-            let diff = q as f32 - p as f32;
-            *dq = diff * diff + f[p];
-        }
-    }
-
     #[test]
-    fn distance_transform_equals_the_previous_one_bit_for_bit() {
+    fn distance_transform_equals_the_brute_force_one_bit_for_bit() {
         let mut s = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = move || {
             s ^= s << 13;
@@ -628,7 +559,7 @@ mod tests {
             let cell = [0.05, 0.1, 0.25][case % 3];
             let (new, old) = (
                 distance_transform(&state, w, h, cell),
-                previous(&state, w, h, cell),
+                brute_force(&state, w, h, cell),
             );
             let same = new
                 .iter()
