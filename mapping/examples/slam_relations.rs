@@ -80,7 +80,7 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf, params: SlamParams) -> Resu
     let elapsed = started.elapsed().as_secs_f64();
     let st = slam.stats();
     eprintln!(
-        "slam: {} scans, {} keyframes, {} submaps, {} matched; closures: {} searches, {} found, {} rejected by agreement, {} degenerate, {} inconsistent, {} accepted ({} wide-window ones set aside, {} confirmed, {} unconfirmed); {} optimisations; {:.1} s ({:.0}x real time), {:.1} MB held",
+        "slam: {} scans, {} keyframes, {} submaps, {} matched; closures: {} searches, {} found, {} rejected by agreement, {} degenerate, {} ambiguous, {} inconsistent, {} accepted ({} wide-window ones set aside, {} confirmed, {} unconfirmed); {} optimisations; {:.1} s ({:.0}x real time), {:.1} MB held",
         st.scans,
         st.keyframes,
         st.submaps,
@@ -89,6 +89,7 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf, params: SlamParams) -> Resu
         st.found,
         st.rejected_agreement,
         st.rejected_degenerate,
+        st.rejected_ambiguous,
         st.rejected_inconsistent,
         st.accepted,
         st.pending,
@@ -123,11 +124,11 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf, params: SlamParams) -> Resu
     std::fs::write(&points, text).with_context(|| format!("writing {}", points.display()))?;
     let closures = out.with_extension("closures.csv");
     let mut text = String::from(
-        "stamp,anchor_stamp,keyframe,submap,score,agreement,constraint,correction_m,accepted,error\n",
+        "stamp,anchor_stamp,keyframe,submap,score,agreement,constraint,correction_m,window_m,alternative,graph_distance_m,rel_x,rel_y,rel_yaw,accepted,outcome,error\n",
     );
     for c in slam.closures() {
         text.push_str(&format!(
-            "{:.3},{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{},{:.2}\n",
+            "{:.3},{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.2},{:.3},{:.1},{:.4},{:.4},{:.5},{},{:?},{:.2}\n",
             c.stamp,
             slam.keyframes()[c.anchor].stamp,
             c.keyframe,
@@ -136,7 +137,14 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf, params: SlamParams) -> Resu
             c.agreement,
             c.constraint,
             c.correction_m,
+            c.window_m,
+            c.alternative,
+            c.graph_distance_m,
+            c.relative[0],
+            c.relative[1],
+            c.relative[2],
             c.accepted,
+            c.outcome,
             c.error
         ));
     }

@@ -1,7 +1,9 @@
 //! 2D SLAM (`mapping::ugv::slam`) on a simulated corridor loop driven with biased odometry
-//! (deterministic, no data needed): the loop closes, and closures from scans that were not
-//! taken where the robot is are not added; and on the real aces.mcap against the Freiburg
-//! benchmark's relations (the whole bag, in release with `--ignored`).
+//! (deterministic, no data needed): the loop closes, closures from scans that were not
+//! taken where the robot is are not added (an alias that several scans agree on included,
+//! while the revisit's wide-window closure is), and the mapper's regions follow the closure
+//! (the second lap adds none, and the batches rebuild the map); and on the real aces.mcap
+//! against the Freiburg benchmark's relations (the whole bag, in release with `--ignored`).
 
 mod common;
 
@@ -317,8 +319,7 @@ fn aces_relations() -> Option<Vec<Relation>> {
 }
 
 /// The benchmark's goal is published 2D SLAM's 0.06 m and 1°; this SLAM reaches about
-/// 0.07 m and 0.4° (one junction loop stays about 2 m open), so the translation bound is
-/// 0.1 m.
+/// 0.047 m and 0.38°.
 #[test]
 #[ignore = "whole bag: run in release with --ignored"]
 fn aces_relations_through_the_mapper() {
@@ -337,6 +338,150 @@ fn aces_relations_through_the_mapper() {
         m.slam_stats()
     );
     assert!(s.used > 1200);
-    assert!(t.mean <= 0.1, "{t:?}");
+    assert!(t.mean <= 0.06, "{t:?}");
     assert!(r.mean <= 1.0, "{r:?}");
+}
+
+#[test]
+fn an_alias_among_the_revisit_is_outvoted_and_the_wide_closure_is_kept() {
+    // As the second lap starts (where the loop first closes with a wide window), eight
+    // consecutive scans come from 2.2 m further along the corridor: their closures agree
+    // with each other (one alias over 0.8 m of driving) but not with the revisit's other
+    // closures, which agree over more than a metre: those are added, the alias is not.
+    let walls = world();
+    let truth = drive();
+    let odom = odometry(&truth);
+    let lap = truth.len() / 2;
+    let kidnapped = lap + 6..lap + 14;
+    let mut slam = Slam2d::new(SlamParams::default()).unwrap();
+    let mut wrong = Vec::new();
+    let mut locals = Vec::new();
+    for (k, (t, o)) in truth.iter().zip(&odom).enumerate() {
+        let seen = if kidnapped.contains(&k) {
+            t.compose(&Pose2::new(2.2, 0.0, 0.0))
+        } else {
+            *t
+        };
+        let u = slam
+            .add_scan(k as f64 * 0.2, Some(*o), &points(&scan(&walls, &seen, k)))
+            .unwrap();
+        if kidnapped.contains(&k)
+            && let Some(id) = u.keyframe
+        {
+            wrong.push(id);
+        }
+        locals.push((k as f64 * 0.2, u.local));
+    }
+    let st = *slam.stats();
+    let last = truth.len() - 1;
+    let end = slam.optimized_pose(locals[last].0, &locals[last].1);
+    let err = end.dist(&truth[last]);
+    for c in slam.closures() {
+        eprintln!(
+            "closure kf {} sm {} window {:.2} correction {:.2} alternative {:.2} {:?}",
+            c.keyframe, c.submap, c.window_m, c.correction_m, c.alternative, c.outcome
+        );
+    }
+    eprintln!("kidnapped keyframes {wrong:?}; end error {err:.3} m; {st:?}");
+    let trust = SlamParams::default().loop_trust_window;
+    assert!(!wrong.is_empty(), "{wrong:?}");
+    // The alias was searched and matched: the checks had something to reject.
+    assert!(
+        slam.closures().iter().any(|c| wrong.contains(&c.keyframe)),
+        "no closure of a kidnapped keyframe passed the scan checks: {wrong:?}"
+    );
+    for c in slam.closures().iter().filter(|c| c.accepted) {
+        assert!(
+            !wrong.contains(&c.keyframe),
+            "a closure of a scan taken elsewhere was added: {c:?}"
+        );
+    }
+    assert!(
+        slam.closures()
+            .iter()
+            .any(|c| c.accepted && c.window_m > trust),
+        "no wide-window closure was accepted: {st:?}"
+    );
+    assert!(err < 0.15, "{err}");
+}
+
+/// Runs the mapper (with SLAM, or with neither SLAM nor scan matching) over the corridor's
+/// two laps with the biased odometry; returns it, the map the emitted batches build on an
+/// empty map, and the stamp where the second lap starts.
+fn map_corridor(slam: bool) -> (UgvMapper, semantic_map::SemanticMap, f64) {
+    let walls = world();
+    let truth = drive();
+    let odom = odometry(&truth);
+    let mut m = UgvMapper::new(jackal(false)).unwrap();
+    if slam {
+        m.enable_slam(SlamParams::default()).unwrap();
+    }
+    let mut replica = semantic_map::SemanticMap::new();
+    let mut last = 0.0;
+    for (k, (t, o)) in truth.iter().zip(&odom).enumerate() {
+        last = k as f64 * 0.2;
+        let ranges = scan(&walls, t, k);
+        let w = m.add_scan(
+            last,
+            &o.to_isometry(),
+            ScanData::Planar {
+                angle_min: -std::f32::consts::FRAC_PI_2,
+                angle_increment: 1f32.to_radians(),
+                range_min: 0.05,
+                range_max: 30.0,
+                ranges: &ranges,
+            },
+        );
+        assert!(w.is_empty(), "scan {k}: {w:?}");
+        if let Some(b) = m.poll(last).unwrap() {
+            replica.apply(&b).unwrap();
+        }
+    }
+    if let Some(b) = m.finish(last + 0.2).unwrap() {
+        replica.apply(&b).unwrap();
+    }
+    (m, replica, (truth.len() / 2) as f64 * 0.2)
+}
+
+#[test]
+fn regions_follow_the_loop_closure_and_the_second_lap_does_not_double_them() {
+    let (m, replica, lap) = map_corridor(true);
+    assert_eq!(&replica, m.map(), "the batches rebuild the mapper's map");
+    let regions: Vec<(f64, f64, f64)> = m
+        .map()
+        .regions()
+        .map(|n| (n.position.x, n.position.y, n.first_seen.unwrap_or(0.0)))
+        .collect();
+    let second = regions.iter().filter(|r| r.2 > lap + 5.0).count();
+    let (plain, _, _) = map_corridor(false);
+    let path = |m: &UgvMapper| m.path().iter().map(|s| s.pos).collect::<Vec<_>>();
+    let pos = |rs: &[(f64, f64, f64)]| rs.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>();
+    let plain_regions: Vec<(f64, f64, f64)> = plain
+        .map()
+        .regions()
+        .map(|n| (n.position.x, n.position.y, n.first_seen.unwrap_or(0.0)))
+        .collect();
+    let (n, cells, per) =
+        mapping::ugv::regions::regions_per_visited_cell(&pos(&regions), &path(&m), 5.0);
+    let (pn, pcells, pper) =
+        mapping::ugv::regions::regions_per_visited_cell(&pos(&plain_regions), &path(&plain), 5.0);
+    eprintln!(
+        "SLAM: {n} regions ({second} placed on the second lap), {cells} cells, {per:.2} per cell, \
+         {} merged; odometry alone: {pn} regions, {pcells} cells, {pper:.2} per cell",
+        m.stats().merged
+    );
+    // The first lap's chain serves the second: at most a couple of regions are new.
+    assert!(second <= 2, "{second} regions placed on the second lap");
+    // No two regions of different laps stand within 0.9 spacing of each other.
+    let spacing = m.profile().node_spacing;
+    for a in &regions {
+        for b in &regions {
+            let d = (a.0 - b.0).hypot(a.1 - b.1);
+            assert!(
+                (a.2 - b.2).abs() < 30.0 || d >= 0.9 * spacing,
+                "regions at {a:?} and {b:?} ({d:.2} m apart) double each other"
+            );
+        }
+    }
+    assert!(per < pper, "{per} vs odometry alone {pper}");
 }

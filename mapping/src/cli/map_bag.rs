@@ -886,12 +886,15 @@ fn summarise(
         "nodes_moved": st.moved,
         "nodes_removed": st.removed,
         "islands_removed": st.islands_removed,
+        "regions_merged": st.merged,
+        "relocations": st.relocations,
         "graph_updates": st.updates,
         "ground_fraction": if st.cloud_points > 0 { st.ground_points as f64 / st.cloud_points as f64 } else { 0.0 },
         "evaluation": ev,
         "loop_closures": {
             "found": mapper.loop_closures().len(),
             "accepted": mapper.loop_closures().iter().filter(|c| c.accepted).count(),
+            "by_outcome": closure_outcomes(mapper.loop_closures()),
         },
         "slam": slam_summary(mapper),
     });
@@ -1007,4 +1010,15 @@ fn wire_len(batch: &semantic_map::DeltaBatch) -> usize {
         subtask: None,
     }))
     .len()
+}
+
+/// How many closures ended each way (`accepted`, `inconsistent`, `unconfirmed`, `ambiguous`).
+fn closure_outcomes(closures: &[mapping::ugv::slam::LoopClosure]) -> serde_json::Value {
+    let mut counts = serde_json::Map::new();
+    for c in closures {
+        let key = c.outcome.name();
+        let n = counts.get(key).and_then(|v| v.as_u64()).unwrap_or(0);
+        counts.insert(key.to_owned(), (n + 1).into());
+    }
+    counts.into()
 }

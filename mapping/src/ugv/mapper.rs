@@ -233,6 +233,9 @@ struct Field {
     max: f64,
 }
 
+/// After a relocation, nodes of different visits closer than this many spacings merge.
+const REVISIT_MERGE: f64 = 0.9;
+
 const BINS: usize = 1440;
 /// A path sample at least this old (s) ...
 const REVISIT_AGE: f64 = 60.0;
@@ -693,24 +696,37 @@ impl UgvMapper {
         let view = self.grid.view(lo, w, h);
         let p = self.placement();
         let mut st = super::regions::UpdateStats::default();
-        let merged = self
+        let mut merged = self
             .graph
             .merge_close(&view, 0.5 * p.spacing, 0.5 * p.radius, &mut st);
-        self.stats.merged += merged.len();
+        merged.extend(self.graph.merge_revisits(
+            &view,
+            REVISIT_MERGE * p.spacing,
+            0.5 * p.radius,
+            &mut st,
+        ));
+        self.follow_merges(&merged);
         let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
         self.graph.check(&view, &ids, &p, true, &mut st);
         self.stats.removed += st.removed;
-        if let Some(id) = self.robot_node {
-            if let Some(&(keep, _)) = merged.iter().find(|(_, gone)| *gone == id) {
-                self.robot_node = Some(keep);
+        if let Some(id) = self.robot_node
+            && !self.graph.nodes().contains_key(&id)
+        {
+            self.robot_node = None;
+        }
+    }
+
+    /// Counts the `(kept, removed)` merges and moves the robot's node along them (in order:
+    /// a kept node may itself have merged later).
+    fn follow_merges(&mut self, merged: &[(u32, u32)]) {
+        self.stats.merged += merged.len();
+        if let Some(mut now) = self.robot_node {
+            for &(keep, gone) in merged {
+                if gone == now {
+                    now = keep;
+                }
             }
-            if !self
-                .graph
-                .nodes()
-                .contains_key(&self.robot_node.unwrap_or(id))
-            {
-                self.robot_node = None;
-            }
+            self.robot_node = Some(now);
         }
     }
 
@@ -1064,9 +1080,19 @@ impl UgvMapper {
             return;
         }
         let view = self.grid.view(lo, w, h);
-        let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
         let mut st = super::regions::UpdateStats::default();
         let p = self.placement();
+        if self.slam.is_some() {
+            // Visits placed after the last relocation may double older nodes too.
+            let merged = self.graph.merge_revisits(
+                &view,
+                REVISIT_MERGE * p.spacing,
+                0.5 * p.radius,
+                &mut st,
+            );
+            self.follow_merges(&merged);
+        }
+        let ids: Vec<u32> = self.graph.nodes().keys().copied().collect();
         // Checked at the published positions (1 cm), so "no edge crosses an occupied cell"
         // holds for the map as sent, and driven edges may then keep no clearance at all.
         self.graph.round_positions(100.0);

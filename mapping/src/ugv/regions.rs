@@ -309,6 +309,34 @@ impl RegionGraph {
         clearance: f64,
         st: &mut UpdateStats,
     ) -> Vec<(u32, u32)> {
+        self.merge_within(view, radius, clearance, 0.0, st)
+    }
+
+    /// Merges, as [`RegionGraph::merge_close`] does, the nodes placed on different visits
+    /// (at least `EXPLORED_AGE` apart) that lie closer than `radius`: placement keeps nodes
+    /// of one visit about a spacing apart, so a node of a later visit that close to an older
+    /// one doubles it — the later visit was placed against a map that a loop closure has
+    /// since corrected (a revisited corridor's second chain).
+    pub fn merge_revisits(
+        &mut self,
+        view: &LocalView,
+        radius: f64,
+        clearance: f64,
+        st: &mut UpdateStats,
+    ) -> Vec<(u32, u32)> {
+        self.merge_within(view, radius, clearance, EXPLORED_AGE, st)
+    }
+
+    /// Merges nodes closer than `radius`, placed at least `age_gap` s apart, whose segment
+    /// keeps `clearance` (see [`RegionGraph::merge_close`]).
+    fn merge_within(
+        &mut self,
+        view: &LocalView,
+        radius: f64,
+        clearance: f64,
+        age_gap: f64,
+        st: &mut UpdateStats,
+    ) -> Vec<(u32, u32)> {
         let mut merged = Vec::new();
         let ids: Vec<u32> = self.nodes.keys().copied().collect();
         for id in ids {
@@ -320,7 +348,10 @@ impl RegionGraph {
                 .into_iter()
                 .filter(|&(o, _)| o != id)
                 .map(|(o, _)| self.nodes[&o])
-                .find(|o| view.segment_clear(me.pos, o.pos, clearance, false));
+                .find(|o| {
+                    (o.first_seen - me.first_seen).abs() >= age_gap
+                        && view.segment_clear(me.pos, o.pos, clearance, false)
+                });
             let Some(other) = partner else {
                 continue;
             };
@@ -1006,4 +1037,65 @@ pub fn regions_per_visited_cell(
         inside as f64 / visited.len() as f64
     };
     (regions.len(), visited.len(), per)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ugv::grid::OccupancyGrid;
+
+    /// A view of a free 12 × 4 m room (cells of 0.1 m) with a wall across it at x = 8 m.
+    fn room() -> LocalView {
+        let mut g = OccupancyGrid::new(0.1, 64, 64);
+        for y in -20..20 {
+            for x in (-20..100).filter(|&x| x != 80) {
+                g.force_free((x, y), -20);
+            }
+        }
+        // The wall: beams that end on it, until its cells are occupied.
+        for _ in 0..20 {
+            for y in -20..20 {
+                let y = y as f64 * 0.1 + 0.05;
+                g.cast((7.05, y), (8.05, y), true);
+            }
+        }
+        assert_eq!(g.state((80, 0)), crate::ugv::grid::CellState::Occupied);
+        let (lo, hi) = g.bounds().unwrap();
+        g.view(lo, (hi.0 - lo.0 + 1) as usize, (hi.1 - lo.1 + 1) as usize)
+    }
+
+    #[test]
+    fn nodes_of_a_later_visit_merge_into_the_older_ones_they_double() {
+        let view = room();
+        let mut g = RegionGraph::new(2.0);
+        // The first visit: a chain 2 m apart.
+        let a = g.insert((0.0, 0.0), 0.0, true);
+        let b = g.insert((2.0, 0.0), 1.0, true);
+        let c = g.insert((4.0, 0.0), 2.0, true);
+        let w = g.insert((7.5, 0.0), 3.0, true);
+        g.link_driven(a, b);
+        g.link_driven(b, c);
+        // The second visit, placed against a map the loop closure has since corrected.
+        let a2 = g.insert((0.5, 0.3), 100.0, true);
+        let b2 = g.insert((3.0, 0.6), 101.0, true);
+        let far = g.insert((5.0, 1.8), 102.0, false);
+        // Behind the wall, 1 m from `w`: not the same place.
+        let behind = g.insert((8.5, 0.0), 103.0, false);
+        g.link(a2, b2);
+        g.link(b2, far);
+        let mut st = UpdateStats::default();
+        let merged = g.merge_revisits(&view, 1.8, 0.15, &mut st);
+        assert_eq!(merged, vec![(a, a2), (b, b2)], "{:?}", g.nodes());
+        for kept in [far, w, behind] {
+            assert!(g.nodes().contains_key(&kept), "{kept} was merged");
+        }
+        // The kept nodes took the edges of the merged ones.
+        assert!(g.has_edge(b, far), "{:?}", g.edges());
+        assert!(g.has_edge(a, b) && g.has_edge(b, c));
+        // Nodes of one visit never merge, however close.
+        let mut g = RegionGraph::new(2.0);
+        g.insert((0.0, 0.0), 0.0, true);
+        g.insert((1.0, 0.0), 5.0, true);
+        assert!(g.merge_revisits(&view, 1.8, 0.15, &mut st).is_empty());
+    }
 }

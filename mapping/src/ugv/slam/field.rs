@@ -465,6 +465,64 @@ impl Pyramid {
         window_th: f64,
         min_score: f64,
     ) -> Option<(Pose2, f64)> {
+        self.search_excluding(center, points, window_xy, window_th, min_score, None)
+    }
+
+    /// [`Pyramid::search`] over the window less the disk `exclude` (centre x, y and radius,
+    /// m, in the field's frame): the best pose that is a different place from the one at
+    /// the disk's centre, which tells whether a match is unique.
+    pub fn search_excluding(
+        &self,
+        center: &Pose2,
+        points: &[(f64, f64)],
+        window_xy: f64,
+        window_th: f64,
+        min_score: f64,
+        exclude: Option<(f64, f64, f64)>,
+    ) -> Option<(Pose2, f64)> {
+        self.branch_and_bound(
+            center,
+            points,
+            (window_xy, window_th),
+            min_score,
+            exclude,
+            false,
+        )
+    }
+
+    /// Some pose of the window less the disk `exclude` (see [`Pyramid::search_excluding`])
+    /// that scores at least `min_score`, the first the search reaches (not necessarily the
+    /// best): whether another place matches that well, at a fraction of a full search.
+    pub fn any_excluding(
+        &self,
+        center: &Pose2,
+        points: &[(f64, f64)],
+        window_xy: f64,
+        window_th: f64,
+        min_score: f64,
+        exclude: (f64, f64, f64),
+    ) -> Option<(Pose2, f64)> {
+        self.branch_and_bound(
+            center,
+            points,
+            (window_xy, window_th),
+            min_score,
+            Some(exclude),
+            true,
+        )
+    }
+
+    /// The branch and bound of the searches above; `stop_at_first`: stop at the first pose that
+    /// reaches `min_score`.
+    fn branch_and_bound(
+        &self,
+        center: &Pose2,
+        points: &[(f64, f64)],
+        (window_xy, window_th): (f64, f64),
+        min_score: f64,
+        exclude: Option<(f64, f64, f64)>,
+        stop_at_first: bool,
+    ) -> Option<(Pose2, f64)> {
         if points.is_empty() {
             return None;
         }
@@ -501,6 +559,18 @@ impl Pyramid {
         }
         let span = 2 * nxy + 1;
         let n = points.len() as f32;
+        // Whether the offsets [ox, ox + size) × [oy, oy + size) lie wholly in the excluded
+        // disk (its farthest corner inside).
+        let excluded = |ox: i32, oy: i32, size: i32| -> bool {
+            let Some((ex, ey, r)) = exclude else {
+                return false;
+            };
+            let x0 = center.x + (ox - nxy) as f64 * self.res - ex;
+            let y0 = center.y + (oy - nxy) as f64 * self.res - ey;
+            let x1 = x0 + (size - 1) as f64 * self.res;
+            let y1 = y0 + (size - 1) as f64 * self.res;
+            x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs())) <= r
+        };
         let score = |rot: usize, ox: i32, oy: i32, level: usize| -> f32 {
             rotations[rot]
                 .1
@@ -532,7 +602,11 @@ impl Pyramid {
             }
         }
         first.sort_by(|a, b| a.score.total_cmp(&b.score));
-        stack.extend(first.into_iter().filter(|c| c.score as f64 >= min_score));
+        stack.extend(
+            first
+                .into_iter()
+                .filter(|c| c.score as f64 >= min_score && !excluded(c.ox, c.oy, step)),
+        );
         let mut best: Option<Candidate> = None;
         let mut best_score = min_score as f32;
         while let Some(c) = stack.pop() {
@@ -542,6 +616,9 @@ impl Pyramid {
             if c.level == 0 {
                 best_score = c.score;
                 best = Some(c);
+                if stop_at_first {
+                    break;
+                }
                 continue;
             }
             let l = c.level - 1;
@@ -550,6 +627,9 @@ impl Pyramid {
             for (dx, dy) in [(0, 0), (half, 0), (0, half), (half, half)] {
                 let (ox, oy) = (c.ox + dx, c.oy + dy);
                 if ox >= span || oy >= span {
+                    continue;
+                }
+                if excluded(ox, oy, half) {
                     continue;
                 }
                 let s = score(c.rot, ox, oy, l);
@@ -602,6 +682,46 @@ mod tests {
     }
 
     #[test]
+    fn a_repeating_place_has_an_alternative_as_good_as_the_best() {
+        // A corridor with a post every 2 m: shifted by 2 m along it, a scan fits as well.
+        let mut map = Vec::new();
+        for k in 0..1000 {
+            let x = k as f64 * 0.02 - 10.0;
+            map.push((x, -1.0));
+            map.push((x, 1.0));
+        }
+        for post in -4..=4 {
+            for k in 0..20 {
+                let a = k as f64 * 0.314;
+                map.push((post as f64 * 2.0 + 0.1 * a.cos(), -0.8 + 0.1 * a.sin()));
+            }
+        }
+        let mut f = Field::new(0.05, 0.1);
+        f.insert(&map);
+        let pyr = Pyramid::new(&f, 6);
+        // What the robot at x = 0.3 sees within 5 m.
+        let truth = Pose2::new(0.3, 0.0, 0.0);
+        let scan: Vec<(f64, f64)> = map
+            .iter()
+            .filter(|p| (p.0 - truth.x).abs() < 5.0)
+            .step_by(3)
+            .map(|&p| truth.inverse().apply(p))
+            .collect();
+        let start = Pose2::new(0.0, 0.0, 0.0);
+        let (best, sc) = pyr.search(&start, &scan, 2.5, 0.1, 0.3).expect("a match");
+        let (other, other_score) = pyr
+            .search_excluding(&start, &scan, 2.5, 0.1, 0.3, Some((best.x, best.y, 1.0)))
+            .expect("the next post's place");
+        assert!((other.x - best.x).abs() > 1.5, "{best:?} {other:?}");
+        assert!(other_score > 0.9 * sc, "{other_score} vs {sc}");
+        // Excluding a disk that holds the whole window leaves nothing.
+        assert!(
+            pyr.search_excluding(&start, &scan, 0.5, 0.1, 0.3, Some((0.0, 0.0, 1.0)))
+                .is_none()
+        );
+    }
+
+    #[test]
     fn branch_and_bound_and_refinement_find_a_displaced_scan() {
         let mut f = Field::new(0.05, 0.1);
         f.insert(&room());
@@ -624,6 +744,19 @@ mod tests {
         assert!((refined.th - truth.th).abs() < 0.002);
         assert!(sc > 0.95);
         assert!(f.agreement(&refined, &scan, 0.6) > 0.95);
+        // The room has one pillar: no other place matches nearly as well.
+        let (other, other_score) = pyr
+            .search_excluding(
+                &Pose2::new(0.0, 0.0, 0.0),
+                &scan,
+                1.5,
+                0.3,
+                0.2,
+                Some((found.x, found.y, 0.5)),
+            )
+            .expect("some other pose scores above 0.2");
+        assert!(other.dist(&found) > 0.5, "{other:?}");
+        assert!(other_score < 0.8 * sc, "{other_score} vs {sc}");
         // Far off, the threshold rejects.
         assert!(
             pyr.search(&Pose2::new(20.0, 20.0, 0.0), &scan, 1.0, 0.1, 0.5)

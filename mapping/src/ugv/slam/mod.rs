@@ -19,9 +19,16 @@
 //!   window ([`field::Pyramid`]); its best pose is refined and kept only when the scan
 //!   agrees with the submap (mean field `loop_min_score` and `loop_min_agreement` of the
 //!   points within about 1.5 σ of a hit) and pins the translation (`loop_min_constraint`).
-//!   A closure from a window wider than `loop_trust_window` (where a corridor's aliases lie)
-//!   waits until a closure of a keyframe at most `loop_confirm_distance` later agrees with
-//!   it through the front end's motion between the two; only then are both added.
+//! - **Aliases.** A wide window can hold several places a scan fits (a corridor's repeating
+//!   doors; the right one need not score best). A match from a window wider than
+//!   `loop_unique_radius` must be unique: the best pose of the window outside that radius
+//!   around it must score below `loop_unique_ratio` of it. A closure from a window wider
+//!   than `loop_trust_window` then waits: the waiting closures of the last
+//!   `loop_confirm_distance` metres that agree pairwise through the front end's motion
+//!   ([`consistency::largest_consistent_set`], a maximum clique) are added together once
+//!   their keyframes lie `loop_confirm_span` metres of driving apart; the waiting closures
+//!   that disagree with them are dropped. An alias fits a few neighbouring scans; the right
+//!   place fits the whole revisit.
 //! - **Back end.** An accepted closure is a constraint (with a Huber kernel) between the
 //!   submap's anchor and the keyframe; the graph is optimised ([`graph::PoseGraph`]) and a
 //!   closure whose error stays above `loop_max_error` after the optimisation disagrees with
@@ -30,6 +37,7 @@
 //! Poses are those of the sensor; the map frame is the odometry frame (the front end starts
 //! at the first odometry pose given; without odometry, at the origin).
 
+pub mod consistency;
 pub mod field;
 pub mod graph;
 pub mod pose;
@@ -109,8 +117,13 @@ pub struct SlamParams {
     pub loop_trust_window: f64,
     /// ... found within this many metres driven ...
     pub loop_confirm_distance: f64,
-    /// ... agreeing to this (m, rad) plus the front end's drift between the two.
+    /// ... agreeing to this (m, rad) plus the front end's drift between the two; the largest
+    /// set of such closures that all agree pairwise is added once its keyframes lie this many
+    /// metres of driving apart (an alias of a place fits a few neighbouring scans, not the
+    /// whole revisit).
     pub loop_confirm_tolerance: (f64, f64),
+    /// See `loop_confirm_tolerance`, m.
+    pub loop_confirm_span: f64,
     /// Heading window: at least this, rad, growing by `heading_drift_per_metre`, at most
     /// `loop_heading_max`.
     pub loop_heading_min: f64,
@@ -125,6 +138,13 @@ pub struct SlamParams {
     pub loop_min_constraint: f64,
     /// ... and this fraction of its points on a submap hit.
     pub loop_min_agreement: f64,
+    /// A closure from a search window wider than this radius (m) must be unique: the best
+    /// pose of the window farther than this from it ...
+    pub loop_unique_radius: f64,
+    /// ... scores less than this fraction of its score (a corridor or a row of doors that
+    /// repeats within the window matches in several places, and the best of them may be the
+    /// wrong one).
+    pub loop_unique_ratio: f64,
     /// Standard deviation of a closure (m, rad).
     pub loop_sigma: (f64, f64),
     /// Huber threshold of closures (whitened).
@@ -152,17 +172,20 @@ impl Default for SlamParams {
             loop_candidates: 3,
             loop_min_graph_distance: 0.0,
             loop_window_min: 0.5,
-            drift_per_metre: 0.05,
+            drift_per_metre: 0.08,
             loop_window_max: 15.0,
             loop_trust_window: 1.0,
             loop_confirm_distance: 10.0,
             loop_confirm_tolerance: (0.15, 2f64.to_radians()),
+            loop_confirm_span: 1.0,
             loop_heading_min: 5f64.to_radians(),
             heading_drift_per_metre: 0.5f64.to_radians(),
             loop_heading_max: 25f64.to_radians(),
             loop_min_score: 0.55,
             loop_min_constraint: 0.1,
             loop_min_agreement: 0.6,
+            loop_unique_radius: 1.0,
+            loop_unique_ratio: 0.9,
             loop_sigma: (0.05, 1f64.to_radians()),
             loop_huber: 3.0,
             loop_max_error: 5.0,
@@ -184,6 +207,7 @@ impl SlamParams {
             ("loop_window_max", self.loop_window_max),
             ("loop_heading_min", self.loop_heading_min),
             ("loop_trust_window", self.loop_trust_window),
+            ("loop_unique_radius", self.loop_unique_radius),
             ("loop_confirm_distance", self.loop_confirm_distance),
             ("loop_confirm_tolerance.0", self.loop_confirm_tolerance.0),
             ("loop_confirm_tolerance.1", self.loop_confirm_tolerance.1),
@@ -209,6 +233,7 @@ impl SlamParams {
             ("odom_sigma_fraction", self.odom_sigma_fraction),
             ("loop_min_age", self.loop_min_age),
             ("loop_min_graph_distance", self.loop_min_graph_distance),
+            ("loop_confirm_span", self.loop_confirm_span),
             ("drift_per_metre", self.drift_per_metre),
             ("heading_drift_per_metre", self.heading_drift_per_metre),
         ];
@@ -224,6 +249,7 @@ impl SlamParams {
             ("loop_min_score", self.loop_min_score),
             ("loop_min_agreement", self.loop_min_agreement),
             ("loop_min_constraint", self.loop_min_constraint),
+            ("loop_unique_ratio", self.loop_unique_ratio),
         ] {
             if !(v > 0.0 && v <= 1.0) {
                 return Err(SlamError::Param {
@@ -279,12 +305,47 @@ pub struct LoopClosure {
     pub correction_m: f64,
     /// Half-width of the position search that found it, m.
     pub window_m: f64,
+    /// The score of another place of the search window (farther than `loop_unique_radius`
+    /// from the match) that reaches `loop_unique_ratio` of the match's score, over that
+    /// score; 0 when none does or the window is too small to hold another place.
+    pub alternative: f64,
     /// Graph distance between the keyframe and the submap before the closure, m.
     pub graph_distance_m: f64,
-    /// Kept after the optimisation (`false`: it disagreed with the rest of the graph).
+    /// The keyframe's pose in the anchor's frame that the match measured (x, y in m, yaw in
+    /// rad).
+    pub relative: [f64; 3],
+    /// Kept in the graph (`false`: see `outcome`).
     pub accepted: bool,
-    /// Its whitened error after the optimisation.
+    /// What became of it.
+    pub outcome: ClosureOutcome,
+    /// Its whitened error after the optimisation (0 when it never reached the graph).
     pub error: f64,
+}
+
+/// What became of a loop closure that passed the scan checks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClosureOutcome {
+    /// In the graph.
+    Accepted,
+    /// Added, then removed: the optimised graph disagreed with it.
+    Inconsistent,
+    /// From a wide search, and no later closure agreed with it: never added.
+    Unconfirmed,
+    /// Another place in the search window matched nearly as well: never added.
+    Ambiguous,
+}
+
+impl ClosureOutcome {
+    /// Its name in `summary.json` (as serialised).
+    pub fn name(self) -> &'static str {
+        match self {
+            ClosureOutcome::Accepted => "accepted",
+            ClosureOutcome::Inconsistent => "inconsistent",
+            ClosureOutcome::Unconfirmed => "unconfirmed",
+            ClosureOutcome::Ambiguous => "ambiguous",
+        }
+    }
 }
 
 /// Counters.
@@ -306,6 +367,8 @@ pub struct SlamStats {
     pub rejected_agreement: usize,
     /// Found closures rejected because the scan leaves the translation free (a corridor).
     pub rejected_degenerate: usize,
+    /// Found closures rejected because another place in the window matches nearly as well.
+    pub rejected_ambiguous: usize,
     /// Closures rejected after the optimisation (inconsistent with the graph).
     pub rejected_inconsistent: usize,
     /// Wide-window closures set aside to wait for confirmation.
@@ -655,7 +718,7 @@ impl Slam2d {
             f.insert(&pts);
             // Levels up to ~3 m squares.
             let depth = ((3.0f64 / self.params.resolution).log2().floor() as usize + 1).clamp(1, 8);
-            if self.cache.len() >= 2 {
+            if self.cache.len() >= PYRAMID_CACHE {
                 self.cache.remove(0);
             }
             self.cache.push((s, Pyramid::new(&f, depth)));
@@ -763,7 +826,7 @@ impl Slam2d {
         let coarse = self
             .pyramid(c.submap)
             .search(&c.rel, &points, c.window, c.heading, min_score);
-        let found = coarse.map(|(coarse, _)| {
+        let found = coarse.map(|(coarse, coarse_score)| {
             let mut f = Field::new(res, sigma);
             let hits: Vec<(f64, f64)> = self.submaps[c.submap]
                 .hits
@@ -780,11 +843,39 @@ impl Slam2d {
                 // "On a hit": within about 1.5 σ.
                 agreement: f.agreement(&z, &points, (-1.125f64).exp()),
                 constraint: f.translation_constraint(&z, &points),
+                coarse,
+                coarse_score,
+                alternative: 0.0,
                 travelled: self.keyframes[id].travelled,
             }
         });
         self.keyframes[id].points = points;
         found
+    }
+
+    /// How well another place of `f`'s search window matches its scan: the score of a pose
+    /// beyond `loop_unique_radius` from the match reaching `loop_unique_ratio` of its score,
+    /// over that score; 0 when there is none or the window holds no other place.
+    fn alternative(&mut self, f: &Found) -> f64 {
+        let c = f.candidate;
+        let (radius, ratio) = (
+            self.params.loop_unique_radius,
+            self.params.loop_unique_ratio,
+        );
+        if c.window <= radius || f.coarse_score <= 0.0 {
+            return 0.0;
+        }
+        let points = std::mem::take(&mut self.keyframes[f.keyframe].points);
+        let other = self.pyramid(c.submap).any_excluding(
+            &c.rel,
+            &points,
+            c.window,
+            c.heading,
+            ratio * f.coarse_score,
+            (f.coarse.x, f.coarse.y, radius),
+        );
+        self.keyframes[f.keyframe].points = points;
+        other.map_or(0.0, |(_, s)| s / f.coarse_score)
     }
 
     /// Whether closures `a` and `b` (of two keyframes, `b` the later) tell the same story: the
@@ -812,10 +903,16 @@ impl Slam2d {
     fn close_loops(&mut self, id: usize) -> Result<bool, SlamError> {
         let travelled = self.keyframes[id].travelled;
         let confirm = self.params.loop_confirm_distance;
-        let dropped = self.pending.len();
-        self.pending.retain(|f| travelled - f.travelled <= confirm);
-        self.stats.unconfirmed += dropped - self.pending.len();
+        let (waiting, expired): (Vec<Found>, Vec<Found>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|f| travelled - f.travelled <= confirm);
+        self.pending = waiting;
+        self.stats.unconfirmed += expired.len();
+        for f in &expired {
+            self.record(f, ClosureOutcome::Unconfirmed, 0.0);
+        }
         let mut ready: Vec<Found> = Vec::new();
+        let mut wide = false;
         for c in self.loop_candidates(id) {
             self.stats.searches += 1;
             let Some(f) = self.match_candidate(id, &c) else {
@@ -831,35 +928,94 @@ impl Slam2d {
                 self.stats.rejected_degenerate += 1;
                 continue;
             }
+            let mut f = f;
+            f.alternative = self.alternative(&f);
+            if f.alternative >= self.params.loop_unique_ratio {
+                self.stats.rejected_ambiguous += 1;
+                self.record(&f, ClosureOutcome::Ambiguous, 0.0);
+                continue;
+            }
             if c.window <= self.params.loop_trust_window {
                 ready.push(f);
                 continue;
             }
-            // A wide search: kept until a later closure agrees with it.
-            if let Some(i) = self
-                .pending
-                .iter()
-                .position(|p| p.keyframe < f.keyframe && self.consistent(p, &f))
-            {
-                let p = self.pending.remove(i);
-                self.stats.confirmed += 1;
-                ready.push(p);
-                ready.push(f);
+            // A wide search: kept until enough later closures agree with it.
+            if self.pending.len() >= MAX_PENDING {
+                let oldest = self.pending.remove(0);
+                self.stats.unconfirmed += 1;
+                self.record(&oldest, ClosureOutcome::Unconfirmed, 0.0);
+            }
+            self.stats.pending += 1;
+            self.pending.push(f);
+            wide = true;
+        }
+        if wide {
+            ready.extend(self.confirmed_group());
+        }
+        self.add_closures(ready)
+    }
+
+    /// The largest set of waiting wide-window closures that agree pairwise, taken out of the
+    /// waiting list once its keyframes lie `loop_confirm_span` apart (the waiting closures
+    /// that disagree with it are dropped); empty until then.
+    fn confirmed_group(&mut self) -> Vec<Found> {
+        let set = consistency::largest_consistent_set(self.pending.len(), |i, j| {
+            let (a, b) = (&self.pending[i], &self.pending[j]);
+            if a.keyframe <= b.keyframe {
+                self.consistent(a, b)
             } else {
-                self.stats.pending += 1;
-                self.pending.push(f);
+                self.consistent(b, a)
+            }
+        });
+        let (lo, hi) = set
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &i| {
+                let t = self.pending[i].travelled;
+                (lo.min(t), hi.max(t))
+            });
+        if set.len() < 2 || hi - lo < self.params.loop_confirm_span {
+            return Vec::new();
+        }
+        let mut group = Vec::with_capacity(set.len());
+        for (i, f) in std::mem::take(&mut self.pending).into_iter().enumerate() {
+            if set.binary_search(&i).is_ok() {
+                group.push(f);
+            } else {
+                self.stats.unconfirmed += 1;
+                self.record(&f, ClosureOutcome::Unconfirmed, 0.0);
             }
         }
-        self.add_closures(id, ready)
+        self.stats.confirmed += group.len();
+        group
+    }
+
+    /// Keeps closure `f` in the record with its `outcome` and whitened `error`.
+    fn record(&mut self, f: &Found, outcome: ClosureOutcome, error: f64) {
+        self.closures.push(LoopClosure {
+            stamp: self.keyframes[f.keyframe].stamp,
+            keyframe: f.keyframe,
+            submap: f.candidate.submap,
+            anchor: f.candidate.anchor,
+            score: f.score,
+            agreement: f.agreement,
+            constraint: f.constraint,
+            correction_m: f.z.dist(&f.candidate.rel),
+            window_m: f.candidate.window,
+            alternative: f.alternative,
+            graph_distance_m: f.candidate.graph_m,
+            relative: [f.z.x, f.z.y, f.z.th],
+            accepted: outcome == ClosureOutcome::Accepted,
+            outcome,
+            error,
+        });
     }
 
     /// Adds `found` as closures (Huber-kerneled), optimises, and removes those the optimised
     /// graph disagrees with. Returns whether the poses moved.
-    fn add_closures(&mut self, id: usize, found: Vec<Found>) -> Result<bool, SlamError> {
+    fn add_closures(&mut self, found: Vec<Found>) -> Result<bool, SlamError> {
         if found.is_empty() {
             return Ok(false);
         }
-        let stamp = self.keyframes[id].stamp;
         let first = self.graph.constraints.len();
         let (st, sr) = self.params.loop_sigma;
         for f in &found {
@@ -889,20 +1045,12 @@ impl Slam2d {
             if !accepted {
                 rejected.push(ci);
             }
-            self.closures.push(LoopClosure {
-                stamp,
-                keyframe: f.keyframe,
-                submap: f.candidate.submap,
-                anchor: f.candidate.anchor,
-                score: f.score,
-                agreement: f.agreement,
-                constraint: f.constraint,
-                correction_m: f.z.dist(&f.candidate.rel),
-                window_m: f.candidate.window,
-                graph_distance_m: f.candidate.graph_m,
-                accepted,
-                error,
-            });
+            let outcome = if accepted {
+                ClosureOutcome::Accepted
+            } else {
+                ClosureOutcome::Inconsistent
+            };
+            self.record(f, outcome, error);
         }
         if !rejected.is_empty() {
             self.stats.rejected_inconsistent += rejected.len();
@@ -926,6 +1074,13 @@ impl Slam2d {
         Ok(kept > 0)
     }
 }
+
+/// Pyramids of recently searched submaps kept (a few MB each): a keyframe is searched in up
+/// to `loop_candidates` submaps, and its successors mostly in the same ones.
+const PYRAMID_CACHE: usize = 2;
+
+/// Wide-window closures waiting for agreement, at most (the oldest goes first).
+const MAX_PENDING: usize = 128;
 
 /// A finished submap to search for a keyframe.
 #[derive(Debug, Clone, Copy)]
@@ -951,6 +1106,11 @@ struct Found {
     score: f64,
     agreement: f64,
     constraint: f64,
+    /// The branch and bound's pose and score (before the refinement).
+    coarse: Pose2,
+    coarse_score: f64,
+    /// See [`LoopClosure::alternative`].
+    alternative: f64,
     /// Path length at the keyframe, m.
     travelled: f64,
 }
