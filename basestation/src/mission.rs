@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use behaviors::{BehaviorCall, FailureReason, Outcome};
 use protocol::to_agent::{self, Ack, Mode};
 use protocol::{Stream, to_basestation};
-use semantic_map::{DeltaBatch, MapReplica, Receipt, SemanticMap};
+use semantic_map::{DeltaBatch, MapReplica, Receipt, SameObjectRule, SemanticMap};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -917,7 +917,14 @@ impl Mission {
             .iter()
             .any(|s| !matches!(s.state, SubtaskState::Done(_)));
         if self.needs_plan || !active {
-            let map = self.replica.map().clone();
+            // The planner sees each physical object once: object nodes of one label that
+            // different robots (or a robot and the prior) mapped within the same-object gate
+            // are one node, named after its canonical member, which the map also holds.
+            let map = self
+                .replica
+                .map()
+                .with_same_objects_merged(&SameObjectRule::default())
+                .map;
             let request = PlanRequest {
                 mission: &self.config.mission,
                 team: &self.team,
