@@ -485,3 +485,23 @@ fn regions_follow_the_loop_closure_and_the_second_lap_does_not_double_them() {
     }
     assert!(per < pper, "{per} vs odometry alone {pper}");
 }
+
+#[test]
+fn a_profile_with_slam_settings_maps_with_the_slam_and_bad_ones_name_the_field() {
+    let on = RobotProfile::from_json(r#"{"robot": "jackal", "slam": {}}"#, "p.json").unwrap();
+    let m = UgvMapper::new(on).unwrap();
+    assert!(
+        m.slam_stats().is_some(),
+        "the profile's slam turns the SLAM on"
+    );
+    let off = RobotProfile::from_json(r#"{"robot": "jackal"}"#, "p.json").unwrap();
+    assert!(UgvMapper::new(off).unwrap().slam_stats().is_none());
+    let bad = RobotProfile::from_json(r#"{"slam": {"sigma": -1.0}}"#, "p.json").unwrap_err();
+    let text = bad.to_string();
+    assert!(
+        text.contains("p.json") && text.contains("slam") && text.contains("sigma"),
+        "{text}"
+    );
+    let unknown = RobotProfile::from_json(r#"{"slam": {"sigmaa": 0.1}}"#, "p.json").unwrap_err();
+    assert!(unknown.to_string().contains("sigmaa"), "{unknown}");
+}

@@ -644,8 +644,9 @@ fn sensor_pass(
     Ok(pass)
 }
 
-/// The SLAM settings (`--slam-params` or the defaults); `None` under `--no-slam`.
-fn slam_params(args: &Args) -> Result<Option<SlamParams>> {
+/// The SLAM settings (`--slam-params`, else the profile's `slam`, else the defaults); `None`
+/// under `--no-slam`.
+fn slam_params(args: &Args, profile: &RobotProfile) -> Result<Option<SlamParams>> {
     match &args.slam_params {
         Some(p) => {
             let text =
@@ -655,7 +656,7 @@ fn slam_params(args: &Args) -> Result<Option<SlamParams>> {
             Ok(Some(params))
         }
         None if args.no_slam => Ok(None),
-        None => Ok(Some(SlamParams::default())),
+        None => Ok(Some(profile.slam.clone().unwrap_or_default())),
     }
 }
 
@@ -736,11 +737,15 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
             floor_z: args.floor_z,
             ..Default::default()
         },
-        profile: profile.clone(),
+        // The SLAM is enabled below, as the flags say.
+        profile: RobotProfile {
+            slam: None,
+            ..profile.clone()
+        },
         ..PipelineConfig::default()
     };
     let mut pipeline = OnboardPipeline::new(config)?;
-    if let Some(params) = slam_params(&args)? {
+    if let Some(params) = slam_params(&args, &profile)? {
         pipeline
             .enable_slam(params)
             .context("enabling the 2D SLAM")?;

@@ -243,7 +243,8 @@ const REVISIT_AGE: f64 = 60.0;
 const REVISIT_RADIUS: f64 = 1.0;
 
 impl UgvMapper {
-    /// A mapper with `profile` (validated here).
+    /// A mapper with `profile` (validated here); with the profile's `slam` settings, laser
+    /// scans are posed by the 2D SLAM (see [`UgvMapper::enable_slam`]).
     pub fn new(profile: RobotProfile) -> Result<Self, UgvError> {
         profile.validate().map_err(|problem| UgvError::Profile {
             origin: "profile".into(),
@@ -274,6 +275,12 @@ impl UgvMapper {
             field: None,
             slam: None,
             profile,
+        })
+        .and_then(|mut m| {
+            if let Some(params) = m.profile.slam.clone() {
+                m.enable_slam(params)?;
+            }
+            Ok(m)
         })
     }
 

@@ -43,6 +43,11 @@ pub struct RobotProfile {
     pub max_speed: f64,
     /// Correct odometry drift by matching each laser scan against the grid (2D scans only).
     pub scan_matching: bool,
+    /// Pose laser scans (2D scans only) with the 2D SLAM and these settings (a JSON object of
+    /// `SlamParams` fields, `{}` for the defaults) instead of the odometry: loop closure, and
+    /// the map follows each optimisation. Absent: no SLAM (`map-bag` turns it on for laser
+    /// bags unless `--no-slam`).
+    pub slam: Option<super::slam::SlamParams>,
 }
 
 /// Settings of the elevation-grid ground segmentation.
@@ -96,6 +101,7 @@ impl Default for RobotProfile {
             ground: GroundParams::default(),
             max_speed: 5.0,
             scan_matching: true,
+            slam: None,
         }
     }
 }
@@ -117,6 +123,9 @@ impl RobotProfile {
     /// Checks ranges: sizes positive and finite, spacing larger than a cell, a sane tile count.
     pub fn validate(&self) -> Result<(), String> {
         mapping_name_ok(&self.robot)?;
+        if let Some(slam) = &self.slam {
+            slam.validate().map_err(|e| format!("slam: {e}"))?;
+        }
         let pos = [
             ("footprint_radius", self.footprint_radius),
             ("node_spacing", self.node_spacing),
