@@ -28,7 +28,7 @@ pub const PROMPT_BUDGET: usize = 2500;
 /// are shortened to [`OLD_ANSWER_WORDS`] words when the prompt would exceed its budget.
 const RECENT_OUTCOMES: usize = 4;
 /// Words an older outcome keeps when the prompt must shrink.
-const OLD_ANSWER_WORDS: usize = 30;
+const OLD_ANSWER_WORDS: usize = 20;
 
 /// Everything one generation call says.
 #[derive(Clone, Default)]
@@ -84,7 +84,7 @@ const RULES: &str = "Rules:
 - Use the UAV for far or unknown areas, not where a ground robot can map.
 - Task all robots when useful. Set mission_answer (non-empty) only when the mission is complete, summarising findings.";
 
-const MAPPING_API: &str = "Graph updates arrive as calls: add_nodes({name, type, coords, ...}), remove_nodes(names), add_connections([a, b]), remove_connections([a, b]), update_robot_location(region), update_node_attributes({name, ...}), no_updates(). region-region edges are drivable paths; object-region edges mean the object is visible from the region.";
+const MAPPING_API: &str = "The map section is the graph's part relevant to the mission: node lines (`to`: drivable neighbours, `sees`: objects visible from a region, `seen from`: an object's regions), driving paths from the ground robots, counts of the rest. Map updates since the last round come per robot.";
 
 const OUTPUT: &str = r#"Answer with exactly one JSON object with these fields, in this order:
 {"conceptual_checklist": [str], "robot_team": str, "reasoning": str, "relevant_regions": [str], "grounding_explanation": str, "tasking_explaination": str, "relevant_graph": str, "mission_answer": str ("" while planning), "tasks": [call strings, e.g. "ugv_navigate(region_node='ground_3', ugv_type='jackal')"], "dependency_reasoning": str, "dependency_graph": [[prior_task, dependent_task]], "is_extended": bool}"#;
@@ -213,6 +213,34 @@ pub fn focused_map(input: &PromptInput, map: &SemanticMap, detail: &Detail) -> S
     Focus::of(input, map).render(map, detail)
 }
 
+/// A call by its behavior and target (`ugv_inspect(barrel_1)`): what an outcome line needs to
+/// say which task finished (its robot is on the line; the query was the planner's own).
+fn short_call(call: &behaviors::BehaviorCall) -> String {
+    match (call.target_node(), call.target_coord()) {
+        (Some(node), _) => format!("{}({node})", call.name()),
+        (None, Some((x, y))) => {
+            format!("{}({}, {})", call.name(), format_coord(x), format_coord(y))
+        }
+        (None, None) => call.to_string(),
+    }
+}
+
+/// An outcome line (`robot call: succeeded; answer: …`) with its call shortened; a line in
+/// another form as it is.
+fn compact_outcome(line: &str) -> String {
+    let Some((robot, rest)) = line.split_once(' ') else {
+        return line.to_string();
+    };
+    let Some(end) = rest.find("): ") else {
+        return line.to_string();
+    };
+    let (call, tail) = rest.split_at(end + 1);
+    match behaviors::BehaviorCall::parse(call) {
+        Ok(c) => format!("{robot} {}{tail}", short_call(&c)),
+        Err(_) => line.to_string(),
+    }
+}
+
 /// The first `n` words of `text`, with `…` when it had more.
 fn first_words(text: &str, n: usize) -> String {
     let words: Vec<&str> = text.split_whitespace().collect();
@@ -264,10 +292,11 @@ fn user_message(
         .iter()
         .enumerate()
         .map(|(i, c)| {
+            let c = compact_outcome(c);
             if shorten && i < keep_from {
-                first_words(c, OLD_ANSWER_WORDS)
+                first_words(&c, OLD_ANSWER_WORDS)
             } else {
-                c.clone()
+                c
             }
         })
         .collect();

@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use basestation::offline::LexicalSimilarity;
+use basestation::offline::{EmbeddingSimilarity, LexicalSimilarity};
 use basestation::prompt::{
     PROMPT_BUDGET, PromptInput, build, compact_map, count_tokens, ground_mission,
 };
@@ -141,10 +141,11 @@ fn the_second_round_prompt_of_the_demo_fits_and_keeps_what_the_mission_names() {
         "{user}"
     );
     // The finished tasks are listed once, with their outcomes; the open one as the plan.
-    assert_eq!(
-        user.matches("ugv_navigate(region_node='ground_3'").count(),
-        1
+    assert!(
+        user.contains("\njackal_1 ugv_navigate(ground_3): succeeded\n"),
+        "{user}"
     );
+    assert_eq!(user.matches("ugv_navigate(").count(), 1, "{user}");
     assert!(user.contains("<previous plan: tasks not finished yet>\nugv_inspect("));
 }
 
@@ -176,4 +177,61 @@ fn the_first_round_prompt_carries_the_whole_small_prior() {
         assert!(has_node_line(&user, &n.name), "{} missing:\n{user}", n.name);
     }
     assert!(!user.contains("not shown:"), "{user}");
+}
+
+fn minilm_dir() -> std::path::PathBuf {
+    std::env::var_os("SPINE_MINILM_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
+        })
+}
+
+/// The last round of the demo: every task finished with its outcome, the mission's terms
+/// grounded by MiniLM (what `demo` plans with), which grounds more nodes than the names do.
+#[test]
+fn the_last_round_prompt_with_minilm_grounding_fits() {
+    let dir = minilm_dir();
+    let minilm = match EmbeddingSimilarity::load(&dir) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
+            );
+            return;
+        }
+    };
+    let prior = parse_prior_map(PRIOR).unwrap();
+    let map = parse_prior_map(DEMO_MAP).unwrap();
+    let mut input = second_round(&map, &prior);
+    input.grounding = Some(ground_mission(MISSION, &map, &minilm));
+    let people = [
+        "uav_1_b1_person_10_from_uav",
+        "uav_1_b1_person_11_from_uav",
+        "uav_1_b1_person_1_from_uav",
+    ];
+    let query = "signs of chemical leakage, spills or people in distress";
+    for object in std::iter::once(BARREL).chain(people) {
+        let call = format!("ugv_inspect(object_node='{object}', query='{query}', ugv_type='spot')");
+        input.completed.push(format!(
+            "spot_1 {call}: succeeded; answer: person: a person sitting near the barrel. condition: appears unharmed; posture: sitting; signs_of_exposure: possible chemical exposure."
+        ));
+        if !input.previous_tasks.contains(&call) {
+            input.previous_tasks.push(call);
+        }
+    }
+    input.updates.clear();
+    let (system, user) = build(&input);
+    let tokens = count_tokens(&system) + count_tokens(&user);
+    eprintln!("last-round prompt with MiniLM grounding: {tokens} tokens\n{user}");
+    assert!(tokens <= PROMPT_BUDGET, "{tokens} tokens");
+    for name in std::iter::once(BARREL)
+        .chain(people)
+        .chain(["terrain_1", "ground_3"])
+    {
+        assert!(has_node_line(&user, name), "{name} has no line:\n{user}");
+    }
+    assert!(!user.contains("<previous plan"), "{user}");
 }

@@ -168,8 +168,15 @@ pub struct Detail {
     pub all_nodes: bool,
     /// Nodes shown per mission term.
     pub per_term: usize,
+    /// Nodes shown for all mission terms together (the best scores).
+    pub grounded: usize,
+    /// Least grounding score shown.
+    pub min_score: f64,
     /// Neighbours named per node line.
     pub neighbours: usize,
+    /// Whether the neighbours of what the mission is about (the regions an object is seen
+    /// from, the objects a region sees) get node lines of their own.
+    pub neighbourhood: bool,
     /// Path lines.
     pub paths: usize,
     /// Names listed per summary line.
@@ -183,7 +190,10 @@ pub const DETAILS: [Detail; 4] = [
     Detail {
         all_nodes: true,
         per_term: 6,
+        grounded: 16,
+        min_score: 0.6,
         neighbours: 6,
+        neighbourhood: true,
         paths: 12,
         examples: 6,
         area_samples: true,
@@ -191,7 +201,10 @@ pub const DETAILS: [Detail; 4] = [
     Detail {
         all_nodes: false,
         per_term: 6,
+        grounded: 12,
+        min_score: 0.6,
         neighbours: 6,
+        neighbourhood: true,
         paths: 12,
         examples: 6,
         area_samples: true,
@@ -199,7 +212,10 @@ pub const DETAILS: [Detail; 4] = [
     Detail {
         all_nodes: false,
         per_term: 3,
+        grounded: 8,
+        min_score: 0.7,
         neighbours: 4,
+        neighbourhood: true,
         paths: 6,
         examples: 4,
         area_samples: true,
@@ -207,7 +223,10 @@ pub const DETAILS: [Detail; 4] = [
     Detail {
         all_nodes: false,
         per_term: 3,
+        grounded: 4,
+        min_score: 0.8,
         neighbours: 2,
+        neighbourhood: false,
         paths: 3,
         examples: 2,
         area_samples: false,
@@ -306,7 +325,12 @@ pub fn render(input: &FocusInput, detail: &Detail) -> String {
     }
     // The neighbourhood of what the mission is about: the regions an object is seen from,
     // the objects a region sees.
-    for name in shown.ordered(|r| *r != Role::RobotPlace) {
+    let focus = if detail.neighbourhood {
+        shown.ordered(|r| *r != Role::RobotPlace)
+    } else {
+        Vec::new()
+    };
+    for name in focus {
         let Some(node) = map.node(&name) else {
             continue;
         };
@@ -339,8 +363,12 @@ pub fn render(input: &FocusInput, detail: &Detail) -> String {
             out.push_str(&node_line(map, n, detail));
         }
     }
-    let targets =
-        shown.ordered(|r| matches!(r, Role::Named | Role::Grounded | Role::NearCoordinate));
+    // Paths to what the mission is about; a place a robot stands at needs none.
+    let targets: Vec<String> = shown
+        .ordered(|r| matches!(r, Role::Named | Role::Grounded | Role::NearCoordinate))
+        .into_iter()
+        .filter(|t| !input.starts.contains(t))
+        .collect();
     out.push_str(&path_lines(map, input.starts, &targets, detail));
     out.push_str(&frontier_lines(map, input.starts, detail));
     let regions_shown = shown
@@ -501,22 +529,34 @@ fn area_lines(map: &SemanticMap, detail: &Detail) -> String {
 /// One line per mission term with the nodes it grounds to (at most `detail.per_term`, the
 /// count of the rest), and the nodes shown.
 fn term_lines(input: &FocusInput, detail: &Detail) -> (String, Vec<String>) {
-    let mut by_term: Vec<(String, Vec<&Grounding>)> = Vec::new();
+    // Best scores first (the groundings come sorted), at most `per_term` a term and
+    // `grounded` in all; the rest is counted per term.
+    let mut by_term: Vec<(String, Vec<&Grounding>, usize)> = Vec::new();
+    let mut total = 0;
     for g in input.grounded {
-        if input.named.contains(&g.node) {
+        if input.named.contains(&g.node) || g.score < detail.min_score {
             continue;
         }
-        match by_term.iter_mut().find(|(t, _)| *t == g.phrase) {
-            Some((_, v)) => v.push(g),
-            None => by_term.push((g.phrase.clone(), vec![g])),
+        let i = match by_term.iter().position(|(t, _, _)| *t == g.phrase) {
+            Some(i) => i,
+            None => {
+                by_term.push((g.phrase.clone(), Vec::new(), 0));
+                by_term.len() - 1
+            }
+        };
+        let (_, kept, more) = &mut by_term[i];
+        if kept.len() < detail.per_term && total < detail.grounded {
+            kept.push(g);
+            total += 1;
+        } else {
+            *more += 1;
         }
     }
     let mut out = String::new();
     let mut shown = Vec::new();
-    for (term, nodes) in &by_term {
-        let names: Vec<String> = nodes
+    for (term, kept, more) in &by_term {
+        let names: Vec<String> = kept
             .iter()
-            .take(detail.per_term)
             .map(|g| {
                 if g.score >= 0.95 {
                     g.node.clone()
@@ -525,17 +565,16 @@ fn term_lines(input: &FocusInput, detail: &Detail) -> (String, Vec<String>) {
                 }
             })
             .collect();
-        shown.extend(nodes.iter().take(detail.per_term).map(|g| g.node.clone()));
-        let more = nodes.len().saturating_sub(detail.per_term);
-        out.push_str(&format!(
-            "  \"{term}\": {}{}\n",
-            names.join(", "),
-            if more > 0 {
-                format!(" (+{more} more alike)")
-            } else {
-                String::new()
-            }
-        ));
+        shown.extend(kept.iter().map(|g| g.node.clone()));
+        let more = if *more > 0 {
+            format!(
+                "{}+{more} more alike",
+                if kept.is_empty() { "" } else { " " }
+            )
+        } else {
+            String::new()
+        };
+        out.push_str(&format!("  \"{term}\": {}{more}\n", names.join(", ")));
     }
     (out, shown)
 }
