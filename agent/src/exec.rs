@@ -997,12 +997,7 @@ impl Execution {
 /// The answer of a look-around from `region` that began at `since`: the object nodes the
 /// pipeline mapped and saw meanwhile, each connected to `region` (the camera saw it from
 /// there), and the region's description naming them.
-fn in_view(
-    map: &SemanticMap,
-    ctx: &Context,
-    region: &str,
-    since: f64,
-) -> (Vec<DeltaOp>, String) {
+fn in_view(map: &SemanticMap, ctx: &Context, region: &str, since: f64) -> (Vec<DeltaOp>, String) {
     let seen: Vec<&Sighting> = ctx
         .sightings
         .iter()

@@ -234,8 +234,18 @@ mod tests {
         assert!(worker.submit(frame(3, 3)));
         assert_eq!(worker.dropped(), 1);
         go.send(()).unwrap();
-        assert_eq!(started.recv().unwrap(), 3, "the newest waiting frame runs next");
-        assert_eq!(worker.recv_timeout(Duration::from_secs(60)).unwrap().stamp_ns, 1);
+        assert_eq!(
+            started.recv().unwrap(),
+            3,
+            "the newest waiting frame runs next"
+        );
+        assert_eq!(
+            worker
+                .recv_timeout(Duration::from_secs(60))
+                .unwrap()
+                .stamp_ns,
+            1
+        );
         assert!(!worker.idle());
         go.send(()).unwrap();
         let r = worker.recv_timeout(Duration::from_secs(60)).unwrap();
