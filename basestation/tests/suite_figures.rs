@@ -116,6 +116,15 @@ fn the_suite_scores_what_docs_suite_md_records() {
         );
         results.push(r);
     }
+    // Every generation call's prompt keeps within its budget (docs/suite.md, Tok.).
+    for r in &results {
+        assert!(
+            r.tokens_max <= basestation::prompt::PROMPT_BUDGET,
+            "{}: a prompt of {} tokens",
+            r.name,
+            r.tokens_max
+        );
+    }
     let mut wrong = Vec::new();
     for r in &results {
         if SUCCEED.contains(&r.name.as_str()) && !r.success {
