@@ -302,7 +302,16 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
         .unwrap_or(0)
         + 60;
     let legend_h = line_h * (legend.len() as i64 + 1) + 16;
-    let width = MARGIN + map_w + MARGIN + legend_w + MARGIN;
+    // Labels may stand right of the map's east-most markers: the legend starts beyond the
+    // longest of them.
+    let label_w = notes
+        .keys()
+        .chain(tracks.keys())
+        .map(|t| i64::from(text_size(t, TEXT_SCALE as i32).0) + 16)
+        .max()
+        .unwrap_or(0);
+    let legend_x = MARGIN + map_w + label_w + MARGIN;
+    let width = legend_x + legend_w + MARGIN;
     let height = (MARGIN + map_h + FOOTER).max(MARGIN + legend_h + MARGIN);
     let mut marks = Vec::new();
     // The 10 m grid.
@@ -403,12 +412,7 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
         }
     }
     let labels = label_marks(map, tracks, notes, &frame, &mut marks);
-    legend_marks(
-        &legend,
-        (MARGIN + map_w + MARGIN, MARGIN),
-        line_h,
-        &mut marks,
-    );
+    legend_marks(&legend, (legend_x, MARGIN), line_h, &mut marks);
     let bar_m = round_length(0.25 * map_w as f64 / scale);
     let scale_bar_at = (MARGIN, MARGIN + map_h + FOOTER / 2);
     scale_bar_marks(bar_m, scale, scale_bar_at, &mut marks);
