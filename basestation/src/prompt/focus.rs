@@ -462,6 +462,9 @@ fn extent(map: &SemanticMap) -> Option<([f64; 2], [f64; 2])> {
     }))
 }
 
+/// An area's regions, objects, and its region nearest the area's centre (distance, name).
+type AreaCount = (usize, usize, Option<(f64, String)>);
+
 const AREAS: [[&str; 3]; 3] = [
     ["south-west", "south", "south-east"],
     ["west", "centre", "east"],
@@ -483,8 +486,7 @@ fn area_lines(map: &SemanticMap, detail: &Detail) -> String {
         let cy = (((y - lo[1]) / span[1]) * 3.0).floor().clamp(0.0, 2.0) as usize;
         (cy, cx)
     };
-    let mut counts: BTreeMap<(usize, usize), (usize, usize, Option<(f64, String)>)> =
-        BTreeMap::new();
+    let mut counts: BTreeMap<(usize, usize), AreaCount> = BTreeMap::new();
     for n in map.nodes() {
         let (cy, cx) = cell(n.position.x, n.position.y);
         let entry = counts.entry((cy, cx)).or_default();
@@ -504,12 +506,12 @@ fn area_lines(map: &SemanticMap, detail: &Detail) -> String {
         }
     }
     let mut parts = Vec::new();
-    for cy in (0..3).rev() {
-        for cx in 0..3 {
+    for (cy, row) in AREAS.iter().enumerate().rev() {
+        for (cx, area) in row.iter().enumerate() {
             let Some((regions, objects, sample)) = counts.get(&(cy, cx)) else {
                 continue;
             };
-            let mut part = format!("{} {regions}r {objects}o", AREAS[cy][cx]);
+            let mut part = format!("{area} {regions}r {objects}o");
             if detail.area_samples
                 && let Some((_, name)) = sample
                 && let Some(n) = map.node(name)
