@@ -112,6 +112,20 @@ fn thread_cpu_s() -> f64 {
         .map_or(f64::NAN, |ns| ns * 1e-9)
 }
 
+/// User + system CPU time of the whole process (every thread, ONNX Runtime's included), from
+/// `/proc/self/stat` (clock ticks of 1/100 s).
+fn process_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            // Fields after the parenthesised command name; utime and stime are 14th and 15th.
+            let rest = s.rsplit_once(')')?.1;
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            Some(f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?)
+        })
+        .map_or(f64::NAN, |ticks| ticks / 100.0)
+}
+
 fn peak_rss_mb() -> f64 {
     status_mb("VmHWM:")
 }
@@ -193,6 +207,7 @@ fn main() {
     let held_mb = status_mb("VmRSS:");
     let started = Instant::now();
     let cpu0 = thread_cpu_s();
+    let process0 = process_cpu_s();
     let mut latencies = Vec::new();
     let mut detect_ms = Vec::new();
     let mut stage = Stages::default();
@@ -252,6 +267,7 @@ fn main() {
     let out = pipeline.finish(t0 + ticks * tick);
     let wall = started.elapsed().as_secs_f64();
     let cpu = thread_cpu_s() - cpu0;
+    let process_cpu = process_cpu_s() - process0;
     let rss = peak_rss_mb();
     let bag_s = ticks as f64 * 0.1;
     let p95 = percentile(&mut latencies.clone(), 0.95);
@@ -303,8 +319,8 @@ fn main() {
         bag_s / wall
     );
     println!(
-        "  cpu {cpu:.2} s on this thread → {:.2}× real time per CPU second (the core is shared: load {})",
-        bag_s / cpu,
+        "  cpu {cpu:.2} s on this thread ({process_cpu:.2} s in the whole process) → {:.2}× real time per CPU second (the core is shared: load {})",
+        bag_s / cpu.max(process_cpu),
         load_average()
     );
     println!(
