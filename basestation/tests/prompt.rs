@@ -46,8 +46,18 @@ fn updates_beyond(map: &SemanticMap, prior: &SemanticMap) -> Vec<String> {
 }
 
 fn second_round<'a>(map: &'a SemanticMap, prior: &SemanticMap) -> PromptInput<'a> {
+    second_round_of(map, prior, BARREL, SPOT_AT)
+}
+
+/// The second round on `map`: the UAV found `barrel`, the Spot stands at `spot_at`.
+fn second_round_of<'a>(
+    map: &'a SemanticMap,
+    prior: &SemanticMap,
+    barrel: &str,
+    spot_at: &str,
+) -> PromptInput<'a> {
     let inspect = format!(
-        "ugv_inspect(object_node='{BARREL}', query='signs of chemical leakage, spills or people in distress', ugv_type='spot')"
+        "ugv_inspect(object_node='{barrel}', query='signs of chemical leakage, spills or people in distress', ugv_type='spot')"
     );
     PromptInput {
         mission: MISSION,
@@ -55,11 +65,11 @@ fn second_round<'a>(map: &'a SemanticMap, prior: &SemanticMap) -> PromptInput<'a
         robots: vec![
             "husky_1 (husky) at terrain_1".into(),
             "jackal_1 (jackal) at ground_3".into(),
-            format!("spot_1 (spot) at {SPOT_AT}"),
+            format!("spot_1 (spot) at {spot_at}"),
             "uav_1 (uav) at ground_1".into(),
         ],
         map: Some(map),
-        ground_locations: vec!["terrain_1".into(), "ground_3".into(), SPOT_AT.into()],
+        ground_locations: vec!["terrain_1".into(), "ground_3".into(), spot_at.into()],
         grounding: None,
         updates: updates_beyond(map, prior),
         completed: vec![
@@ -234,4 +244,35 @@ fn the_last_round_prompt_with_minilm_grounding_fits() {
         assert!(has_node_line(&user, name), "{name} has no line:\n{user}");
     }
     assert!(!user.contains("<previous plan"), "{user}");
+}
+
+/// The same round on the map the full demo (with the LiDAR mapper) ended with: 104 regions.
+#[test]
+fn the_second_round_prompt_of_the_full_demo_fits() {
+    const FULL_MAP: &str = include_str!("data/triage_demo_full_map.json");
+    const FULL_BARREL: &str = "uav_1_b1_chemical_barrel_13_from_uav";
+    const FULL_SPOT_AT: &str = "uav_1_b1_road_45_from_uav";
+    let prior = parse_prior_map(PRIOR).unwrap();
+    let map = parse_prior_map(FULL_MAP).unwrap();
+    assert_eq!(map.regions().count(), 104);
+    let input = second_round_of(&map, &prior, FULL_BARREL, FULL_SPOT_AT);
+    let (system, user) = build(&input);
+    let tokens = count_tokens(&system) + count_tokens(&user);
+    let whole = count_tokens(&system)
+        + count_tokens(&compact_map(&map))
+        + count_tokens(&input.updates.join("\n\n"));
+    eprintln!("full demo, second round: {tokens} tokens (whole graph and raw updates: {whole})");
+    assert!(tokens <= PROMPT_BUDGET, "{tokens} tokens:\n{user}");
+    for name in [
+        "terrain_1",
+        "ground_3",
+        FULL_BARREL,
+        FULL_SPOT_AT,
+        "ground_1",
+    ] {
+        assert!(has_node_line(&user, name), "{name} has no line:\n{user}");
+    }
+    for robot in &input.robots {
+        assert!(user.contains(robot.as_str()), "{robot}");
+    }
 }
