@@ -9,7 +9,8 @@
 //! The agent hands the detector thread the newest frame whenever it is free
 //! (`ros2.detection_period_s` 0 here: every frame is due). In release on two busy cores
 //! (load 3.1–3.8) it detected 199 of the 200 frames live and mapped the same 8 objects as
-//! map-bag, the farthest 0.017 m from its map-bag twin, in 44 s:
+//! map-bag, the farthest 0.017 m from its map-bag twin, in 44 s (a second run at load 4–4.6:
+//! 200 of 200 frames, every object within 0.001 m):
 //! `cargo test --release -p agent --test replay_7scenes -- --ignored --nocapture`. A debug
 //! build detects 14 of the 200 frames live (YOLOX's pre- and post-processing unoptimised) and
 //! maps 5 of the 8 objects (2 of 4 chairs, no TV), so the test stays ignored. Without
