@@ -7,7 +7,7 @@ use semantic_map::{NodeKind, SemanticMap};
 
 use super::understand::{Action, Clause, Phrase};
 use super::{
-    Draft, RoundInput, Similarity, carrier, compass_region, ground, is_rough, push, selector_for,
+    Draft, RoundInput, Similarity, carrier, compass_region, ground, push, selector_for,
     spread_regions, stem, words,
 };
 use crate::team::TeamMember;
@@ -630,7 +630,7 @@ fn spread(cx: &RoundInput, d: &mut Draft, c: &Clause, own: &mut Vec<usize>) {
         .and_then(|w| cx.named_robot(w))
         .map(|m| selector_for(m, cx.team));
     for region in regions.iter().take(wanted.min(cx.ugvs.len().max(1))) {
-        let rough = cx.map.node(region).is_some_and(is_rough);
+        let rough = super::rough_region(cx.map, region);
         let ugv_type = match (&selector, rough) {
             (Some(s), _) => s.clone(),
             (None, true) => cx
@@ -657,8 +657,9 @@ fn spread(cx: &RoundInput, d: &mut Draft, c: &Clause, own: &mut Vec<usize>) {
     ));
 }
 
-/// The inspection query: the clause's own words, with the situation the mission states
-/// ("check the fuel tank for a leak; workers smelled diesel near the loading dock").
+/// The inspection query: the clause's own words, with the situation the mission states and
+/// the object's condition ("Check the fuel tank for a leak; Workers smelled diesel near the
+/// loading dock; describe its condition").
 pub(super) fn query(cx: &RoundInput, c: Option<&Clause>) -> String {
     let own = c
         .map(|c| c.text.clone())
@@ -681,17 +682,31 @@ pub(super) fn query(cx: &RoundInput, c: Option<&Clause>) -> String {
         .filter(|c| !matches!(c, '\'' | '"' | '\\' | '’'))
         .collect();
     let q = q.split_whitespace().collect::<Vec<_>>().join(" ");
+    // Whatever the mission asks, the object's condition is part of the answer.
     if q.is_empty() {
-        "describe what you see".to_string()
+        "describe its condition and anything unusual".to_string()
     } else {
-        q
+        format!("{q}; describe its condition")
     }
 }
 
 /// What the mission is after that may appear in the map later: the phrases of its context,
-/// find and inspection clauses that name nothing in the prior (an ambulance, a chemical spill,
-/// a missing person), and the objects its clauses name.
+/// find and inspection clauses (an ambulance, a chemical spill, a missing person), except
+/// those the plan already covers — the object a phrase names is a planned target, or a
+/// prior-map object seen from a planned region ("the docks" once their quay is surveyed).
 pub(super) fn sought(cx: &RoundInput) -> Vec<String> {
+    let planned = |node: &str| {
+        let quoted = format!("'{node}'");
+        cx.state.planned.iter().any(|p| p.contains(&quoted))
+    };
+    let covered = |name: &str| {
+        planned(name)
+            || cx.map.node(name).is_some_and(|n| n.robot.is_none())
+                && cx
+                    .map
+                    .regions_seeing(name)
+                    .is_ok_and(|rs| rs.iter().any(|r| planned(&r.name)))
+    };
     let mut out: Vec<String> = Vec::new();
     for c in &cx.clauses {
         if matches!(
@@ -701,7 +716,12 @@ pub(super) fn sought(cx: &RoundInput) -> Vec<String> {
             continue;
         }
         for p in c.phrases.iter().filter(|p| !p.pronoun && !p.spatial) {
-            if !words(&p.text).is_empty() && !out.contains(&p.text) {
+            if words(&p.text).is_empty() || out.contains(&p.text) {
+                continue;
+            }
+            // Objects only: a region's description grows with what robots saw from it.
+            let named = name_phrase(&p.text, cx.map, cx.scorer);
+            if !named.objects.iter().any(|o| covered(o)) {
                 out.push(p.text.clone());
             }
         }

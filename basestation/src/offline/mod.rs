@@ -233,11 +233,12 @@ pub struct PlanningState {
     pub unavailable: Vec<String>,
 }
 
-/// `true` for a region of rough terrain (its description says so): only robots with
-/// [`Capability::RoughTerrain`] get there.
+/// `true` for a region of rough terrain (its description says so) or one reached from the
+/// start only across rough terrain: only robots with [`Capability::RoughTerrain`] get there.
 fn rough_region(map: &SemanticMap, name: &str) -> bool {
-    map.node(name)
-        .is_some_and(|n| n.kind == NodeKind::Region && is_rough(n))
+    map.node(name).is_some_and(|n| {
+        n.kind == NodeKind::Region && (is_rough(n) || rough_only(map).contains(name))
+    })
 }
 
 /// The text a phrase is grounded against: a node's name, label, description and attributes.
@@ -821,6 +822,16 @@ fn output(cx: &RoundInput, d: Draft) -> PlannerOutput {
         grounding.push(format!("could not ground: {}", unresolved.join("; ")));
     }
     let finished = state.round > 0 && fresh.is_empty() && state.running == 0;
+    // An answer names objects the map does not show yet (their map update is on its way):
+    // the mission is not over until the planner has seen them, for a few rounds at most.
+    let unseen = unseen_objects(state, cx.map, team);
+    if finished && !unseen.is_empty() && state.round < WAIT_ROUNDS {
+        grounding.push(format!(
+            "waiting for the map to show {} (named in an answer)",
+            unseen.join(", ")
+        ));
+    }
+    let finished = finished && (unseen.is_empty() || state.round >= WAIT_ROUNDS);
     let mission_answer = if finished {
         final_answer(state, &not_reassigned)
     } else if state.round == 0 && fresh.is_empty() {
@@ -1116,6 +1127,30 @@ fn speaker_at_gate(cx: &RoundInput, d: &mut Draft) {
     }
 }
 
+/// Planning rounds up to which the planner waits for objects an answer names to reach the
+/// map before it ends the mission.
+const WAIT_ROUNDS: usize = 6;
+
+/// Node names an answer mentions ("in view: spot_1_b1_chemical_barrel_0 (chemical barrel)")
+/// that the map does not hold (robot names aside).
+fn unseen_objects(state: &PlanningState, map: &SemanticMap, team: &[TeamMember]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for answer in &state.answers {
+        let text = answer.split_once(": ").map_or(answer.as_str(), |(_, a)| a);
+        for w in text.split(|c: char| !(c.is_alphanumeric() || c == '_')) {
+            let name_like = w.contains('_') && w.chars().any(|c| c.is_ascii_digit());
+            if name_like
+                && !map.contains(w)
+                && !team.iter().any(|m| m.robot.name == w)
+                && !out.iter().any(|o| o == w)
+            {
+                out.push(w.to_string());
+            }
+        }
+    }
+    out
+}
+
 /// The mission answer once nothing is left to do: the answers gathered (or that there are
 /// none), the outcomes, and the failed work no responsive robot could take over.
 fn final_answer(state: &PlanningState, not_reassigned: &[String]) -> String {
@@ -1157,11 +1192,41 @@ fn task_selector(call: &mut BehaviorCall) -> Option<&mut RobotSelector> {
     }
 }
 
+/// The regions reached from the start (`None` without a start region): with `smooth`, only
+/// across regions that are not rough terrain.
+fn reach(map: &SemanticMap, smooth: bool) -> Option<BTreeSet<String>> {
+    let start = map.init_location()?;
+    let mut seen: BTreeSet<String> = BTreeSet::from([start.to_string()]);
+    let mut todo = vec![start.to_string()];
+    while let Some(at) = todo.pop() {
+        for next in map.neighbors(&at) {
+            let region = map
+                .node(next)
+                .is_some_and(|n| n.kind == NodeKind::Region && !(smooth && is_rough(n)));
+            if region && seen.insert(next.to_string()) {
+                todo.push(next.to_string());
+            }
+        }
+    }
+    Some(seen)
+}
+
+/// The regions reached only across rough terrain.
+fn rough_only(map: &SemanticMap) -> BTreeSet<String> {
+    match (reach(map, false), reach(map, true)) {
+        (Some(all), Some(smooth)) => all.difference(&smooth).cloned().collect(),
+        _ => BTreeSet::new(),
+    }
+}
+
 /// `count` regions spread over the map: farthest-first traversal from the start (or, for
 /// "north", starting from the northernmost region).
 fn spread_regions(map: &SemanticMap, count: usize, north: bool, rough_ok: bool) -> Vec<String> {
-    let regions: Vec<&semantic_map::Node> =
-        map.regions().filter(|n| rough_ok || !is_rough(n)).collect();
+    let rough = rough_only(map);
+    let regions: Vec<&semantic_map::Node> = map
+        .regions()
+        .filter(|n| rough_ok || !(is_rough(n) || rough.contains(&n.name)))
+        .collect();
     if regions.is_empty() {
         return Vec::new();
     }
