@@ -14,6 +14,7 @@
 pub mod eval;
 pub mod grid;
 pub mod ground;
+pub mod lidar_odometry;
 pub mod mapper;
 pub mod profile;
 pub mod regions;
