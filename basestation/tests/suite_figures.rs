@@ -10,44 +10,39 @@ use basestation::planner::MissionPlanner;
 use basestation::suite::{SuiteOptions, missions, run_mission, summary_json};
 
 /// The missions that succeed (docs/suite.md, "Results").
-const SUCCEED: [&str; 23] = [
+const SUCCEED: [&str; 27] = [
     "sim_overpass_blockade",
     "sim_office_emergency",
     "sim_factory_fire",
     "sim_factory_fire_one_detector",
+    "sim_comms_factory_hq",
     "sim_tsunami_docks_2",
     "sim_gate_intruder_office",
     "sim_ambulance_package",
     "sim_tsunami_docks_3",
     "sim_spill_hq_gate",
     "sim_spill_office_gate",
+    "sim_spill_containment",
+    "sim_spill_containment_radio30",
     "sim_comms_three",
     "sim_gate_intruder_factory",
     "sim_tsunami_docks_4",
     "real_inspect_two_regions",
     "real_map_north",
     "real_mapping",
-    "real_infrastructure",
-    "real_infrastructure_comms",
     "real_map_north_three",
     "real_barrel_containment",
     "real_find_barrel_containment",
+    "real_barrel_block_road",
+    "real_find_barrel_block",
+    "real_comms_barrel",
     "real_triage_spill",
     "real_triage_missing_person",
 ];
 
 /// The missions that fail, and a part of the reason each run gives.
-const FAIL: [(&str, &str); 11] = [
-    (
-        "sim_comms_factory_hq",
-        "no radio robot at region_2/region_3/region_12 at the end",
-    ),
+const FAIL: [(&str, &str); 7] = [
     ("sim_cargo_container_factory", "0 of 1 regions mapped"),
-    ("sim_spill_containment", "no robot at region_6 at the end"),
-    (
-        "sim_spill_containment_radio30",
-        "no robot at region_6 at the end",
-    ),
     (
         "real_package_traffic",
         "no non-carrier robot at ground_2/ground_3 at the end",
@@ -56,21 +51,11 @@ const FAIL: [(&str, &str); 11] = [
         "real_package_cars",
         "no non-carrier robot at ground_2/ground_3 at the end",
     ),
-    (
-        "real_barrel_block_road",
-        "no non-carrier robot at ground_2/ground_3/ground_4/ground_5/",
-    ),
+    ("real_infrastructure", "0 of 2 regions mapped"),
+    ("real_infrastructure_comms", "0 of 1 regions mapped"),
     (
         "real_find_barrel_traffic",
         "no non-carrier robot at ground_2/ground_3/ground_4/ground_5/",
-    ),
-    (
-        "real_find_barrel_block",
-        "no non-carrier robot at ground_2/ground_3/ground_4/ground_5/",
-    ),
-    (
-        "real_comms_barrel",
-        "no non-carrier robot at ground_3/ground_4/ground_5 at the en",
     ),
     (
         "real_triage_paper_example",
@@ -150,6 +135,6 @@ fn the_suite_scores_what_docs_suite_md_records() {
     );
     let summary = summary_json(&results);
     let rate = |t: &str| summary[t]["all"]["success_rate"].as_f64().unwrap();
-    assert_eq!((rate("sim") * 17.0).round(), 13.0);
-    assert_eq!((rate("real") * 17.0).round(), 10.0);
+    assert_eq!((rate("sim") * 17.0).round(), 16.0);
+    assert_eq!((rate("real") * 17.0).round(), 11.0);
 }
