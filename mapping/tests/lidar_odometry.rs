@@ -254,3 +254,67 @@ fn bad_scans_are_errors_naming_the_scan() {
         LidarOdometryError::Config(m) if m.contains("min_range")
     ));
 }
+
+#[test]
+fn map_bag_with_lidar_odometry_writes_the_path_of_the_scans() {
+    let Some(bag_path) = data("bags/kitti_00_000000-000005.mcap") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("lidar_odometry_map_bag_{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mapping"))
+        .args(["map-bag", bag_path.to_str().unwrap(), "--out"])
+        .arg(&dir)
+        .args(["--lidar-odometry", "--no-objects"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("poses from LiDAR odometry on /velodyne_points (6 clouds)"),
+        "{stderr}"
+    );
+    // path.csv is base_link in the odometry frame; the bag's /odom is base_link too.
+    let csv = std::fs::read_to_string(dir.join("path.csv")).unwrap();
+    let bag = Bag::open(&bag_path).unwrap();
+    let odom = bag.read_all::<bags::Odometry>("/odom").unwrap();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 6, "{csv}");
+    let first = &odom[0].1.pose.position;
+    for (row, (_, o)) in rows.iter().zip(&odom) {
+        let (dx, dy) = (
+            row[1] - (o.pose.position.x - first.x),
+            row[2] - (o.pose.position.y - first.y),
+        );
+        assert!(
+            dx.hypot(dy) < BOUND_M,
+            "{row:?} against {:?}",
+            o.pose.position
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn lidar_odometry_on_a_planar_scan_bag_is_an_error() {
+    let Some(bag_path) = data("bags/fr079.mcap") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("lidar_odometry_fr079_{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mapping"))
+        .args(["map-bag", bag_path.to_str().unwrap(), "--out"])
+        .arg(&dir)
+        .args(["--lidar-odometry", "--max-scans", "3"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("--lidar-odometry needs a PointCloud2 LiDAR topic; the scans are /scan"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -107,6 +107,10 @@ pub struct Args {
     /// SLAM settings: a JSON object of `SlamParams` fields (the rest default).
     #[arg(long, conflicts_with = "no_slam")]
     slam_params: Option<PathBuf>,
+    /// Poses of PointCloud2 scans from the 3D LiDAR odometry (KISS-ICP style) instead of the
+    /// bag's odometry or TF; a cloud bag without odometry uses it anyway.
+    #[arg(long, conflicts_with = "odom_topic")]
+    lidar_odometry: bool,
 }
 
 /// The bag's topics in their pipeline roles.
@@ -237,16 +241,37 @@ fn pick_topics(bag: &Bag, args: &Args) -> Result<Topics> {
 fn feed_poses(
     bag: &Bag,
     topics: &Topics,
+    args: &Args,
     pipeline: &mut OnboardPipeline,
     warnings: &mut Warnings,
 ) -> Result<String> {
+    let cloud_topic = topics
+        .scan
+        .as_ref()
+        .filter(|(_, t)| t == CLOUD)
+        .map(|(n, _)| n.clone());
+    if args.lidar_odometry && cloud_topic.is_none() {
+        bail!(
+            "--lidar-odometry needs a PointCloud2 LiDAR topic; the scans are {}",
+            topics
+                .scan
+                .as_ref()
+                .map_or("absent".to_string(), |(n, t)| format!("{n} [{t}]"))
+        );
+    }
+    let odom_frame = pipeline.odom_frame().to_string();
     for m in bag.messages(&MessageFilter::all().topics(topics.tf.iter().map(String::as_str))) {
         let is_static = m.topic.name.ends_with("tf_static");
-        if topics.odom.is_some() && !is_static {
+        if topics.odom.is_some() && !is_static && !args.lidar_odometry {
             continue;
         }
         match m.decode_as::<TfMessage>() {
-            Ok(msg) => {
+            Ok(mut msg) => {
+                if args.lidar_odometry && !is_static {
+                    // The LiDAR odometry replaces the bag's own odometry transforms.
+                    msg.transforms
+                        .retain(|t| t.header.frame_id.trim_start_matches('/') != odom_frame);
+                }
                 let msg = if is_static {
                     SensorMessage::TfStatic(msg)
                 } else {
@@ -259,6 +284,9 @@ fn feed_poses(
                 &format!("{} at {} ns: {e}; skipped", m.topic.name, m.log_time),
             ),
         }
+    }
+    if let Some(cloud) = cloud_topic.as_deref().filter(|_| args.lidar_odometry) {
+        return lidar_odometry_poses(bag, cloud, args.max_scans, pipeline, warnings);
     }
     if let Some(topic) = &topics.odom {
         for m in bag.messages(&MessageFilter::all().topics([topic.as_str()])) {
@@ -280,6 +308,9 @@ fn feed_poses(
         .find(|f| frames.iter().any(|g| g == *f))
     {
         return Ok(format!("TF ({f})"));
+    }
+    if let Some(cloud) = &cloud_topic {
+        return lidar_odometry_poses(bag, cloud, args.max_scans, pipeline, warnings);
     }
     warnings.note(
         "input",
@@ -315,6 +346,111 @@ fn feed_poses(
     };
     pipeline.push("(fixed pose)", 0, SensorMessage::TfStatic(tf));
     Ok("none".into())
+}
+
+/// Poses from the 3D LiDAR odometry over the first `max_scans` clouds of `topic`, fed as TF:
+/// `odom -> base` when the static TF names a base frame above the cloud's frame (the odometry
+/// frame is then the base at the first scan), else `odom -> <cloud frame>`. Clouds that do not
+/// register are skipped with a warning; NaN points (no return) are dropped first.
+fn lidar_odometry_poses(
+    bag: &Bag,
+    topic: &str,
+    max_scans: Option<usize>,
+    pipeline: &mut OnboardPipeline,
+    warnings: &mut Warnings,
+) -> Result<String> {
+    use mapping::ugv::lidar_odometry::{LidarOdometry, LidarOdometryConfig, points_from_table};
+    let mut odometry = LidarOdometry::new(LidarOdometryConfig::default())?;
+    let odom = pipeline.odom_frame().to_string();
+    let mut registered = 0usize;
+    let filter = MessageFilter::all().topics([topic]);
+    for m in bag.messages(&filter).take(max_scans.unwrap_or(usize::MAX)) {
+        let skip = |e: &dyn std::fmt::Display, w: &mut Warnings| {
+            w.note(
+                "input",
+                &format!(
+                    "{topic} at {} ns: {e}; skipped by the LiDAR odometry",
+                    m.log_time
+                ),
+            );
+        };
+        let cloud = match m.decode_as::<PointCloud2>() {
+            Ok(c) => c,
+            Err(e) => {
+                skip(&e, warnings);
+                continue;
+            }
+        };
+        let scan = odometry.poses().len();
+        let points = match cloud
+            .points()
+            .map_err(|e| e.to_string())
+            .and_then(|t| points_from_table(&t, scan).map_err(|e| e.to_string()))
+        {
+            Ok(p) => p,
+            Err(e) => {
+                skip(&e, warnings);
+                continue;
+            }
+        };
+        let finite: Vec<_> = points
+            .into_iter()
+            .filter(|p| p.iter().all(|c| c.is_finite()))
+            .collect();
+        let odom_from_sensor = match odometry.register(&finite) {
+            Ok((pose, _)) => pose,
+            Err(e) => {
+                skip(&e, warnings);
+                continue;
+            }
+        };
+        let sensor = cloud.header.frame_id.trim_start_matches('/').to_string();
+        let base = ["base_link", "base_footprint"]
+            .into_iter()
+            .filter(|b| *b != sensor)
+            .find_map(|b| Some((b, pipeline.tf().lookup(b, &sensor, 0).ok()?)));
+        let (child, pose) = match base {
+            Some((b, base_from_sensor)) => (
+                b.to_string(),
+                base_from_sensor * odom_from_sensor * base_from_sensor.inverse(),
+            ),
+            None => (sensor, odom_from_sensor),
+        };
+        let stamp = match cloud.header.stamp.nanos() {
+            0 => m.log_time,
+            t => t,
+        };
+        let mut t = TransformStamped {
+            header: Header {
+                stamp: Time::from_nanos(stamp),
+                frame_id: odom.clone(),
+            },
+            child_frame_id: child,
+            ..Default::default()
+        };
+        let (tr, q) = (pose.translation.vector, pose.rotation.into_inner());
+        t.transform.translation = Vector3 {
+            x: tr.x,
+            y: tr.y,
+            z: tr.z,
+        };
+        t.transform.rotation.x = q.i;
+        t.transform.rotation.y = q.j;
+        t.transform.rotation.z = q.k;
+        t.transform.rotation.w = q.w;
+        pipeline.push(
+            "(lidar odometry)",
+            m.log_time,
+            SensorMessage::Tf(TfMessage {
+                transforms: vec![t],
+            }),
+        );
+        registered += 1;
+    }
+    if registered == 0 {
+        bail!("the LiDAR odometry registered none of the clouds on {topic} (the warnings say why)");
+    }
+    Ok(format!("LiDAR odometry on {topic} ({registered} clouds)"))
 }
 
 fn frame_of(m: &MessageRef<'_>) -> Option<String> {
@@ -750,7 +886,7 @@ pub fn run(args: Args) -> Result<std::process::ExitCode> {
             .enable_slam(params)
             .context("enabling the 2D SLAM")?;
     }
-    let pose_source = feed_poses(&bag, &topics, &mut pipeline, &mut warnings)?;
+    let pose_source = feed_poses(&bag, &topics, &args, &mut pipeline, &mut warnings)?;
     let mut detector = if topics.has_camera() && !args.no_objects {
         let dir = super::detect::models_dir(args.models_dir.clone());
         Some(load_detector(&dir, &labels).with_context(|| {
