@@ -237,7 +237,8 @@ fn pick_topics(bag: &Bag, args: &Args) -> Result<Topics> {
 
 /// Feeds every pose of the bag to the pipeline first (offline, the whole TF history is known
 /// before the sensors are read): static TF always, odometry when there is an odometry topic,
-/// else dynamic TF. Returns where poses come from.
+/// else dynamic TF; the LiDAR odometry over the PointCloud2 scans instead with
+/// `--lidar-odometry`, or when neither gives an odometry frame. Returns where poses come from.
 fn feed_poses(
     bag: &Bag,
     topics: &Topics,

@@ -8,8 +8,10 @@
 //! Poses are `odom_from_velodyne`: the sensor frame of each scan in the odometry frame, whose
 //! origin is the sensor frame of the first scan.
 
-use foldhash::{HashMap, HashMapExt};
-use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+use foldhash::{HashMap, HashMapExt, HashSet, HashSetExt};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix3x6, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 use bags::PointTable;
 
@@ -171,10 +173,10 @@ fn voxel_of(p: &Vector3<f64>, size: f64) -> VoxelKey {
 
 /// One point per voxel of edge `size` (the first one seen), in input order.
 fn voxel_downsample(points: &[Vector3<f64>], size: f64) -> Vec<Vector3<f64>> {
-    let mut seen: HashMap<VoxelKey, ()> = HashMap::with_capacity(points.len() / 4);
+    let mut seen: HashSet<VoxelKey> = HashSet::with_capacity(points.len() / 4);
     points
         .iter()
-        .filter(|p| seen.insert(voxel_of(p, size), ()).is_none())
+        .filter(|p| seen.insert(voxel_of(p, size)))
         .copied()
         .collect()
 }
@@ -365,7 +367,7 @@ impl LidarOdometry {
         self.map.add(
             frame
                 .iter()
-                .map(|p| pose * nalgebra::Point3::from(*p))
+                .map(|p| pose * Point3::from(*p))
                 .map(|p| p.coords),
         );
         self.map
@@ -446,7 +448,7 @@ impl LidarOdometry {
             let mut jtr = Vector6::<f64>::zeros();
             correspondences = 0;
             for s in source {
-                let p = (pose * nalgebra::Point3::from(*s)).coords;
+                let p = (pose * Point3::from(*s)).coords;
                 let Some((q, d2)) = self.map.nearest(&p) else {
                     continue;
                 };
@@ -462,7 +464,7 @@ impl LidarOdometry {
                     kernel * kernel / (c * c)
                 };
                 // d(p)/d(translation, rotation) for a left perturbation: [I | -[p]x].
-                let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+                let mut j = Matrix3x6::<f64>::zeros();
                 j.fixed_view_mut::<3, 3>(0, 0)
                     .copy_from(&Matrix3::identity());
                 j.fixed_view_mut::<3, 3>(0, 3)
