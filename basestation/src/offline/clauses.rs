@@ -155,29 +155,25 @@ pub(super) fn plan_clauses(cx: &RoundInput, d: &mut Draft) {
     }
 }
 
-/// One clause's subtasks.
-fn clause_tasks(
-    cx: &RoundInput,
-    d: &mut Draft,
-    r: &mut Reading,
-    c: &Clause,
-    action: Action,
-    own: &mut Vec<usize>,
-) {
-    let robot = c.robot.as_deref().and_then(|w| cx.named_robot(w));
-    let selector = robot
-        .map(|m| selector_for(m, cx.team))
-        .unwrap_or(RobotSelector::Any);
+/// What one clause refers to: the nodes its phrases ground in, the phrases that ground in
+/// nothing, and whether it has a spatial phrase ("the area", "the north").
+struct Referents {
+    targets: Targets,
+    unresolved: Vec<String>,
+    spatial: bool,
+}
+
+/// Grounds the clause's phrases for `action`: the head phrases (every phrase for a post or
+/// relay, the places for a delivery), then the qualifiers when the head names nothing, then
+/// what came before (a pronoun, or a request without a target: "Report what is going on").
+fn referents(cx: &RoundInput, r: &Reading, c: &Clause, action: Action) -> Referents {
     let (head, rest) = head_phrases(c);
     let prefer = match action {
         Action::Inspect | Action::Find | Action::Pickup | Action::Context => NodeKind::Object,
         _ => NodeKind::Region,
     };
-    // Ground the head phrases; pronouns refer to what came before.
     let mut targets = Targets::default();
-    let mut pronoun = false;
     let mut unresolved: Vec<String> = Vec::new();
-    let mut spatial: Option<&Phrase> = None;
     let ground_into = |ps: &[&Phrase], targets: &mut Targets, unresolved: &mut Vec<String>| {
         for p in ps {
             if p.pronoun || p.spatial {
@@ -201,18 +197,14 @@ fn clause_tasks(
         ),
         _ => (head.clone(), rest.clone()),
     };
-    for p in head_for_action.iter().chain(place_phrases.iter()) {
-        pronoun |= p.pronoun;
-        if p.spatial && spatial.is_none() {
-            spatial = Some(*p);
-        }
-    }
+    let mentioned = || head_for_action.iter().chain(place_phrases.iter());
+    let pronoun = mentioned().any(|p| p.pronoun);
+    let spatial = mentioned().any(|p| p.spatial);
     ground_into(&head_for_action, &mut targets, &mut unresolved);
     if action == Action::Deliver {
         ground_into(&place_phrases, &mut targets, &mut unresolved);
     }
-    // The head names nothing: its qualifiers ("the leak at the tank"), then what came
-    // before (a pronoun, or a request without a target: "Report what is going on").
+    // The head names nothing: its qualifiers ("the leak at the tank").
     if targets.is_empty() && !matches!(action, Action::Deliver) {
         let mut q = Targets::default();
         let mut ignore = Vec::new();
@@ -222,8 +214,8 @@ fn clause_tasks(
         }
     }
     // "the area" alone (no count, no compass word) is the situation's place.
-    let plain_spatial = spatial.is_some() && c.count.is_none() && c.compass().is_empty();
-    let refers_back = targets.is_empty() && (pronoun || spatial.is_none() || plain_spatial);
+    let plain_spatial = spatial && c.count.is_none() && c.compass().is_empty();
+    let refers_back = targets.is_empty() && (pronoun || !spatial || plain_spatial);
     if refers_back {
         let earlier = if !r.previous.is_empty() && pronoun {
             r.previous.clone()
@@ -237,14 +229,36 @@ fn clause_tasks(
             unresolved.clear();
         }
     }
-    let query = query(cx, Some(c));
-    let rugged = |region: &str| -> RobotSelector {
-        if selector != RobotSelector::Any || !super::rough_region(cx.map, region) {
-            return selector.clone();
+    Referents {
+        targets,
+        unresolved,
+        spatial,
+    }
+}
+
+/// One clause being planned, with what each action's subtasks need.
+struct ClausePlan<'a, 'm> {
+    cx: &'a RoundInput<'m>,
+    c: &'a Clause,
+    action: Action,
+    /// The robot the clause names ("have spot_1 look at …").
+    robot: Option<&'a TeamMember>,
+    selector: RobotSelector,
+    /// The clause and its action, as the grounding notes quote it.
+    what: String,
+    query: String,
+}
+
+impl ClausePlan<'_, '_> {
+    /// The robot to map `region`: the named one, else a rugged robot for rough ground when
+    /// not every ground robot is rugged (one without a camera first: the cameras stay free for
+    /// inspections).
+    fn mapper_for(&self, region: &str) -> RobotSelector {
+        if self.selector != RobotSelector::Any || !super::rough_region(self.cx.map, region) {
+            return self.selector.clone();
         }
-        // A rugged robot, when not every ground robot is: one without a camera first (the
-        // cameras stay free for inspections), else the first.
-        let mut rugged: Vec<&TeamMember> = cx
+        let mut rugged: Vec<&TeamMember> = self
+            .cx
             .ugvs
             .iter()
             .copied()
@@ -252,207 +266,303 @@ fn clause_tasks(
             .collect();
         rugged.sort_by_key(|m| m.robot.has(&Capability::Camera));
         match rugged.first() {
-            Some(one) if rugged.len() < cx.ugvs.len() => selector_for(one, cx.team),
+            Some(one) if rugged.len() < self.cx.ugvs.len() => selector_for(one, self.cx.team),
             _ => RobotSelector::Any,
         }
-    };
-    let what = format!("\"{}\" ({})", c.text, action.as_str());
-    match action {
-        Action::Inspect | Action::Find | Action::Context => {
-            if c.about_uav_findings() {
-                d.grounding
-                    .push(format!("{what}: waits for what the UAV discovers"));
-                return;
-            }
-            for o in &targets.objects {
-                let call = BehaviorCall::UgvInspect {
-                    object_node: o.clone(),
-                    query: query.clone(),
-                    ugv_type: selector.clone(),
-                };
-                let i = push(&mut d.tasks, call);
-                if !d.entity_objects.contains(o) {
-                    d.entity_objects.push(o.clone());
-                }
-                if let Some(e) = d.enabling
-                    && e != i
-                    && !d.deps.contains(&(e, i))
-                {
-                    d.deps.push((e, i));
-                }
-                own.push(i);
-                d.grounding.push(format!("{what} → {o}"));
-            }
-            // Looking at a place is mapping it.
-            if targets.objects.is_empty() {
-                for reg in &targets.regions {
-                    let i = push(
-                        &mut d.tasks,
-                        BehaviorCall::UgvMapRegion {
-                            region_node: reg.clone(),
-                            ugv_type: rugged(reg),
-                        },
-                    );
-                    own.push(i);
-                    d.grounding.push(format!("{what} → region {reg}"));
-                }
-            }
-            if targets.is_empty() {
-                if action == Action::Find || spatial.is_some() {
-                    spread(cx, d, c, own);
-                } else {
-                    say_unresolved(d, &what, &unresolved, c);
-                }
-            }
-        }
-        Action::Survey | Action::Fly => {
-            if c.about_uav_findings() {
-                d.grounding
-                    .push(format!("{what}: waits for what the UAV discovers"));
-                return;
-            }
-            let mut regions = targets.regions.clone();
-            for o in &targets.objects {
-                if let Some(reg) = seeing(cx.map, o)
-                    && !regions.contains(&reg)
-                {
-                    regions.push(reg);
-                }
-            }
-            if regions.is_empty() {
-                if let Some(reg) = compass_region(cx.map, &c.compass())
-                    .filter(|_| c.count.is_none() && action == Action::Fly)
-                {
-                    regions.push(reg);
-                } else if action == Action::Survey || cx.uav.is_none() {
-                    spread(cx, d, c, own);
-                    return;
-                }
-            }
-            let fly = action == Action::Fly || c.from_above();
-            for reg in regions {
-                let call = if fly && cx.uav.is_some() {
-                    BehaviorCall::UavMap {
-                        region_node: reg.clone(),
-                    }
-                } else {
-                    BehaviorCall::UgvMapRegion {
-                        region_node: reg.clone(),
-                        ugv_type: rugged(&reg),
-                    }
-                };
-                d.grounding.push(format!("{what} → {call}"));
-                own.push(push(&mut d.tasks, call));
-            }
-            if own.is_empty() {
-                say_unresolved(d, &what, &unresolved, c);
-            }
-        }
-        Action::Navigate => {
-            let region = targets
-                .regions
-                .first()
-                .cloned()
-                .or_else(|| targets.objects.first().and_then(|o| seeing(cx.map, o)))
-                .or_else(|| compass_region(cx.map, &c.compass()));
-            match region {
-                Some(reg) => {
-                    let i = push(
-                        &mut d.tasks,
-                        BehaviorCall::UgvNavigate {
-                            region_node: reg.clone(),
-                            ugv_type: selector.clone(),
-                        },
-                    );
-                    if !d.posts.contains(&i) {
-                        d.posts.push(i);
-                    }
-                    own.push(i);
-                    d.grounding.push(format!("{what} → {reg}"));
-                }
-                None => say_unresolved(d, &what, &unresolved, c),
-            }
-        }
-        Action::Relay => relay(cx, d, r, c, &targets, own, &what),
-        Action::Deliver => {
-            let Some(carrier) = robot.or_else(|| carrier(cx.team)) else {
-                d.unresolved
-                    .push(format!("{what}: no robot of the team carries anything"));
-                return;
-            };
-            let mut destinations = targets.objects.clone();
-            if destinations.is_empty() && targets.regions.is_empty() {
-                destinations = r.previous.objects.clone();
-            }
-            let region = match (destinations.as_slice(), targets.regions.first()) {
-                ([one], _) => seeing(cx.map, one).map(|reg| (reg, Some(one.clone()))),
-                ([], Some(reg)) => Some((reg.clone(), None)),
-                _ => None,
-            };
-            match region {
-                Some((reg, object)) => {
-                    let call = BehaviorCall::UgvNavigate {
-                        region_node: reg.clone(),
-                        ugv_type: selector_for(carrier, cx.team),
-                    };
-                    let i = push(&mut d.tasks, call);
-                    if let Some(o) = &object
-                        && let Some(p) = d.tasks.iter().position(|t| {
-                            t.name() == "ugv_inspect" && t.target_node() == Some(o.as_str())
-                        })
-                        && p != i
-                    {
-                        d.deps.push((p, i));
-                    }
-                    own.push(i);
-                    d.grounding.push(format!(
-                        "{what}: {} carries it to {reg}",
-                        carrier.robot.name
-                    ));
-                }
-                None if destinations.len() > 1 => d.grounding.push(format!(
-                    "{what}: {} carries it once it is known which of {} it is",
-                    carrier.robot.name,
-                    destinations.join(", ")
-                )),
-                None => d.grounding.push(format!(
-                    "{what}: {} carries it once what the mission is after is found",
-                    carrier.robot.name
-                )),
-            }
-        }
-        Action::Pickup => {
-            let Some(carrier) = robot.or_else(|| carrier(cx.team)) else {
-                d.unresolved
-                    .push(format!("{what}: no robot of the team can carry it"));
-                return;
-            };
-            match targets
-                .objects
-                .first()
-                .and_then(|o| seeing(cx.map, o).map(|reg| (o, reg)))
-            {
-                Some((o, reg)) => {
-                    let i = push(
-                        &mut d.tasks,
-                        BehaviorCall::UgvNavigate {
-                            region_node: reg.clone(),
-                            ugv_type: selector_for(carrier, cx.team),
-                        },
-                    );
-                    own.push(i);
-                    d.grounding.push(format!(
-                        "{what}: {} collects {o} at {reg}",
-                        carrier.robot.name
-                    ));
-                }
-                None => say_unresolved(d, &what, &unresolved, c),
-            }
-        }
     }
-    if !targets.is_empty() {
+
+    /// The carrier for a delivery or a pickup: the named robot, else the team's carrier.
+    fn carrier(&self) -> Option<&TeamMember> {
+        self.robot.or_else(|| carrier(self.cx.team))
+    }
+
+    /// Notes that the clause waits for the UAV's findings; `true` when it does.
+    fn waits_for_uav(&self, d: &mut Draft) -> bool {
+        if self.c.about_uav_findings() {
+            let what = &self.what;
+            d.grounding
+                .push(format!("{what}: waits for what the UAV discovers"));
+            return true;
+        }
+        false
+    }
+}
+
+/// One clause's subtasks; the clause's targets become what later pronouns refer to.
+fn clause_tasks(
+    cx: &RoundInput,
+    d: &mut Draft,
+    r: &mut Reading,
+    c: &Clause,
+    action: Action,
+    own: &mut Vec<usize>,
+) {
+    let robot = c.robot.as_deref().and_then(|w| cx.named_robot(w));
+    let selector = robot
+        .map(|m| selector_for(m, cx.team))
+        .unwrap_or(RobotSelector::Any);
+    let Referents {
+        targets,
+        unresolved,
+        spatial,
+    } = referents(cx, r, c, action);
+    let p = ClausePlan {
+        cx,
+        c,
+        action,
+        robot,
+        selector,
+        what: format!("\"{}\" ({})", c.text, action.as_str()),
+        query: query(cx, Some(c)),
+    };
+    let planned = match action {
+        Action::Inspect | Action::Find | Action::Context => {
+            inspect_tasks(&p, d, &targets, &unresolved, spatial, own)
+        }
+        Action::Survey | Action::Fly => survey_tasks(&p, d, &targets, &unresolved, own),
+        Action::Navigate => navigate_task(&p, d, &targets, &unresolved, own),
+        Action::Relay => {
+            relay(cx, d, r, c, &targets, own, &p.what);
+            true
+        }
+        Action::Deliver => deliver_task(&p, d, r, &targets, own),
+        Action::Pickup => pickup_task(&p, d, &targets, &unresolved, own),
+    };
+    if planned && !targets.is_empty() {
         r.previous = targets;
     }
+}
+
+/// Inspections of the target objects; looking at a place is mapping it; a search spreads
+/// out. `false` when the clause waits for the UAV.
+fn inspect_tasks(
+    p: &ClausePlan,
+    d: &mut Draft,
+    targets: &Targets,
+    unresolved: &[String],
+    spatial: bool,
+    own: &mut Vec<usize>,
+) -> bool {
+    if p.waits_for_uav(d) {
+        return false;
+    }
+    let what = &p.what;
+    for o in &targets.objects {
+        let call = BehaviorCall::UgvInspect {
+            object_node: o.clone(),
+            query: p.query.clone(),
+            ugv_type: p.selector.clone(),
+        };
+        let i = push(&mut d.tasks, call);
+        if !d.entity_objects.contains(o) {
+            d.entity_objects.push(o.clone());
+        }
+        if let Some(e) = d.enabling
+            && e != i
+            && !d.deps.contains(&(e, i))
+        {
+            d.deps.push((e, i));
+        }
+        own.push(i);
+        d.grounding.push(format!("{what} → {o}"));
+    }
+    if targets.objects.is_empty() {
+        for reg in &targets.regions {
+            let call = BehaviorCall::UgvMapRegion {
+                region_node: reg.clone(),
+                ugv_type: p.mapper_for(reg),
+            };
+            own.push(push(&mut d.tasks, call));
+            d.grounding.push(format!("{what} → region {reg}"));
+        }
+    }
+    if targets.is_empty() {
+        if p.action == Action::Find || spatial {
+            spread(p.cx, d, p.c, own);
+        } else {
+            say_unresolved(d, what, unresolved, p.c);
+        }
+    }
+    true
+}
+
+/// Maps of the target regions (and of the regions that see the target objects), from the
+/// air when the clause flies or looks from above and the team has a UAV; a survey of nothing
+/// named spreads out. `false` when the clause waits for the UAV or spread out.
+fn survey_tasks(
+    p: &ClausePlan,
+    d: &mut Draft,
+    targets: &Targets,
+    unresolved: &[String],
+    own: &mut Vec<usize>,
+) -> bool {
+    if p.waits_for_uav(d) {
+        return false;
+    }
+    let (cx, c) = (p.cx, p.c);
+    let mut regions = targets.regions.clone();
+    for o in &targets.objects {
+        if let Some(reg) = seeing(cx.map, o)
+            && !regions.contains(&reg)
+        {
+            regions.push(reg);
+        }
+    }
+    if regions.is_empty() {
+        if let Some(reg) = compass_region(cx.map, &c.compass())
+            .filter(|_| c.count.is_none() && p.action == Action::Fly)
+        {
+            regions.push(reg);
+        } else if p.action == Action::Survey || cx.uav.is_none() {
+            spread(cx, d, c, own);
+            return false;
+        }
+    }
+    let fly = p.action == Action::Fly || c.from_above();
+    for reg in regions {
+        let call = if fly && cx.uav.is_some() {
+            BehaviorCall::UavMap {
+                region_node: reg.clone(),
+            }
+        } else {
+            BehaviorCall::UgvMapRegion {
+                region_node: reg.clone(),
+                ugv_type: p.mapper_for(&reg),
+            }
+        };
+        d.grounding.push(format!("{} → {call}", p.what));
+        own.push(push(&mut d.tasks, call));
+    }
+    if own.is_empty() {
+        say_unresolved(d, &p.what, unresolved, c);
+    }
+    true
+}
+
+/// A post: the named robot (or any) goes to the target region, the region that sees the
+/// target object, or the region the compass words point to.
+fn navigate_task(
+    p: &ClausePlan,
+    d: &mut Draft,
+    targets: &Targets,
+    unresolved: &[String],
+    own: &mut Vec<usize>,
+) -> bool {
+    let map = p.cx.map;
+    let region = targets
+        .regions
+        .first()
+        .cloned()
+        .or_else(|| targets.objects.first().and_then(|o| seeing(map, o)))
+        .or_else(|| compass_region(map, &p.c.compass()));
+    match region {
+        Some(reg) => {
+            let call = BehaviorCall::UgvNavigate {
+                region_node: reg.clone(),
+                ugv_type: p.selector.clone(),
+            };
+            let i = push(&mut d.tasks, call);
+            if !d.posts.contains(&i) {
+                d.posts.push(i);
+            }
+            own.push(i);
+            d.grounding.push(format!("{} → {reg}", p.what));
+        }
+        None => say_unresolved(d, &p.what, unresolved, p.c),
+    }
+    true
+}
+
+/// The carrier drives to the one destination (after its inspection, when one is planned);
+/// with several candidates or none yet, it waits for the finding. `false` without a carrier.
+fn deliver_task(
+    p: &ClausePlan,
+    d: &mut Draft,
+    r: &Reading,
+    targets: &Targets,
+    own: &mut Vec<usize>,
+) -> bool {
+    let what = &p.what;
+    let Some(carrier) = p.carrier() else {
+        d.unresolved
+            .push(format!("{what}: no robot of the team carries anything"));
+        return false;
+    };
+    let mut destinations = targets.objects.clone();
+    if destinations.is_empty() && targets.regions.is_empty() {
+        destinations = r.previous.objects.clone();
+    }
+    let region = match (destinations.as_slice(), targets.regions.first()) {
+        ([one], _) => seeing(p.cx.map, one).map(|reg| (reg, Some(one.clone()))),
+        ([], Some(reg)) => Some((reg.clone(), None)),
+        _ => None,
+    };
+    let name = &carrier.robot.name;
+    match region {
+        Some((reg, object)) => {
+            let call = BehaviorCall::UgvNavigate {
+                region_node: reg.clone(),
+                ugv_type: selector_for(carrier, p.cx.team),
+            };
+            let i = push(&mut d.tasks, call);
+            if let Some(o) = &object
+                && let Some(at) = d
+                    .tasks
+                    .iter()
+                    .position(|t| t.name() == "ugv_inspect" && t.target_node() == Some(o.as_str()))
+                && at != i
+            {
+                d.deps.push((at, i));
+            }
+            own.push(i);
+            d.grounding
+                .push(format!("{what}: {name} carries it to {reg}"));
+        }
+        None if destinations.len() > 1 => d.grounding.push(format!(
+            "{what}: {name} carries it once it is known which of {} it is",
+            destinations.join(", ")
+        )),
+        None => d.grounding.push(format!(
+            "{what}: {name} carries it once what the mission is after is found"
+        )),
+    }
+    true
+}
+
+/// The carrier drives to the region that sees the object to collect. `false` without a
+/// carrier.
+fn pickup_task(
+    p: &ClausePlan,
+    d: &mut Draft,
+    targets: &Targets,
+    unresolved: &[String],
+    own: &mut Vec<usize>,
+) -> bool {
+    let what = &p.what;
+    let Some(carrier) = p.carrier() else {
+        d.unresolved
+            .push(format!("{what}: no robot of the team can carry it"));
+        return false;
+    };
+    match targets
+        .objects
+        .first()
+        .and_then(|o| seeing(p.cx.map, o).map(|reg| (o, reg)))
+    {
+        Some((o, reg)) => {
+            let call = BehaviorCall::UgvNavigate {
+                region_node: reg.clone(),
+                ugv_type: selector_for(carrier, p.cx.team),
+            };
+            own.push(push(&mut d.tasks, call));
+            d.grounding.push(format!(
+                "{what}: {} collects {o} at {reg}",
+                carrier.robot.name
+            ));
+        }
+        None => say_unresolved(d, what, unresolved, p.c),
+    }
+    true
 }
 
 /// Says what a clause named that no node matches.
