@@ -22,7 +22,9 @@ use protocol::{Stream, Topic};
 use semantic_map::{Connection, DeltaBatch, DeltaOp, MapSnapshot, Node, NodeKind, SemanticMap};
 use thiserror::Error;
 
-use crate::exec::{AT_REGION_M, Context, Execution, Finished, Sighting, region_at};
+use crate::exec::{
+    ARRIVED_WITHIN_M, AT_REGION_M, Context, Execution, Finished, Sighting, region_at,
+};
 use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
 use crate::profile::AgentProfile;
 use crate::robot::{OverheadFrame, RobotInterface, Sensed};
@@ -1233,10 +1235,19 @@ impl Agent {
             ),
             None => (None, None, 0.0, AgentState::Idle),
         };
-        let region = self.tracker.location.clone().filter(|r| {
+        // The region the robot stands at: the one it last entered while it is still there,
+        // else the nearest; "there" is as near as a finished navigation accepts, so a robot
+        // that arrived is reported at its goal.
+        let near = |r: &String| {
             self.map.node(r).is_some_and(|n| {
-                dist([n.position.x, n.position.y], [pose.x, pose.y]) <= AT_REGION_M
+                dist([n.position.x, n.position.y], [pose.x, pose.y]) <= ARRIVED_WITHIN_M
             })
+        };
+        let region = self.tracker.location.clone().filter(near).or_else(|| {
+            self.map
+                .nearest_region(pose.x, pose.y)
+                .filter(|(_, d)| *d <= ARRIVED_WITHIN_M)
+                .map(|(n, _)| n.name.clone())
         });
         let hb = to_basestation::Message::Heartbeat(Heartbeat {
             robot: self.robot.name.clone(),

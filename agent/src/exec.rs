@@ -21,6 +21,9 @@ use crate::robot::{Motion, RobotInterface};
 
 /// A leg counts as reached within this distance of its region, metres.
 pub const ARRIVE_TOLERANCE_M: f64 = 1.2;
+/// A leg also counts as reached this close once the robot's own controller says it arrived,
+/// metres; a robot that finished a navigation this close is at its goal region.
+pub const ARRIVED_WITHIN_M: f64 = 2.0 * ARRIVE_TOLERANCE_M;
 /// Blocked for longer than this (robot time) is a blocked edge, seconds.
 pub const BLOCKED_FOR_S: f64 = 4.0;
 /// Distance within which the robot is "at" a region, metres.
@@ -708,7 +711,7 @@ impl Execution {
         let d = dist(pos, leg.goal);
         let motion = robot.motion();
         let arrived =
-            d <= ARRIVE_TOLERANCE_M || (motion == Motion::Arrived && d <= 2.0 * ARRIVE_TOLERANCE_M);
+            d <= ARRIVE_TOLERANCE_M || (motion == Motion::Arrived && d <= ARRIVED_WITHIN_M);
         if arrived {
             *index += 1;
             *leg_started = None;
