@@ -103,13 +103,7 @@ pub fn compact_map(map: &SemanticMap) -> String {
         if let Some(d) = &n.description {
             line.push_str(&format!(" \"{d}\""));
         }
-        for (key, value) in &n.attributes {
-            let text = value
-                .as_str()
-                .map(str::to_string)
-                .unwrap_or_else(|| value.to_string());
-            line.push_str(&format!(" {key}={text}"));
-        }
+        line.push_str(&focus::attributes_text(n));
         line
     };
     let regions: Vec<String> = map.regions().map(node_line).collect();

@@ -605,6 +605,20 @@ fn coordinate_line(map: &SemanticMap, x: f64, y: f64, near: &[(&Node, f64)]) -> 
 
 /// A node: name, kind, position, label (when not the name's), description, attributes, and
 /// its drivable neighbours (regions) and visibility partners.
+/// A node's attributes as ` key=value` pairs (strings unquoted).
+pub fn attributes_text(n: &Node) -> String {
+    n.attributes
+        .iter()
+        .map(|(key, value)| {
+            let text = value
+                .as_str()
+                .map(str::to_string)
+                .unwrap_or_else(|| value.to_string());
+            format!(" {key}={text}")
+        })
+        .collect()
+}
+
 fn node_line(map: &SemanticMap, n: &Node, detail: &Detail) -> String {
     let mut line = format!(
         "  {} {} ({}, {})",
@@ -622,13 +636,7 @@ fn node_line(map: &SemanticMap, n: &Node, detail: &Detail) -> String {
     // A region's attributes are its mapper's bookkeeping (observations, road kind): shown at
     // full detail only. An object's (condition, size) always.
     if n.kind == NodeKind::Object || detail.all_nodes {
-        for (key, value) in &n.attributes {
-            let text = value
-                .as_str()
-                .map(str::to_string)
-                .unwrap_or_else(|| value.to_string());
-            line.push_str(&format!(" {key}={text}"));
-        }
+        line.push_str(&attributes_text(n));
     }
     let (mut regions, mut objects) = (Vec::new(), Vec::new());
     for m in map.neighbors(&n.name) {
