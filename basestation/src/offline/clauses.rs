@@ -272,8 +272,13 @@ impl ClausePlan<'_, '_> {
     }
 
     /// The carrier for a delivery or a pickup: the named robot, else the team's carrier.
-    fn carrier(&self) -> Option<&TeamMember> {
-        self.robot.or_else(|| carrier(self.cx.team))
+    /// Without one, notes `missing` as what the clause could not get.
+    fn carrier(&self, d: &mut Draft, missing: &str) -> Option<&TeamMember> {
+        let found = self.robot.or_else(|| carrier(self.cx.team));
+        if found.is_none() {
+            d.unresolved.push(format!("{}: {missing}", self.what));
+        }
+        found
     }
 
     /// Notes that the clause waits for the UAV's findings; `true` when it does.
@@ -483,9 +488,7 @@ fn deliver_task(
     own: &mut Vec<usize>,
 ) -> bool {
     let what = &p.what;
-    let Some(carrier) = p.carrier() else {
-        d.unresolved
-            .push(format!("{what}: no robot of the team carries anything"));
+    let Some(carrier) = p.carrier(d, "no robot of the team carries anything") else {
         return false;
     };
     let mut destinations = targets.objects.clone();
@@ -539,9 +542,7 @@ fn pickup_task(
     own: &mut Vec<usize>,
 ) -> bool {
     let what = &p.what;
-    let Some(carrier) = p.carrier() else {
-        d.unresolved
-            .push(format!("{what}: no robot of the team can carry it"));
+    let Some(carrier) = p.carrier(d, "no robot of the team can carry it") else {
         return false;
     };
     match targets
