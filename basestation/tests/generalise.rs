@@ -1,6 +1,7 @@
-//! The offline planner beyond the paper's wording: ten paraphrases of paper missions and ten
-//! missions on a farm site of ours (`basestation/missions/generalise.json`, written before the
-//! planner was run on them). Every first round must validate; each is right when it holds
+//! The offline planner beyond the paper's wording: ten paraphrases of paper missions, ten
+//! missions on a farm site of ours and four farm missions whose team states what a robot's
+//! equipment is for (`basestation/missions/generalise.json`, written before the planner was
+//! run on them). Every first round must validate; each is right when it holds
 //! what the expert's first round holds (docs/offline_planner.md lists them, right or wrong).
 
 use std::collections::BTreeMap;
@@ -66,6 +67,12 @@ fn judge(m: &Value, planner: &OfflinePlanner) -> Judged {
             why.push(format!("no dependency {a} -> {b}"));
         }
     }
+    if m["no_purpose"].as_bool() == Some(true) && out.grounding_explanation.contains(": its ") {
+        why.push(format!(
+            "a task went to a robot for its equipment's purpose: {}",
+            out.grounding_explanation
+        ));
+    }
     if m["no_tasks"].as_bool() == Some(true) {
         if !tasks.is_empty() {
             why.push("plans tasks although the map holds nothing the mission names".into());
@@ -112,16 +119,20 @@ fn run(planner: &OfflinePlanner) -> Vec<Judged> {
 }
 
 #[test]
-fn the_evaluation_missions_are_twenty() {
+fn the_evaluation_missions_are_twenty_four() {
     let ms = missions();
-    assert_eq!(ms.len(), 20);
+    assert_eq!(ms.len(), 24);
     assert_eq!(ms.iter().filter(|m| m["set"] == "paraphrase").count(), 10);
     assert_eq!(ms.iter().filter(|m| m["set"] == "farm").count(), 10);
+    assert_eq!(ms.iter().filter(|m| m["set"] == "purpose").count(), 4);
 }
 
-/// First rounds right, as measured (docs/offline_planner.md lists them).
-const RIGHT_NAMES_ONLY: usize = 20;
-const RIGHT_MINILM: usize = 20;
+/// First rounds right, as measured (docs/offline_planner.md lists them): names only misses
+/// the floodlight and the loudspeaker missions (no shared words with the clause that needs
+/// them), MiniLM the loudspeaker one ("scare animals away" and "drive the sheep out of the
+/// orchard" score 0.11).
+const RIGHT_NAMES_ONLY: usize = 22;
+const RIGHT_MINILM: usize = 23;
 
 fn assert_judged(judged: &[Judged], right: usize) {
     let invalid: Vec<&str> = judged
@@ -199,4 +210,84 @@ fn minilm_first_rounds() {
         &run(&OfflinePlanner::with_similarity(Box::new(scorer))),
         RIGHT_MINILM,
     );
+}
+
+/// The team texts' stated purposes scored against every acting clause of their missions (the
+/// paper's and the evaluation's), with the scorer each planner grounds with: the figures that
+/// set `purpose::PURPOSE_MIN`. The purposes the paper's team texts state are read.
+#[test]
+fn purpose_scores() {
+    use basestation::offline::purpose::{PURPOSE_MIN, purpose_score, stated_purposes};
+    use basestation::offline::{EmbeddingSimilarity, Similarity};
+    let paper: Value =
+        serde_json::from_str(include_str!("../missions/paper_missions.json")).unwrap();
+    let all: Vec<Value> = paper["missions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(missions().iter())
+        .cloned()
+        .collect();
+    let minilm = EmbeddingSimilarity::load(&basestation::offline::minilm_dir())
+        .map_err(|e| {
+            eprintln!("SKIP (MiniLM column): {e}");
+            assert!(
+                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
+                "SPINE_REQUIRE_DATA=1: MiniLM is missing"
+            );
+        })
+        .ok();
+    let mut stated: Vec<(String, String)> = Vec::new();
+    println!(
+        "threshold {PURPOSE_MIN}; names-only | MiniLM | mission: robot's means, purpose ~ clause"
+    );
+    for m in &all {
+        let name = m["name"].as_str().unwrap();
+        let team = parse_team(m["team"].as_str().unwrap()).unwrap();
+        let robots: Vec<String> = team.iter().map(|t| t.robot.name.clone()).collect();
+        let reader: &dyn Similarity = match &minilm {
+            Some(s) => s,
+            None => &LexicalSimilarity,
+        };
+        let clauses = read(m["mission"].as_str().unwrap(), &robots, reader);
+        for member in &team {
+            for p in stated_purposes(member) {
+                stated.push((p.means.clone(), p.purpose.clone()));
+                for c in clauses.iter().filter(|c| c.action != Action::Context) {
+                    let lexical = purpose_score(&LexicalSimilarity, &p.purpose, &c.text);
+                    let semantic = minilm
+                        .as_ref()
+                        .map(|s| {
+                            format!(
+                                "{:.2}",
+                                purpose_score(s as &dyn Similarity, &p.purpose, &c.text)
+                            )
+                        })
+                        .unwrap_or_else(|| "-".into());
+                    assert!((0.0..=1.0).contains(&lexical));
+                    println!(
+                        "{lexical:.2} | {semantic} | {name}: {} {} \"{}\" ~ \"{}\"",
+                        member.robot.name, p.means, p.purpose, c.text
+                    );
+                }
+            }
+        }
+    }
+    for (means, purpose) in [
+        ("speaker system", "sound an alarm when needed"),
+        ("containment device", "capture any harmful chemicals"),
+        ("radio relays used", "establish communication"),
+        (
+            "capable front-end system",
+            "object detection and scene understanding",
+        ),
+        ("winch", "pull stuck vehicles out of the mud"),
+        ("floodlight", "light up dark work areas at night"),
+        ("loudspeaker", "scare animals away"),
+    ] {
+        assert!(
+            stated.iter().any(|(m, p)| m == means && p == purpose),
+            "{means} / {purpose} not read: {stated:?}"
+        );
+    }
 }

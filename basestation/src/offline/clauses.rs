@@ -2,7 +2,7 @@
 //! nodes (objects preferred for inspections, regions for surveys and posts), turned into the
 //! subtasks its action asks for, ordered as the clauses are; what grounds in nothing is said.
 
-use behaviors::{BehaviorCall, Capability, Platform, RobotSelector};
+use behaviors::{BehaviorCall, Capability, RobotSelector};
 use semantic_map::{NodeKind, SemanticMap};
 
 use super::understand::{Action, Clause, Phrase};
@@ -153,6 +153,7 @@ pub(super) fn plan_clauses(cx: &RoundInput, d: &mut Draft) {
         }
         r.clause_tasks.push(own);
     }
+    d.clause_tasks = r.clause_tasks;
 }
 
 /// What one clause refers to: the nodes its phrases ground in, the phrases that ground in
@@ -592,7 +593,7 @@ fn say_unresolved(d: &mut Draft, what: &str, unresolved: &[String], c: &Clause) 
 }
 
 /// The first region that sees an object.
-fn seeing(map: &SemanticMap, object: &str) -> Option<String> {
+pub(super) fn seeing(map: &SemanticMap, object: &str) -> Option<String> {
     map.regions_seeing(object)
         .ok()
         .and_then(|r| r.first().map(|n| n.name.clone()))
@@ -866,82 +867,4 @@ pub(super) fn overlaps(phrase: &str, object: &semantic_map::Node) -> bool {
     let (a, b) = (words(phrase), words(&object.label));
     let shared = a.intersection(&b).count();
     shared > 0 && 2 * shared >= a.len().max(b.len())
-}
-
-/// A carried item whose stated purpose matches the mission's situation ("a containment
-/// device to capture any harmful chemicals" and "a chemical spill at the factory") goes with
-/// its robot to the first object the mission inspects, unasked.
-pub(super) fn carried_purpose(cx: &RoundInput, d: &mut Draft) {
-    if cx.clauses.iter().any(|c| c.action == Action::Deliver) {
-        return;
-    }
-    let Some(object) = d.entity_objects.first().cloned() else {
-        return;
-    };
-    let generic = [
-        "equipped",
-        "carries",
-        "carrying",
-        "other",
-        "hence",
-        "moves",
-        "slower",
-        "faster",
-        "capable",
-        "larger",
-        "capacity",
-        "payload",
-        "robot",
-        "robots",
-        "heavy",
-        "system",
-        "device",
-        "package",
-        "packages",
-        "needed",
-        "communicating",
-        "communication",
-    ];
-    let mission: std::collections::BTreeSet<String> = words(&cx.lower);
-    for m in cx.team.iter().filter(|m| !m.carries.is_empty()) {
-        let purpose: std::collections::BTreeSet<String> = m
-            .notes
-            .iter()
-            .flat_map(|n| words(n))
-            .filter(|w| w.len() >= 5 && !generic.contains(&w.as_str()))
-            .filter(|w| Platform::parse(w).is_none())
-            .collect();
-        let shared: Vec<&String> = purpose.intersection(&mission).collect();
-        if shared.is_empty() {
-            continue;
-        }
-        let Some(region) = seeing(cx.map, &object) else {
-            continue;
-        };
-        let call = BehaviorCall::UgvNavigate {
-            region_node: region.clone(),
-            ugv_type: selector_for(m, cx.team),
-        };
-        let inspect = d
-            .tasks
-            .iter()
-            .position(|t| t.name() == "ugv_inspect" && t.target_node() == Some(object.as_str()));
-        let i = push(&mut d.tasks, call);
-        if let Some(p) = inspect
-            && p != i
-        {
-            d.deps.push((p, i));
-        }
-        d.grounding.push(format!(
-            "{} brings its {} to {region}: the team says it is for {}",
-            m.robot.name,
-            m.carries.join(", "),
-            shared
-                .iter()
-                .map(|s| s.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-        break;
-    }
 }

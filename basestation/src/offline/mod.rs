@@ -8,6 +8,7 @@
 //! ([`repair`]). Each refinement round extends the plan from outcomes and map updates.
 
 mod clauses;
+pub mod purpose;
 pub mod repair;
 pub mod understand;
 
@@ -387,14 +388,14 @@ impl OfflinePlanner {
         if state.round == 0 {
             coordinates_to_explore(&cx, &mut d);
             clauses::plan_clauses(&cx, &mut d);
-            clauses::carried_purpose(&cx, &mut d);
+            purpose::carried_purpose(&cx, &mut d);
+            purpose::capability_purpose(&cx, &mut d);
         }
         retry_failed(&cx, &mut d);
         if state.round > 0 {
             deliver_found(&cx, &mut d);
             refine(&cx, &mut d);
         }
-        speaker_at_gate(&cx, &mut d);
         keep_posts(&cx, &mut d);
         let (tasks, deps, notes) = repair(
             std::mem::take(&mut d.tasks),
@@ -504,6 +505,8 @@ struct Draft {
     /// Indices of tasks that are posts: a robot goes there and stays (block, wait, relay,
     /// report to).
     posts: Vec<usize>,
+    /// Task indices of each of the mission's clauses (as `RoundInput::clauses`), first round.
+    clause_tasks: Vec<Vec<usize>>,
 }
 
 /// Adds `call` unless the plan has it, or has the same behavior on the same target (a
@@ -1083,46 +1086,6 @@ fn retry_failed(cx: &RoundInput, d: &mut Draft) {
             push(tasks, call.clone());
         } else {
             not_reassigned.push(format!("`{failed}`: no responsive robot can run it"));
-        }
-    }
-}
-
-/// Intruder missions: the robot with the speaker (to sound the alarm) takes the tasks
-/// at the gate.
-fn speaker_at_gate(cx: &RoundInput, d: &mut Draft) {
-    let RoundInput {
-        lower,
-        team,
-        map,
-        scorer,
-        ..
-    } = cx;
-    let Draft {
-        tasks, grounding, ..
-    } = d;
-    if (lower.contains("intruder") || lower.contains("alarm"))
-        && let Some(speaker) = team.iter().find(|m| m.robot.has(&Capability::Speaker))
-    {
-        let gate: Vec<String> = ground("gate", map, *scorer, None)
-            .into_iter()
-            .map(|(n, _)| n)
-            .collect();
-        for task in tasks.iter_mut() {
-            if task
-                .target_node()
-                .is_some_and(|t| gate.iter().any(|g| g == t))
-            {
-                let selector = selector_for(speaker, team);
-                if let Some(s) = task_selector(task) {
-                    *s = selector;
-                }
-            }
-        }
-        if !gate.is_empty() {
-            grounding.push(format!(
-                "the gate tasks go to {}, which has the speaker",
-                speaker.robot.name
-            ));
         }
     }
 }
