@@ -6,7 +6,6 @@
 //! mission goes with its robot to the first object the mission inspects.
 
 use behaviors::{BehaviorCall, Platform, RobotSelector};
-use serde::Serialize;
 
 use super::understand::Action;
 use super::{Draft, RoundInput, Similarity, push, selector_for, task_selector, words};
@@ -15,16 +14,17 @@ use crate::validate::candidates;
 
 /// Least score (the planner's [`Similarity`]) of a purpose and a clause for the purpose's
 /// robot to take the clause's tasks: the score at which a phrase names a node. Measured with
-/// MiniLM (`cargo test -p basestation --test generalise -- purpose_scores --nocapture`): the
-/// purposes the paper's team texts state score at most 0.18 with clauses that do not need them
-/// (the speaker's "sound an alarm when needed" 0.03 with "Check the front gate for signs of an
-/// intruder"), 0.50–0.57 with a relay clause for "establish communication"; the evaluation's
-/// clauses that state the need score 0.58 (winch) and 0.51 (floodlight), one that only implies
-/// it 0.11 (loudspeaker), unrelated ones 0.00.
+/// MiniLM (`cargo test -p basestation --test generalise -- purpose_scores --nocapture`, every
+/// stated purpose with every acting clause of the paper's and the evaluation's missions): the
+/// clauses that state the need score 0.58 (winch) and 0.51 (floodlight), a relay clause with
+/// "establish communication" 0.50–0.57, every other pair 0.00–0.18 — the speaker's "sound an
+/// alarm when needed" with "Check the front gate for signs of an intruder" (0.03) and the
+/// loudspeaker's "scare animals away" with "drive the sheep out of the orchard" (0.11)
+/// included, although those clauses could use them.
 pub const PURPOSE_MIN: f64 = 0.5;
 
 /// One purpose a team member's note states for something it has.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Purpose {
     /// What it has ("speaker system", "winch").
     pub means: String,
@@ -42,11 +42,13 @@ const HAVING: [&str; 8] = [
 /// Words that open a purpose after what is had: an infinitive ("to sound"), "for".
 const PURPOSE_MARKERS: [&str; 2] = ["to", "for"];
 
-/// Words that are no verb after "to" ("to the gate", "to a radius"), and that deny what
-/// follows "has" ("has no winch").
-const NOT_AN_INFINITIVE: [&str; 10] = [
+/// Determiners: after "to" they open a place, not a purpose ("connected to the base"); at the
+/// front of the means they are dropped ("a winch" → "winch").
+const DETERMINERS: [&str; 10] = [
     "the", "a", "an", "any", "its", "their", "his", "her", "this", "that",
 ];
+
+/// Words that deny what follows a word of having ("has no winch").
 const DENIALS: [&str; 4] = ["no", "not", "never", "without"];
 
 /// The purposes `member`'s notes state: in each note, what follows a word of having
@@ -77,14 +79,14 @@ fn purpose_in(note: &str) -> Option<Purpose> {
     let marker = (have + 2..lower.len()).find(|&i| {
         PURPOSE_MARKERS.contains(&lower[i].as_str())
             && lower.get(i + 1).is_some_and(|next| {
-                !NOT_AN_INFINITIVE.contains(&next.as_str())
+                !DETERMINERS.contains(&next.as_str())
                     && !next.chars().next().is_some_and(|c| c.is_ascii_digit())
             })
     })?;
     let means: Vec<&str> = lower[have + 1..marker]
         .iter()
         .map(String::as_str)
-        .skip_while(|w| NOT_AN_INFINITIVE.contains(w))
+        .skip_while(|w| DETERMINERS.contains(w))
         .collect();
     let purpose = written[marker + 1..]
         .join(" ")
@@ -254,5 +256,61 @@ pub(super) fn carried_purpose(cx: &RoundInput, d: &mut Draft) {
                 .join(", ")
         ));
         break;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use behaviors::Robot;
+
+    fn member(note: &str) -> TeamMember {
+        TeamMember {
+            robot: Robot::new("husky_1", Platform::Husky),
+            speed_factor: 1.0,
+            radio_range_m: None,
+            carries: Vec::new(),
+            notes: vec![note.to_string()],
+        }
+    }
+
+    fn read(note: &str) -> Vec<(String, String, String)> {
+        stated_purposes(&member(note))
+            .into_iter()
+            .map(|p| (p.means, p.marker, p.purpose))
+            .collect()
+    }
+
+    #[test]
+    fn purposes_are_read_after_what_is_had() {
+        assert_eq!(
+            read("One Warthog has a speaker system to sound an alarm when needed."),
+            [(
+                "speaker system".to_string(),
+                "to".to_string(),
+                "sound an alarm when needed".to_string()
+            )]
+        );
+        assert_eq!(
+            read(
+                "Only one of them is equipped with a capable front-end system for object detection"
+            ),
+            [(
+                "capable front-end system".to_string(),
+                "for".to_string(),
+                "object detection".to_string()
+            )]
+        );
+    }
+
+    #[test]
+    fn no_purpose_without_one_stated_or_when_denied() {
+        assert!(read("The Husky has no winch to tow vehicles").is_empty());
+        assert!(read("The Husky has a radio connected to the base").is_empty());
+        assert!(read("Warthog 3 is equipped with a radio capable of communicating within a 30 meter radius").is_empty());
+        assert!(read("One Warthog carries a heavy care package and hence moves slower").is_empty());
+        assert!(read("The Spot is the fastest robot on the team").is_empty());
+        assert!(read("").is_empty());
+        assert!(read("has to").is_empty());
     }
 }
