@@ -25,6 +25,7 @@ use thiserror::Error;
 use crate::exec::{
     ARRIVED_WITHIN_M, AT_REGION_M, Context, Execution, Finished, Sighting, region_at,
 };
+use crate::frame::{InMap, MapFrame, Planar};
 use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
 use crate::profile::AgentProfile;
 use crate::robot::{OverheadFrame, RobotInterface, Sensed};
@@ -167,6 +168,9 @@ pub struct Agent {
     uav_mapper: Option<UavMapper>,
     uav_link_m: f64,
     join: Join,
+    /// `map ← odom` from the SLAM and the goal being driven to (identity without SLAM:
+    /// the robot's odometry is its map frame).
+    frame: MapFrame,
 }
 
 fn unix_ns() -> u64 {
@@ -232,6 +236,7 @@ impl Agent {
             uav_mapper: None,
             uav_link_m: 0.0,
             join: Join::default(),
+            frame: MapFrame::default(),
         };
         // Own unacknowledged batches are part of what the robot knows.
         let own: Vec<Vec<u8>> = agent
@@ -1095,6 +1100,26 @@ impl Agent {
     pub fn tick(&mut self, robot: &mut dyn RobotInterface) -> Result<(), AgentError> {
         let now = robot.time();
         self.perceive(robot, now)?;
+        let mut frame = std::mem::take(&mut self.frame);
+        if self.profile.slam.is_some() {
+            let map_from_odom = Planar::from_isometry(&self.pipeline.map_from_odom());
+            if let Some(line) = frame.follow(map_from_odom, robot) {
+                self.log.push(line);
+            }
+        }
+        let done = self.act(&mut InMap::new(robot, &mut frame), now);
+        self.frame = frame;
+        done
+    }
+
+    /// `map ← odom` and the goals sent again after it moved (see [`MapFrame`]).
+    pub fn map_frame(&self) -> &MapFrame {
+        &self.frame
+    }
+
+    /// One tick's work in the map frame: the driven path's regions, the UAV's overhead
+    /// frames, joining the map, the subtask queue and its execution, heartbeats, resends.
+    fn act(&mut self, robot: &mut dyn RobotInterface, now: f64) -> Result<(), AgentError> {
         let pose = robot.pose();
         let mut ops = match pose {
             Some(p) if self.robot.platform.is_ground() => self.track(p, now),
@@ -1280,8 +1305,9 @@ fn default_labels(profile: &AgentProfile) -> Vec<String> {
 }
 
 /// The onboard pipeline of `profile`'s robot in boot `boot`: regions and objects named
-/// `<robot>_b<boot>_…`, outdoor free-space settings (20 cm cells, 10 m of scan), camera
-/// frames offered for detection every `ros2.detection_period_s`.
+/// `<robot>_b<boot>_…`, outdoor free-space settings (20 cm cells, 10 m of scan), the
+/// profile's 2D SLAM on planar scans when it has one, camera frames offered for detection
+/// every `ros2.detection_period_s`.
 fn pipeline_config(profile: &AgentProfile, boot: u64, sensor_height: f64) -> PipelineConfig {
     let prefix = format!("{}_b{boot}", profile.name);
     PipelineConfig {
@@ -1296,6 +1322,7 @@ fn pipeline_config(profile: &AgentProfile, boot: u64, sensor_height: f64) -> Pip
             max_range: 10.0,
             place_range: 5.0,
             update_period: 1.0,
+            slam: profile.slam.clone(),
             ..RobotProfile::default()
         },
         labels: default_labels(profile),

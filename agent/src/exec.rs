@@ -28,6 +28,12 @@ pub const ARRIVED_WITHIN_M: f64 = 2.0 * ARRIVE_TOLERANCE_M;
 pub const BLOCKED_FOR_S: f64 = 4.0;
 /// Distance within which the robot is "at" a region, metres.
 pub const AT_REGION_M: f64 = 1.6;
+/// A leg's region that moved farther than this (a loop closure re-posed it) is driven to
+/// where it is now, m.
+pub const LEG_GOAL_MOVED_M: f64 = 0.25;
+/// A target region that is gone (merged into another when a loop closure brought two visits
+/// of one place together) is taken to be the region nearest its last place within this, m.
+pub const MERGED_WITHIN_M: f64 = 4.0;
 
 /// Frontier-guided exploration steps this far into unknown space at a time, metres.
 pub const FRONTIER_STEP_M: f64 = 8.0;
@@ -297,6 +303,49 @@ fn detour(
         };
         (vec![leg], true)
     })
+}
+
+/// Regions move and merge while a robot drives (the SLAM re-poses them after a loop
+/// closure): the legs from `index` on head for where their regions are now; a leg whose
+/// region is gone is planned again from `pos`, and a target that is gone becomes the region
+/// nearest its last place (within [`MERGED_WITHIN_M`]). Returns whether the current leg's
+/// goal changed (to be sent again), or why the navigation cannot go on.
+fn follow_moved_regions(
+    map: &SemanticMap,
+    legs: &mut Vec<Leg>,
+    index: &mut usize,
+    target: &mut String,
+    pos: [f64; 2],
+) -> Result<bool, FailureReason> {
+    if map.node(target).is_none() {
+        let last = legs.last().map_or(pos, |l| l.goal);
+        match map.nearest_region(last[0], last[1]) {
+            Some((n, d)) if d <= MERGED_WITHIN_M => *target = n.name.clone(),
+            _ => {
+                return Err(FailureReason::Unreachable {
+                    target: target.clone(),
+                });
+            }
+        }
+    }
+    let gone = legs[*index..].iter().any(|l| map.node(&l.to).is_none());
+    if gone || legs.last().is_none_or(|l| l.to != *target) {
+        *legs = Execution::plan(map, pos, target)?;
+        *index = 0;
+        return Ok(true);
+    }
+    let mut changed = false;
+    for (i, leg) in legs.iter_mut().enumerate().skip(*index) {
+        let Some(n) = map.node(&leg.to) else {
+            continue;
+        };
+        let at = [n.position.x, n.position.y];
+        if dist(at, leg.goal) > LEG_GOAL_MOVED_M {
+            leg.goal = at;
+            changed |= i == *index;
+        }
+    }
+    Ok(changed)
 }
 
 /// A robot command's failure as the subtask's end.
@@ -694,6 +743,23 @@ impl Execution {
         else {
             return step;
         };
+        match follow_moved_regions(map, legs, index, target, pos) {
+            Ok(true) if leg_started.is_some() => {
+                let goal = legs[*index].goal;
+                if let Some(f) = command(robot.go_to(goal[0], goal[1])) {
+                    step.finished = Some(f);
+                    self.phase = Phase::Done;
+                    return step;
+                }
+            }
+            Ok(_) => {}
+            Err(reason) => {
+                let _ = robot.stop();
+                step.finished = Some(Finished::fail(reason, None));
+                self.phase = Phase::Done;
+                return step;
+            }
+        }
         let leg = legs[*index].clone();
         if leg_started.is_none() {
             *leg_started = Some(now);
@@ -1036,6 +1102,96 @@ fn in_view(map: &SemanticMap, ctx: &Context, region: &str, since: f64) -> (Vec<D
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn apply(map: &mut SemanticMap, ops: Vec<DeltaOp>) {
+        let mut b = DeltaBatch::new("test", 1, 0.0);
+        b.ops = ops;
+        map.apply(&b).unwrap();
+    }
+
+    fn region(name: &str, x: f64, y: f64) -> semantic_map::Node {
+        semantic_map::Node::region(name, x, y)
+    }
+
+    fn moved(name: &str, x: f64, y: f64) -> DeltaOp {
+        DeltaOp::UpdateNodeAttributes(vec![NodeUpdate {
+            name: name.into(),
+            position: Some(semantic_map::Position::xy(x, y)),
+            ..NodeUpdate::default()
+        }])
+    }
+
+    #[test]
+    fn legs_follow_regions_that_move_and_merge_while_driving() {
+        let mut map = SemanticMap::new();
+        apply(
+            &mut map,
+            vec![
+                DeltaOp::AddNodes(vec![
+                    region("a", 0.0, 0.0),
+                    region("b", 5.0, 0.0),
+                    region("c", 10.0, 0.0),
+                ]),
+                DeltaOp::AddConnections(vec![Connection::new("a", "b"), Connection::new("b", "c")]),
+            ],
+        );
+        let mut legs = Execution::plan(&map, [0.0, 0.0], "c").unwrap();
+        let (mut index, mut target) = (0, "c".to_string());
+        assert_eq!(legs.len(), 2);
+        // The next region moved: its leg heads for where it is now, to be sent again.
+        apply(&mut map, vec![moved("b", 5.0, 1.0)]);
+        let f = follow_moved_regions(&map, &mut legs, &mut index, &mut target, [0.0, 0.0]);
+        assert_eq!(f, Ok(true));
+        assert_eq!(legs[0].goal, [5.0, 1.0]);
+        // A later one moved by less than the threshold: nothing to send.
+        apply(&mut map, vec![moved("c", 10.1, 0.0)]);
+        let f = follow_moved_regions(&map, &mut legs, &mut index, &mut target, [0.0, 0.0]);
+        assert_eq!(f, Ok(false));
+        // A later leg's region moved: its goal follows, the current leg is not sent again.
+        apply(&mut map, vec![moved("c", 10.0, 2.0)]);
+        let f = follow_moved_regions(&map, &mut legs, &mut index, &mut target, [0.0, 0.0]);
+        assert_eq!(f, Ok(false));
+        assert_eq!(legs[1].goal, [10.0, 2.0]);
+        // The next region merged into another: the legs are planned again through it.
+        apply(
+            &mut map,
+            vec![
+                DeltaOp::RemoveNodes(vec!["b".into()]),
+                DeltaOp::AddNodes(vec![region("b2", 5.0, 0.5)]),
+                DeltaOp::AddConnections(vec![
+                    Connection::new("a", "b2"),
+                    Connection::new("b2", "c"),
+                ]),
+            ],
+        );
+        let f = follow_moved_regions(&map, &mut legs, &mut index, &mut target, [0.0, 0.0]);
+        assert_eq!(f, Ok(true));
+        assert_eq!((index, legs[0].to.as_str()), (0, "b2"));
+        // The target merged into a region 1 m off: that one is the target now.
+        apply(
+            &mut map,
+            vec![
+                DeltaOp::RemoveNodes(vec!["c".into()]),
+                DeltaOp::AddNodes(vec![region("c2", 11.0, 2.0)]),
+                DeltaOp::AddConnections(vec![Connection::new("b2", "c2")]),
+            ],
+        );
+        let f = follow_moved_regions(&map, &mut legs, &mut index, &mut target, [0.0, 0.0]);
+        assert_eq!(f, Ok(true));
+        assert_eq!(
+            (target.as_str(), legs.last().unwrap().to.as_str()),
+            ("c2", "c2")
+        );
+        // The target gone with no region near its place: unreachable, named.
+        apply(&mut map, vec![DeltaOp::RemoveNodes(vec!["c2".into()])]);
+        let f = follow_moved_regions(&map, &mut legs, &mut index, &mut target, [0.0, 0.0]);
+        assert_eq!(
+            f,
+            Err(FailureReason::Unreachable {
+                target: "c2".into()
+            })
+        );
+    }
 
     #[test]
     fn frontier_waypoints_head_for_the_goal_and_go_around_closed_ones() {

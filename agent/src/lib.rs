@@ -4,6 +4,8 @@
 //!
 //! - [`profile`]: the robot profile (name, platform, capabilities, sensors, speeds, topics);
 //! - [`robot`]: the robot-interface trait and the simulator implementation;
+//! - [`frame`]: the map frame over a drifting odometry (the SLAM's `map ← odom`, goals
+//!   sent again when a loop closure moves it);
 //! - [`exec`]: behavior execution (paths on the region graph, blocked edges, inspect,
 //!   map_region, explore);
 //! - [`outbox`]: the durable store-and-forward outbox (write-ahead, fsync, survives kill -9);
@@ -18,6 +20,7 @@
 pub mod agent;
 pub mod detector;
 pub mod exec;
+pub mod frame;
 pub mod link;
 pub mod outbox;
 pub mod profile;
@@ -29,5 +32,5 @@ pub mod uav_map;
 pub use agent::{Agent, AgentError, Timing};
 pub use outbox::Outbox;
 pub use profile::AgentProfile;
-pub use robot::{Motion, OverheadFrame, RobotInterface, Sensed, SimRobot};
+pub use robot::{Motion, OverheadFrame, RobotInterface, Sensed, SimOdometry, SimRobot};
 pub use uav_map::{UavMapper, UavMapperConfig};

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use agent::link::{DEFAULT_CONNECT, ZenohLink, default_config, load_config};
-use agent::{Agent, AgentProfile, RobotInterface, SimRobot, Timing};
+use agent::{Agent, AgentProfile, RobotInterface, SimOdometry, SimRobot, Timing};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use semantic_map::SemanticMap;
@@ -106,7 +106,13 @@ fn main() -> Result<()> {
             };
             let start = profile.sim_start.unwrap_or(spec.start);
             let world = sim::World::new(spec, args.seed);
-            let robot = SimRobot::new(world, &profile, start)?;
+            // With SLAM, the simulated robot reports its platform's drifting odometry, which
+            // the SLAM corrects; without, the true pose (a robot that localises itself).
+            let odometry = match profile.slam {
+                Some(_) => SimOdometry::Drifting { scale: 1.0 },
+                None => SimOdometry::Truth,
+            };
+            let robot = SimRobot::with_odometry(world, &profile, start, odometry)?;
             let height = robot.lidar_height();
             run(&args, profile, prior, config, robot, height, None)
         }

@@ -190,6 +190,14 @@ pub struct AgentProfile {
     /// Folder of the durable outbox and boot counter (default `state/<name>`).
     #[serde(default)]
     pub state_dir: Option<PathBuf>,
+    /// 2D LiDAR SLAM on the robot's laser scans (`{}` for the defaults; fields of
+    /// `mapping::ugv::slam::SlamParams`): the odometry (`topics.odom`, in simulation the
+    /// platform's drifting odometry) is corrected by scan-to-submap matching and loop
+    /// closure, regions and objects follow the optimised poses, and goals are sent in the
+    /// odometry frame (`ros2.frame_id` should then name it). Left out: the odometry is taken
+    /// as the map frame (the robot localises itself).
+    #[serde(default)]
+    pub slam: Option<mapping::ugv::slam::SlamParams>,
 }
 
 fn default_spacing() -> f64 {
@@ -273,6 +281,9 @@ impl AgentProfile {
         {
             return Err(fail(format!("sim_start {s:?} is not finite")));
         }
+        if let Some(slam) = &profile.slam {
+            slam.validate().map_err(|e| fail(format!("slam: {e}")))?;
+        }
         Ok(profile)
     }
 
@@ -334,6 +345,18 @@ mod tests {
                 .to_string()
                 .contains("speeds.max")
         );
+        let slam = r#"{"name":"h","platform":"husky","speeds":{"max":1,"nominal":0.8},"slam":{}}"#;
+        assert!(
+            AgentProfile::from_json(slam, "f.json")
+                .unwrap()
+                .slam
+                .is_some()
+        );
+        let bad = r#"{"name":"h","platform":"husky","speeds":{"max":1,"nominal":0.8},"slam":{"resolution":-1}}"#;
+        let e = AgentProfile::from_json(bad, "f.json")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("f.json") && e.contains("slam"), "{e}");
         let bad = r#"{"name":"h","platform":"husky","speeds":{"max":1,"nominal":0.8},"colour":1}"#;
         assert!(
             AgentProfile::from_json(bad, "f.json")

@@ -169,9 +169,7 @@ impl SimRobot {
         if spec.object(object).is_some() {
             return object.to_string();
         }
-        let Some(p) = self.pose() else {
-            return object.to_string();
-        };
+        let p = pose2(self.robot().pose());
         let slug = |label: &str| -> String {
             label
                 .chars()
@@ -211,6 +209,23 @@ pub struct SimRobot {
     looking: bool,
     next_detection: f64,
     vocabulary: Option<Vec<String>>,
+    odometry: SimOdometry,
+}
+
+/// What a simulated robot reports as its odometry.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SimOdometry {
+    /// The true pose, in the map frame (a robot that localises itself).
+    #[default]
+    Truth,
+    /// The platform's wheel or leg odometry (`sim::OdomDrift`, every term times `scale`),
+    /// integrated from the measured velocities in an `odom` frame that starts at the start
+    /// pose and drifts from the map; goals are taken in that frame, as a robot's navigation
+    /// without a map takes them.
+    Drifting {
+        /// Multiplier of the platform's drift model (1: as the platform drifts).
+        scale: f64,
+    },
 }
 
 /// Robot seconds between the simulated camera's detection frames.
@@ -239,13 +254,33 @@ pub fn vocabulary_match(label: &str, vocabulary: &[String]) -> Option<String> {
 }
 
 impl SimRobot {
-    /// Puts the profile's robot into `world` at `start` (`[x, y, yaw]`).
+    /// Puts the profile's robot into `world` at `start` (`[x, y, yaw]`), with the true pose
+    /// as its odometry.
     pub fn new(
-        mut world: sim::World,
+        world: sim::World,
         profile: &AgentProfile,
         start: [f64; 3],
     ) -> Result<SimRobot, RobotError> {
+        SimRobot::with_odometry(world, profile, start, SimOdometry::Truth)
+    }
+
+    /// [`SimRobot::new`] with the odometry `odometry`.
+    pub fn with_odometry(
+        mut world: sim::World,
+        profile: &AgentProfile,
+        start: [f64; 3],
+        odometry: SimOdometry,
+    ) -> Result<SimRobot, RobotError> {
         let mut sim_profile = sim::Profile::of(profile.platform);
+        if let SimOdometry::Drifting { scale } = odometry {
+            if !(scale.is_finite() && scale >= 0.0) {
+                return Err(RobotError::Refused {
+                    robot: profile.name.clone(),
+                    problem: format!("odometry drift scale must be ≥ 0, got {scale}"),
+                });
+            }
+            sim_profile.drift = sim_profile.drift.scaled(scale);
+        }
         sim_profile.capabilities = profile.capabilities();
         sim_profile.max_speed = profile.speeds.max;
         if !sim_profile
@@ -292,7 +327,37 @@ impl SimRobot {
             looking: false,
             next_detection: 0.0,
             vocabulary: None,
+            odometry,
         })
+    }
+
+    /// The reported pose: the true one, or the drifting odometry's.
+    fn odometry_pose(&self) -> Pose2 {
+        match self.odometry {
+            SimOdometry::Truth => pose2(self.robot().pose()),
+            SimOdometry::Drifting { .. } => {
+                let [x, y, yaw] = self.robot().odom_pose();
+                Pose2 { x, y, yaw }
+            }
+        }
+    }
+
+    /// The frame odometry poses and goals are in: `map`, or the drifting `odom`.
+    fn odometry_frame(&self) -> &'static str {
+        match self.odometry {
+            SimOdometry::Truth => "map",
+            SimOdometry::Drifting { .. } => "odom",
+        }
+    }
+
+    /// A goal in the odometry frame, in the world: `world ← odom` is the true pose times
+    /// the inverse of the odometry's.
+    fn world_goal(&self, x: f64, y: f64) -> (f64, f64) {
+        let (t, o) = (self.robot().pose(), self.odometry_pose());
+        let (dx, dy) = (x - o.x, y - o.y);
+        let turn = t.yaw - o.yaw;
+        let (s, c) = turn.sin_cos();
+        (t.x + c * dx - s * dy, t.y + s * dx + c * dy)
     }
 
     /// `/tf_static`: the LiDAR (`lidar_link`) and the camera's optical frame
@@ -331,15 +396,15 @@ impl SimRobot {
         SensorMessage::TfStatic(bags::TfMessage { transforms })
     }
 
-    /// The true pose as odometry, `map` ← `base_link`, at robot time (the map frame is level:
-    /// heights are above the robot's ground).
+    /// The odometry, `map` (true pose) or `odom` (drifting) ← `base_link`, at robot time (the
+    /// frame is level: heights are above the robot's ground).
     fn odometry(&self, stamp_ns: u64) -> SensorMessage {
-        let p = self.robot().pose();
+        let p = self.odometry_pose();
         let (s, c) = (p.yaw / 2.0).sin_cos();
         SensorMessage::Odometry(bags::Odometry {
             header: bags::Header {
                 stamp: bags::Time::from_nanos(stamp_ns),
-                frame_id: "map".into(),
+                frame_id: self.odometry_frame().into(),
             },
             child_frame_id: "base_link".into(),
             pose: bags::Pose {
@@ -557,7 +622,7 @@ impl RobotInterface for SimRobot {
     }
 
     fn pose(&self) -> Option<Pose2> {
-        Some(pose2(self.robot().pose()))
+        Some(self.odometry_pose())
     }
 
     fn motion(&self) -> Motion {
@@ -577,6 +642,7 @@ impl RobotInterface for SimRobot {
                 problem: format!("goal ({x}, {y}) is not finite"),
             });
         }
+        let (x, y) = self.world_goal(x, y);
         self.world.robot_mut(self.id).set_goal(x, y);
         Ok(())
     }

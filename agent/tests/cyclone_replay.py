@@ -4,7 +4,9 @@ given topics is written as recorded (its CDR bytes, stamps unchanged) on `rt/<to
 by the bag's log times; `/tf_static` is transient local, the rest reliable volatile.
 
 Usage: cyclone_replay.py DOMAIN BAG TOPIC... Prints `replayed N` at the end. Loopback only:
-set CYCLONEDDS_URI as the Rust test does.
+set CYCLONEDDS_URI as the Rust test does. SPINE_REPLAY_SECONDS (default: all) replays only
+the bag's first seconds, SPINE_REPLAY_RATE (default 1) that many times faster than recorded
+(the stamps stay as recorded).
 """
 
 import importlib.util
@@ -38,6 +40,10 @@ TYPES = {
 
 def main():
     domain, path, topics = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
+    seconds = float(os.environ.get("SPINE_REPLAY_SECONDS", "inf"))
+    rate = float(os.environ.get("SPINE_REPLAY_RATE", "1"))
+    if not (seconds > 0 and rate > 0):
+        raise SystemExit(f"SPINE_REPLAY_SECONDS {seconds} and SPINE_REPLAY_RATE {rate} must be > 0")
     dp = DomainParticipant(domain)
     xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
     reliable = Qos(Policy.Reliability.Reliable(max_blocking_time=0), Policy.History.KeepLast(10), xcdr1)
@@ -69,11 +75,12 @@ def main():
             data = bytes(m.data)
             messages.append((m.log_time, channel.topic, data.ljust((len(data) + 3) & ~3, b"\0")))
     messages.sort(key=lambda m: m[0])
+    messages = [m for m in messages if (m[0] - messages[0][0]) * 1e-9 <= seconds or m[1].endswith("tf_static")]
     # Let discovery match the subscriber first.
     time.sleep(2.0)
     start, first = time.monotonic(), messages[0][0]
     for log_time, topic, data in messages:
-        due = start + (log_time - first) * 1e-9
+        due = start + (log_time - first) * 1e-9 / rate
         wait = due - time.monotonic()
         if wait > 0:
             time.sleep(wait)

@@ -9,17 +9,25 @@
 //! Python onnxruntime reference (models/tests/fixtures/yolox_reference.py --bench) runs on
 //! the same frame in the same process tree right after, for the side-by-side ratio.
 //!
+//! A planar-LiDAR robot's 2D SLAM is timed after, on the same thread: the whole ACES bag
+//! (wheel odometry and laser scans, 1,365 s, loops closed) through a pipeline with the
+//! agent's free-space settings and SLAM, and the two together against real time (a robot
+//! with a planar LiDAR and an RGB-D camera spends both).
+//!
 //! `SECONDS=20 cargo bench -p mapping --bench onboard` (bench/onboard.sh pins it to core 0).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use bags::LaserScan;
 use bags::{
     Bag, CameraInfo, CompressedImage, Image, MessageFilter, MessageRef, Odometry, PointCloud2,
     TfMessage, Time,
 };
 use mapping::pipeline::{OnboardPipeline, PipelineConfig, SensorMessage};
+use mapping::ugv::RobotProfile;
+use mapping::ugv::slam::SlamParams;
 use models::{DetectOptions, Detector, SessionOptions, Yolox};
 
 fn shared(rel: &str) -> PathBuf {
@@ -354,4 +362,98 @@ fn main() {
         pipeline.stats().batches,
         out.warnings.len()
     );
+    drop(pipeline);
+    let slam = planar_slam();
+    println!(
+        "planar 2D SLAM, same thread: aces.mcap, {} scans + wheel odometry, {:.0} s of data",
+        slam.scans, slam.bag_s
+    );
+    println!(
+        "  cpu {:.2} s → {:.0}× real time; per scan median {:.2} ms, p99 {:.1} ms, max {:.0} ms; {} loop closures accepted, {} optimisations, {} map rebuilds",
+        slam.cpu,
+        slam.bag_s / slam.cpu,
+        slam.median_ms,
+        slam.p99_ms,
+        slam.max_ms,
+        slam.accepted,
+        slam.optimizations,
+        slam.relocations
+    );
+    let both = 1.0 / (cpu.max(process_cpu) / bag_s + slam.cpu / slam.bag_s);
+    println!(
+        "  perception + SLAM on one core: {both:.2}× real time (CPU per second of data added; goal ≥ 3×)"
+    );
+}
+
+/// What the SLAM stage measured.
+struct SlamRun {
+    scans: usize,
+    bag_s: f64,
+    cpu: f64,
+    median_ms: f64,
+    p99_ms: f64,
+    max_ms: f64,
+    accepted: usize,
+    optimizations: usize,
+    relocations: usize,
+}
+
+/// The ACES bag through an onboard pipeline with the agent's free-space settings (20 cm
+/// cells, 10 m of scan, 4 m region spacing, `agent::agent::pipeline_config`) and the default
+/// SLAM, every message read as it comes.
+fn planar_slam() -> SlamRun {
+    let bag = Bag::open(shared("bags/aces.mcap")).unwrap();
+    let tf_static: Vec<TfMessage> = all(&bag, "/tf_static");
+    let mut pipeline = OnboardPipeline::new(PipelineConfig {
+        profile: RobotProfile {
+            robot: "bench".into(),
+            node_spacing: 4.0,
+            max_speed: 4.0,
+            publish_period: 2.0,
+            cell_size: 0.2,
+            max_range: 10.0,
+            place_range: 5.0,
+            update_period: 1.0,
+            slam: Some(SlamParams::default()),
+            ..RobotProfile::default()
+        },
+        labels: vec!["chair".into()],
+        ..PipelineConfig::default()
+    })
+    .unwrap();
+    let filter = MessageFilter::all().topics(["/odom", "/scan"]);
+    let (mut first, mut last) = (None, 0u64);
+    if let Some(t) = tf_static.into_iter().next() {
+        pipeline.push("/tf_static", 0, SensorMessage::TfStatic(t));
+    }
+    let mut per_scan = Vec::new();
+    let cpu0 = thread_cpu_s();
+    for m in bag.messages(&filter) {
+        let t = m.log_time;
+        first.get_or_insert(t);
+        last = t;
+        if m.topic.name == "/odom" {
+            let o: Odometry = m.decode_as().expect("bench input decodes");
+            pipeline.push("/odom", t, SensorMessage::Odometry(o));
+        } else {
+            let s: LaserScan = m.decode_as().expect("bench input decodes");
+            let c = thread_cpu_s();
+            pipeline.push("/scan", t, SensorMessage::LaserScan(s));
+            per_scan.push((thread_cpu_s() - c) * 1e3);
+        }
+    }
+    pipeline.finish(last);
+    let cpu = thread_cpu_s() - cpu0;
+    let stats = pipeline.ugv().slam_stats().cloned().unwrap_or_default();
+    SlamRun {
+        scans: per_scan.len(),
+        bag_s: (last - first.unwrap_or(last)) as f64 * 1e-9,
+        cpu,
+        median_ms: percentile(&mut per_scan.clone(), 0.5),
+        p99_ms: percentile(&mut per_scan.clone(), 0.99),
+        max_ms: per_scan.iter().copied().fold(0.0, f64::max),
+        accepted: stats.accepted,
+        optimizations: stats.optimizations,
+        relocations: pipeline.ugv().stats().relocations,
+    }
 }

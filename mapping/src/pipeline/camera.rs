@@ -186,6 +186,9 @@ pub(super) struct PendingFrame {
     k: Intrinsics,
     p: Projection,
     odom_from_camera: Isometry3<f64>,
+    /// The free-space mapper's `map ← odom` when the frame was offered (the SLAM's
+    /// correction; identity without it): objects are placed in the map frame regions use.
+    map_from_odom: Isometry3<f64>,
     geometry: Geometry,
 }
 
@@ -201,7 +204,7 @@ impl PendingFrame {
         let mut described = Vec::new();
         let located: Vec<Option<([f64; 3], f64)>> = match &self.geometry {
             Geometry::Depth(df) => {
-                let pose = to_pose(&df.odom_from_camera);
+                let pose = to_pose(&(self.map_from_odom * df.odom_from_camera));
                 localize_detections(
                     &d.detections,
                     self.size,
@@ -219,7 +222,7 @@ impl PendingFrame {
                 points,
                 camera_from_lidar,
             } => {
-                let pose = to_pose(&self.odom_from_camera);
+                let pose = to_pose(&(self.map_from_odom * self.odom_from_camera));
                 d.detections
                     .iter()
                     .map(|det| {
@@ -270,7 +273,7 @@ impl PendingFrame {
     /// What the camera could see from this frame (for the tracker's miss counting).
     pub(super) fn view(&self, max_range: f64) -> CameraView {
         let mut v = CameraView::new(
-            to_pose(&self.odom_from_camera),
+            to_pose(&(self.map_from_odom * self.odom_from_camera)),
             self.k,
             self.size.0,
             self.size.1,
@@ -521,6 +524,7 @@ impl OnboardPipeline {
             k: color.k,
             p: color.p,
             odom_from_camera: color.odom_from_camera,
+            map_from_odom: self.ugv.map_from_odom(),
             geometry,
         });
         while self.camera.pending.len() > self.config.max_pending {

@@ -91,7 +91,7 @@ impl OnboardPipeline {
                 return out;
             }
         };
-        let pose = to_pose(&odom_from_camera);
+        let pose = to_pose(&(self.ugv.map_from_odom() * odom_from_camera));
         self.stats.detections += f.detections.len();
         let mut observations = Vec::new();
         let mut described = Vec::new();

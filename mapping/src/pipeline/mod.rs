@@ -417,6 +417,13 @@ impl OnboardPipeline {
     pub fn ugv(&self) -> &UgvMapper {
         &self.ugv
     }
+    /// `map ← odom`, the free-space mapper's correction of the odometry
+    /// ([`UgvMapper::map_from_odom`]): regions and objects are in the map frame, poses from TF
+    /// and odometry in the odometry frame.
+    pub fn map_from_odom(&self) -> Isometry3<f64> {
+        self.ugv.map_from_odom()
+    }
+
     /// Maps planar scans with 2D SLAM ([`UgvMapper::enable_slam`]); call it before the
     /// first scan.
     pub fn enable_slam(&mut self, params: crate::ugv::slam::SlamParams) -> Result<(), UgvError> {

@@ -373,7 +373,15 @@ impl UgvMapper {
     pub fn stats(&self) -> &MapperStats {
         &self.stats
     }
-    /// The robot's position (odometry frame, jumps removed), once a scan was integrated.
+    /// `map ← odom`: the correction the mapper applies to the odometry (scan matching, odometry
+    /// jumps, and with SLAM the latest planar scan's optimised pose); identity until one.
+    /// A pose in the odometry frame times this is in the frame of the map's regions.
+    pub fn map_from_odom(&self) -> Isometry3<f64> {
+        self.correction
+    }
+
+    /// The robot's position in the map frame (the corrected odometry, jumps removed), once a
+    /// scan was integrated.
     pub fn robot_position(&self) -> Option<(f64, f64)> {
         self.robot
     }
@@ -454,6 +462,9 @@ impl UgvMapper {
             )
         {
             pose = step.pose;
+            // The SLAM's `map ← odom`: what other scans and the camera's objects are posed
+            // with until the next planar scan.
+            self.correction = pose * odom_from_sensor.inverse();
             self.stats.matched += usize::from(step.matched);
             // Only keyframes are drawn (a robot standing still adds no evidence); after an
             // optimisation the rebuilt grid holds this keyframe already.

@@ -1,0 +1,212 @@
+//! The map frame an agent works in when its SLAM corrects the robot's odometry.
+//!
+//! The robot's pose and its navigation goals are in the odometry frame (`odom`), which
+//! drifts; the map's regions and objects are in the SLAM's `map` frame. [`MapFrame`] holds
+//! `map ← odom` and the goal being driven to, and [`InMap`] is the robot seen through it:
+//! poses come out in the map frame and goals go in the odometry frame. After an optimisation
+//! moves `map ← odom` (a loop closure), [`MapFrame::follow`] re-sends the running goal where
+//! it now lies in the odometry frame, so a navigation keeps heading for the same place.
+
+use nalgebra::Isometry3;
+use protocol::to_basestation::Pose2;
+
+use crate::robot::{Motion, Observation, OverheadFrame, RobotError, RobotInterface, Sensed};
+
+/// A goal is sent again once the correction moved its odometry-frame position this far, m.
+pub const GOAL_RESEND_M: f64 = 0.25;
+
+/// A planar rigid transform `x, y, yaw`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Planar {
+    /// Translation, m.
+    pub x: f64,
+    /// Translation, m.
+    pub y: f64,
+    /// Rotation, rad.
+    pub yaw: f64,
+}
+
+impl Planar {
+    /// The planar part of `iso` (its translation's x, y and its yaw).
+    pub fn from_isometry(iso: &Isometry3<f64>) -> Planar {
+        let t = iso.translation.vector;
+        Planar {
+            x: t.x,
+            y: t.y,
+            yaw: iso.rotation.euler_angles().2,
+        }
+    }
+
+    /// `self · p` for a point.
+    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]
+    }
+
+    /// `self · pose`.
+    pub fn apply_pose(&self, p: Pose2) -> Pose2 {
+        let [x, y] = self.apply([p.x, p.y]);
+        Pose2 {
+            x,
+            y,
+            yaw: wrap(p.yaw + self.yaw),
+        }
+    }
+
+    /// The inverse transform.
+    pub fn inverse(&self) -> Planar {
+        let (s, c) = self.yaw.sin_cos();
+        Planar {
+            x: -(c * self.x + s * self.y),
+            y: s * self.x - c * self.y,
+            yaw: -self.yaw,
+        }
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    let a = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
+    a - std::f64::consts::PI
+}
+
+/// `map ← odom` and the goal the robot drives to, kept between ticks.
+#[derive(Debug, Clone, Default)]
+pub struct MapFrame {
+    map_from_odom: Planar,
+    /// The goal in the map frame, while one is being driven to.
+    goal: Option<[f64; 2]>,
+    /// Where it was sent, in the odometry frame.
+    sent: [f64; 2],
+    /// Goals sent again after the correction moved.
+    resent: u64,
+}
+
+impl MapFrame {
+    /// `map ← odom` now.
+    pub fn map_from_odom(&self) -> Planar {
+        self.map_from_odom
+    }
+
+    /// How many goals were sent again because the correction moved them.
+    pub fn resent(&self) -> u64 {
+        self.resent
+    }
+
+    /// Takes the SLAM's newest `map ← odom`; a running goal that now lies more than
+    /// [`GOAL_RESEND_M`] from where it was sent in the odometry frame is sent again there.
+    /// Returns a log line when it was.
+    pub fn follow(
+        &mut self,
+        map_from_odom: Planar,
+        robot: &mut dyn RobotInterface,
+    ) -> Option<String> {
+        self.map_from_odom = map_from_odom;
+        let goal = self.goal?;
+        let odom = map_from_odom.inverse().apply(goal);
+        let moved = (odom[0] - self.sent[0]).hypot(odom[1] - self.sent[1]);
+        if moved <= GOAL_RESEND_M {
+            return None;
+        }
+        self.sent = odom;
+        self.resent += 1;
+        match robot.go_to(odom[0], odom[1]) {
+            Ok(()) => Some(format!(
+                "the map frame moved (the SLAM re-posed the odometry): goal ({:.2}, {:.2}) sent again at \
+                 ({:.2}, {:.2}) in the odometry frame, {moved:.2} m from before",
+                goal[0], goal[1], odom[0], odom[1]
+            )),
+            Err(e) => Some(format!("resending the goal after the map frame moved: {e}")),
+        }
+    }
+}
+
+/// The robot in the map frame: poses through `map ← odom`, goals back through its inverse.
+pub struct InMap<'a> {
+    robot: &'a mut dyn RobotInterface,
+    frame: &'a mut MapFrame,
+}
+
+impl<'a> InMap<'a> {
+    /// `robot` seen through `frame`.
+    pub fn new(robot: &'a mut dyn RobotInterface, frame: &'a mut MapFrame) -> Self {
+        InMap { robot, frame }
+    }
+}
+
+impl RobotInterface for InMap<'_> {
+    fn time(&self) -> f64 {
+        self.robot.time()
+    }
+    fn advance(&mut self, dt: f64) {
+        self.robot.advance(dt)
+    }
+    fn take_sensed(&mut self) -> Vec<Sensed> {
+        self.robot.take_sensed()
+    }
+    fn pose(&self) -> Option<Pose2> {
+        let m = self.frame.map_from_odom;
+        self.robot.pose().map(|p| m.apply_pose(p))
+    }
+    fn motion(&self) -> Motion {
+        self.robot.motion()
+    }
+    fn go_to(&mut self, x: f64, y: f64) -> Result<(), RobotError> {
+        let odom = self.frame.map_from_odom.inverse().apply([x, y]);
+        self.robot.go_to(odom[0], odom[1])?;
+        self.frame.goal = Some([x, y]);
+        self.frame.sent = odom;
+        Ok(())
+    }
+    fn set_velocity(&mut self, v: f64, w: f64) -> Result<(), RobotError> {
+        self.frame.goal = None;
+        self.robot.set_velocity(v, w)
+    }
+    fn stop(&mut self) -> Result<(), RobotError> {
+        self.frame.goal = None;
+        self.robot.stop()
+    }
+    fn set_labels(&mut self, labels: &[String]) {
+        self.robot.set_labels(labels)
+    }
+    fn set_looking(&mut self, on: bool) {
+        self.robot.set_looking(on)
+    }
+    fn backend_labels(&self) -> Option<Vec<String>> {
+        self.robot.backend_labels()
+    }
+    fn inspect(&mut self, object: &str, query: &str) -> Result<Observation, RobotError> {
+        self.robot.inspect(object, query)
+    }
+    fn take_overhead(&mut self) -> Option<OverheadFrame> {
+        self.robot.take_overhead()
+    }
+    fn take_log(&mut self) -> Vec<String> {
+        self.robot.take_log()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn planar_transforms_compose_with_their_inverse() {
+        let t = Planar {
+            x: 3.0,
+            y: -1.5,
+            yaw: 0.7,
+        };
+        let p = [2.0, 5.0];
+        let back = t.inverse().apply(t.apply(p));
+        assert!((back[0] - p[0]).abs() < 1e-12 && (back[1] - p[1]).abs() < 1e-12);
+        let q = t.apply([1.0, 0.0]);
+        assert!((q[0] - (3.0 + 0.7f64.cos())).abs() < 1e-12);
+        assert!((q[1] - (-1.5 + 0.7f64.sin())).abs() < 1e-12);
+        let pose = t.apply_pose(Pose2 {
+            x: 0.0,
+            y: 0.0,
+            yaw: 3.0,
+        });
+        assert!((pose.yaw - wrap(3.7)).abs() < 1e-12 && pose.yaw < std::f64::consts::PI);
+    }
+}
