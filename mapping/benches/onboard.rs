@@ -369,7 +369,7 @@ fn main() {
         slam.scans, slam.bag_s
     );
     println!(
-        "  cpu {:.2} s → {:.0}× real time; per scan median {:.2} ms, p99 {:.1} ms, max {:.0} ms; {} loop closures accepted, {} optimisations, {} map rebuilds",
+        "  cpu {:.2} s → {:.0}× real time; per scan (wall) median {:.2} ms, p99 {:.1} ms, max {:.0} ms; {} loop closures accepted, {} optimisations, {} map rebuilds",
         slam.cpu,
         slam.bag_s / slam.cpu,
         slam.median_ms,
@@ -381,7 +381,8 @@ fn main() {
     );
     let both = 1.0 / (cpu.max(process_cpu) / bag_s + slam.cpu / slam.bag_s);
     println!(
-        "  perception + SLAM on one core: {both:.2}× real time (CPU per second of data added; goal ≥ 3×)"
+        "  perception + SLAM on one core: {both:.2}× real time (CPU per second of data added; goal ≥ 3×); the process's peak RSS after both {:.0} MB",
+        peak_rss_mb()
     );
 }
 
@@ -437,9 +438,11 @@ fn planar_slam() -> SlamRun {
             pipeline.push("/odom", t, SensorMessage::Odometry(o));
         } else {
             let s: LaserScan = m.decode_as().expect("bench input decodes");
-            let c = thread_cpu_s();
+            // Wall time per scan (the thread's CPU counter only advances at scheduler ticks;
+            // the bench runs pinned to one core, where the two agree).
+            let c = Instant::now();
             pipeline.push("/scan", t, SensorMessage::LaserScan(s));
-            per_scan.push((thread_cpu_s() - c) * 1e3);
+            per_scan.push(c.elapsed().as_secs_f64() * 1e3);
         }
     }
     pipeline.finish(last);
