@@ -171,7 +171,15 @@ pub struct Agent {
     /// `map ← odom` from the SLAM and the goal being driven to (identity without SLAM:
     /// the robot's odometry is its map frame).
     frame: MapFrame,
+    /// This boot's own batches, newest last, at most [`OWN_BATCHES_KEPT`]: a replacement
+    /// map from the basestation gets every one it does not hold yet applied again,
+    /// acknowledged or not (an acknowledgement can overtake an older map on the link).
+    own_batches: VecDeque<DeltaBatch>,
 }
+
+/// Own batches kept for re-applying onto a replacement map; older ones are dropped (a
+/// replacement map older than that many batches loses them from the local copy).
+pub const OWN_BATCHES_KEPT: usize = 1024;
 
 fn unix_ns() -> u64 {
     SystemTime::now()
@@ -237,6 +245,7 @@ impl Agent {
             uav_link_m: 0.0,
             join: Join::default(),
             frame: MapFrame::default(),
+            own_batches: VecDeque::new(),
         };
         // Own unacknowledged batches are part of what the robot knows.
         let own: Vec<Vec<u8>> = agent
@@ -719,21 +728,7 @@ impl Agent {
                     self.resend(stream, seq, bytes, now);
                 }
             }
-            to_agent::Message::Map(snapshot) => {
-                self.map = snapshot.map;
-                let done = snapshot.seqs.get(&self.robot.name).copied().unwrap_or(0);
-                let own: Vec<Vec<u8>> = self
-                    .outbox
-                    .unacked(Stream::Deltas)
-                    .filter(|(s, _)| *s > done)
-                    .map(|(_, b)| b.to_vec())
-                    .collect();
-                for bytes in own {
-                    if let Ok(to_basestation::Message::Deltas(d)) = to_basestation::decode(&bytes) {
-                        let _ = self.map.apply(&d.batch);
-                    }
-                }
-            }
+            to_agent::Message::Map(snapshot) => self.replace_map(*snapshot),
         }
         Ok(())
     }
@@ -747,6 +742,36 @@ impl Agent {
             self.outgoing.push((key, bytes));
             self.sent_at.insert((stream, seq), now);
             self.stats.resent += 1;
+        }
+    }
+
+    /// Takes the basestation's map and applies again, in order, every own batch it does
+    /// not hold yet: this boot's (acknowledged or not) and the outbox's unacknowledged ones
+    /// of earlier boots. A batch the new map refuses is logged, and the rest still applied.
+    fn replace_map(&mut self, snapshot: MapSnapshot) {
+        self.map = snapshot.map;
+        let done = snapshot.seqs.get(&self.robot.name).copied().unwrap_or(0);
+        self.own_batches.retain(|b| b.seq > done);
+        let mut own: BTreeMap<u64, DeltaBatch> = self
+            .own_batches
+            .iter()
+            .map(|b| (b.seq, b.clone()))
+            .collect();
+        for (seq, bytes) in self.outbox.unacked(Stream::Deltas) {
+            if seq > done
+                && !own.contains_key(&seq)
+                && let Ok(to_basestation::Message::Deltas(d)) = to_basestation::decode(bytes)
+            {
+                own.insert(seq, d.batch);
+            }
+        }
+        for batch in own.values() {
+            if let Err(e) = self.map.apply(batch) {
+                self.log.push(format!(
+                    "own batch #{} not re-applied onto the basestation's map: {e}",
+                    batch.seq
+                ));
+            }
         }
     }
 
@@ -773,6 +798,10 @@ impl Agent {
                 .push(format!("own batch rejected by the local map, dropped: {e}"));
             return Ok(None);
         }
+        if self.own_batches.len() == OWN_BATCHES_KEPT {
+            self.own_batches.pop_front();
+        }
+        self.own_batches.push_back(batch.clone());
         let message = to_basestation::Message::Deltas(DeltaEnvelope {
             batch,
             created_unix_ns: unix_ns(),

@@ -141,3 +141,66 @@ fn acks_restart_resend_snapshot_and_map() {
     assert!(e.to_string().contains("spine/spot_1/subtasks"), "{e}");
     assert_eq!(agent.stats().bad_messages, 1);
 }
+
+/// An acknowledgement can overtake an older replacement map on the link: the map the
+/// basestation sent before it had applied the robot's batches arrives after their
+/// acknowledgement. The agent's own nodes stay, and its next batches (which update them)
+/// still apply.
+#[test]
+fn a_replacement_map_older_than_an_acknowledgement_keeps_the_own_batches() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = env!("CARGO_MANIFEST_DIR");
+    let spec = sim::WorldSpec::load(&format!("{root}/worlds/outpost.json")).unwrap();
+    let prior = sim::truth_map(&spec).unwrap();
+    let p = AgentProfile::load(std::path::Path::new(&format!(
+        "{root}/../profiles/agents/jackal_1.json"
+    )))
+    .unwrap();
+    let mut robot = SimRobot::new(sim::World::new(spec, 1), &p, p.sim_start.unwrap()).unwrap();
+    let mut agent = Agent::new(p, prior, dir.path(), Timing::default()).unwrap();
+    agent
+        .enable_free_space_mapper(robot.lidar_height())
+        .unwrap();
+    drive(&mut agent, &mut robot, 10.0);
+    let created = agent.outbox().next_seq(Stream::Deltas) - 1;
+    assert!(created >= 2, "created {created}");
+    agent
+        .handle(
+            to_agent::Message::Ack(Ack {
+                stream: Stream::Deltas,
+                up_to: created,
+            }),
+            &mut robot,
+        )
+        .unwrap();
+    assert_eq!(agent.outbox().len(Stream::Deltas), 0);
+    let own: Vec<String> = agent
+        .map()
+        .nodes()
+        .filter(|n| n.robot.as_deref() == Some("jackal_1"))
+        .map(|n| n.name.clone())
+        .collect();
+    assert!(
+        !own.is_empty(),
+        "the drive added no node of the robot's own"
+    );
+    let stale = semantic_map::MapSnapshot {
+        seqs: [("jackal_1".to_string(), 0)].into(),
+        map: sim::truth_map(robot.world().spec()).unwrap(),
+    };
+    agent
+        .handle(to_agent::Message::Map(Box::new(stale)), &mut robot)
+        .unwrap();
+    for name in &own {
+        assert!(agent.map().contains(name), "{name} lost with the older map");
+    }
+    let _ = agent.take_log();
+    drive(&mut agent, &mut robot, 10.0);
+    let rejected: Vec<String> = agent
+        .take_log()
+        .into_iter()
+        .filter(|l| l.contains("rejected"))
+        .collect();
+    assert!(rejected.is_empty(), "{rejected:?}");
+    assert_eq!(agent.stats().rejected_batches, 0);
+}
