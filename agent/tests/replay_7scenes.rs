@@ -18,28 +18,25 @@
 //! is missing and passes.
 #![cfg(feature = "ros2")]
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use common::replay::{self, required};
 
 use agent::ros2::Ros2Robot;
-use agent::{Agent, AgentProfile, RobotInterface, Timing};
+use agent::{Agent, AgentProfile, Timing};
 use bags::{Bag, CameraInfo, CompressedImage, Image, MessageFilter, Odometry, TfMessage};
 use mapping::pipeline::{OnboardPipeline, PipelineConfig, SensorMessage};
 use models::DetectOptions;
 use semantic_map::{NodeKind, SemanticMap};
-
-const CYCLONE_CONFIG: &str = r#"<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>"#;
 
 const LABELS: [&str; 4] = ["chair", "table", "mug", "tv"];
 const COLOR: &str = "/camera/color/image_raw/compressed";
 const COLOR_INFO: &str = "/camera/color/camera_info";
 const DEPTH: &str = "/camera/depth/image_raw";
 const DEPTH_INFO: &str = "/camera/depth/camera_info";
-
-fn required() -> bool {
-    std::env::var("SPINE_REQUIRE_DATA").is_ok_and(|v| v == "1") || std::env::var("CI").is_ok()
-}
 
 fn bag_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/bags/7scenes_redkitchen_200.mcap")
@@ -124,12 +121,10 @@ fn live(bag: &Path, models: &Path) -> Vec<(String, [f64; 3])> {
         agent::detector::load_detector(models).unwrap(),
         DetectOptions::default(),
     );
-    let script = format!("{}/tests/cyclone_replay.py", env!("CARGO_MANIFEST_DIR"));
-    let mut child = Command::new("python3")
-        .arg(script)
-        .arg(domain.to_string())
-        .arg(bag)
-        .args([
+    let child = replay::start(
+        domain,
+        bag,
+        &[
             "/tf_static",
             "/odom",
             "/tf",
@@ -137,30 +132,17 @@ fn live(bag: &Path, models: &Path) -> Vec<(String, [f64; 3])> {
             COLOR_INFO,
             DEPTH,
             DEPTH_INFO,
-        ])
-        .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("python3 runs");
-    let t0 = Instant::now();
-    let mut ended_at = None;
+        ],
+        &[],
+    );
     // The replay (2 s discovery + 20 s of bag), then the detector's last results.
-    while t0.elapsed() < Duration::from_secs(90) {
-        robot.advance(0.05);
-        agent.tick(&mut robot).unwrap();
-        let _ = agent.take_outgoing();
-        for line in agent.take_log().into_iter().chain(robot.take_log()) {
-            eprintln!("agent: {line}");
-        }
-        if ended_at.is_none() && child.try_wait().unwrap().is_some() {
-            ended_at = Some(Instant::now());
-        }
-        if ended_at.is_some_and(|t| t.elapsed() > Duration::from_secs(3)) {
-            break;
-        }
-    }
-    let _ = child.kill();
-    let _ = child.wait();
+    replay::run(
+        &mut agent,
+        &mut robot,
+        child,
+        Duration::from_secs(90),
+        Duration::from_secs(3),
+    );
     eprintln!(
         "live: {:?}; received {:?}",
         agent.pipeline().stats(),
@@ -174,10 +156,7 @@ fn live(bag: &Path, models: &Path) -> Vec<(String, [f64; 3])> {
 fn the_kitchen_replayed_over_ros2_gives_the_objects_of_map_bag() {
     let bag = bag_path();
     let models = agent::detector::models_dir(None);
-    let cyclone = Command::new("python3")
-        .args(["-c", "import cyclonedds, mcap"])
-        .status()
-        .is_ok_and(|s| s.success());
+    let cyclone = replay::cyclone_available();
     for (ok, what) in [
         (bag.is_file(), bag.display().to_string()),
         (

@@ -11,10 +11,13 @@
 //! `SPINE_REQUIRE_DATA=1`, else it says what is missing and passes.
 #![cfg(feature = "ros2")]
 
+mod common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use common::replay::{self, required};
 
 use agent::robot::{Motion, Observation, RobotError, Sensed};
 use agent::ros2::Ros2Robot;
@@ -24,13 +27,7 @@ use mapping::pipeline::SensorMessage;
 use protocol::to_basestation::Pose2;
 use semantic_map::SemanticMap;
 
-const CYCLONE_CONFIG: &str = r#"<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>"#;
-
 const DOMAIN: u16 = 158;
-
-fn required() -> bool {
-    std::env::var("SPINE_REQUIRE_DATA").is_ok_and(|v| v == "1") || std::env::var("CI").is_ok()
-}
 
 fn bag_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/bags/aces.mcap")
@@ -171,41 +168,18 @@ fn live(bag: &Path, seconds: f64, rate: f64) -> Poses {
     let dir = tempfile::tempdir().unwrap();
     let mut agent = Agent::new(p, SemanticMap::new(), dir.path(), Timing::default()).unwrap();
     agent.enable_free_space_mapper(0.3).unwrap();
-    let script = format!("{}/tests/cyclone_replay.py", env!("CARGO_MANIFEST_DIR"));
-    let mut child = Command::new("python3")
-        .arg(script)
-        .arg(DOMAIN.to_string())
-        .arg(bag)
-        .args(["/tf_static", "/odom", "/scan"])
-        .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
-        .env("SPINE_REPLAY_SECONDS", seconds.to_string())
-        .env("SPINE_REPLAY_RATE", rate.to_string())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("python3 runs");
-    let t0 = Instant::now();
-    let limit = Duration::from_secs_f64(30.0 + 2.0 * seconds / rate);
-    let mut ended_at = None;
-    while t0.elapsed() < limit {
-        robot.advance(0.05);
-        agent.tick(&mut robot).unwrap();
-        let _ = agent.take_outgoing();
-        for line in agent.take_log().into_iter().chain(robot.take_log()) {
-            eprintln!("agent: {line}");
-        }
-        if ended_at.is_none() && child.try_wait().unwrap().is_some() {
-            ended_at = Some(Instant::now());
-        }
-        if ended_at.is_some_and(|t| t.elapsed() > Duration::from_secs(2)) {
-            break;
-        }
-    }
-    let _ = child.kill();
-    let status = child.wait().unwrap();
-    assert!(
-        ended_at.is_some() && status.success(),
-        "the replay did not finish within {limit:?}: {status}"
+    let child = replay::start(
+        DOMAIN,
+        bag,
+        &["/tf_static", "/odom", "/scan"],
+        &[
+            ("SPINE_REPLAY_SECONDS", seconds.to_string()),
+            ("SPINE_REPLAY_RATE", rate.to_string()),
+        ],
     );
+    let limit = Duration::from_secs_f64(30.0 + 2.0 * seconds / rate);
+    let ended = replay::run(&mut agent, &mut robot, child, limit, Duration::from_secs(2));
+    assert!(ended, "the replay did not finish within {limit:?}");
     eprintln!("live: received {:?}", robot.received());
     poses(&agent)
 }
@@ -213,10 +187,7 @@ fn live(bag: &Path, seconds: f64, rate: f64) -> Poses {
 #[test]
 fn aces_replayed_over_ros2_gives_the_slam_poses_of_the_same_agent_offline() {
     let bag = bag_path();
-    let cyclone = Command::new("python3")
-        .args(["-c", "import cyclonedds, mcap"])
-        .status()
-        .is_ok_and(|s| s.success());
+    let cyclone = replay::cyclone_available();
     for (ok, what) in [
         (bag.is_file(), bag.display().to_string()),
         (cyclone, "the cyclonedds and mcap Python packages".into()),
