@@ -321,34 +321,50 @@ impl ObjectMapper {
         stamp: f64,
         los: &dyn LineOfSight,
     ) -> Result<Option<DeltaBatch>, ObjectsError> {
-        if !stamp.is_finite() {
-            return Err(ObjectsError::Mapper(format!("stamp {stamp} is not finite")));
-        }
-        for (i, t) in tracks.iter().enumerate() {
-            if t.point_in_map.iter().any(|v| !v.is_finite()) {
-                return Err(ObjectsError::Mapper(format!(
-                    "tracks[{i}] (id {}): position {:?} is not finite",
-                    t.id, t.point_in_map
-                )));
-            }
-            if tracks[..i].iter().any(|o| o.id == t.id) {
-                return Err(ObjectsError::Mapper(format!(
-                    "tracks[{i}]: id {} given twice",
-                    t.id
-                )));
-            }
-        }
-        let mut removed = Vec::new();
-        let mut added = Vec::new();
-        let mut updates = Vec::new();
-        let mut disconnect = Vec::new();
-        let mut connect = Vec::new();
+        check_tracks(tracks, stamp)?;
+        let mut changes = Changes::default();
         let mut next = self.published.clone();
+        self.drop_gone(map, tracks, &mut next, &mut changes);
+        let mut sorted: Vec<&TrackView> = tracks.iter().collect();
+        sorted.sort_by_key(|t| t.id);
+        for t in sorted {
+            if self.forgotten.contains(&t.id) {
+                continue;
+            }
+            let description = self.descriptions.remove(&t.id);
+            match next.get_mut(&t.id) {
+                None => {
+                    if let Some(p) = self.publish_new(map, t, description, los, &mut changes)? {
+                        next.insert(t.id, p);
+                    }
+                }
+                Some(p) => {
+                    let at = [t.point_in_map[0], t.point_in_map[1]];
+                    if let Some(u) = self.follow_track(p, t, description) {
+                        changes.updates.push(u);
+                    }
+                    self.keep_connected(map, p, at, los, &mut changes);
+                }
+            }
+        }
+        self.published = next;
+        Ok(self.batch_of(changes, stamp))
+    }
+
+    /// Published objects whose track ended are removed (when the map still has them); those
+    /// someone else removed from the map are forgotten (never added again).
+    fn drop_gone(
+        &mut self,
+        map: &SemanticMap,
+        tracks: &[TrackView],
+        next: &mut BTreeMap<u32, Published>,
+        changes: &mut Changes,
+    ) {
         let live: BTreeSet<u32> = tracks.iter().map(|t| t.id).collect();
         for (id, p) in &self.published {
             if !live.contains(id) {
                 if map.contains(&p.node.name) {
-                    removed.push(p.node.name.clone());
+                    changes.removed.push(p.node.name.clone());
                 }
                 next.remove(id);
             } else if !map.contains(&p.node.name) {
@@ -357,146 +373,199 @@ impl ObjectMapper {
                 next.remove(id);
             }
         }
-        let mut sorted: Vec<&TrackView> = tracks.iter().collect();
-        sorted.sort_by_key(|t| t.id);
-        for t in sorted {
-            if self.forgotten.contains(&t.id) {
-                continue;
+    }
+
+    /// A track not published yet becomes an object node once it is confident enough
+    /// (connected to the region that sees it); below that its description waits.
+    fn publish_new(
+        &mut self,
+        map: &SemanticMap,
+        t: &TrackView,
+        description: Option<String>,
+        los: &dyn LineOfSight,
+        changes: &mut Changes,
+    ) -> Result<Option<Published>, ObjectsError> {
+        let confidence = t.confidence.clamp(0.0, 1.0);
+        if confidence < self.config.min_confidence {
+            if let Some(d) = description {
+                self.descriptions.insert(t.id, d);
             }
-            let at = [t.point_in_map[0], t.point_in_map[1]];
-            let confidence = t.confidence.clamp(0.0, 1.0);
-            let description = self.descriptions.remove(&t.id);
-            match next.get_mut(&t.id) {
-                None => {
-                    if confidence < self.config.min_confidence {
-                        if let Some(d) = description {
-                            self.descriptions.insert(t.id, d);
-                        }
-                        continue;
-                    }
-                    let name = self.new_name(&t.label, map)?;
-                    let mut node = Node::new(
-                        name.clone(),
-                        NodeKind::Object,
-                        Position {
-                            x: at[0],
-                            y: at[1],
-                            z: Some(t.point_in_map[2]),
-                        },
-                    );
-                    node.label = t.label.clone();
-                    node.description = description;
-                    node.robot = Some(self.robot.clone());
-                    node.first_seen = Some(t.first_seen.min(t.last_seen));
-                    node.last_seen = Some(t.last_seen);
-                    node.confidence = Some(confidence);
-                    node.attributes
-                        .insert("class".into(), serde_json::Value::from(t.class.clone()));
-                    node.validate()
-                        .map_err(|e| ObjectsError::Mapper(format!("track {}: {e}", t.id)))?;
-                    let region = self.pick_region(map, at, None, los);
-                    if let Some(r) = &region {
-                        connect.push(Connection::new(name.clone(), r.clone()));
-                    }
-                    added.push(node.clone());
-                    next.insert(t.id, Published { node, region });
-                }
-                Some(p) => {
-                    let mut u = NodeUpdate {
-                        name: p.node.name.clone(),
-                        ..NodeUpdate::default()
-                    };
-                    let mut changed = false;
-                    let old = p.node.position;
-                    let dz = old.z.map_or(0.0, |z| z - t.point_in_map[2]);
-                    let moved =
-                        ((old.x - at[0]).powi(2) + (old.y - at[1]).powi(2) + dz * dz).sqrt();
-                    if moved >= self.config.min_move.max(1e-12) {
-                        let pos = Position {
-                            x: at[0],
-                            y: at[1],
-                            z: Some(t.point_in_map[2]),
-                        };
-                        u.position = Some(pos);
-                        p.node.position = pos;
-                        changed = true;
-                    }
-                    if p.node.label != t.label {
-                        u.label = Some(t.label.clone());
-                        p.node.label = t.label.clone();
-                        changed = true;
-                    }
-                    let old_c = p.node.confidence.unwrap_or(0.0);
-                    if (old_c - confidence).abs() >= self.config.min_confidence_change.max(1e-12) {
-                        u.confidence = Some(confidence);
-                        p.node.confidence = Some(confidence);
-                        changed = true;
-                    }
-                    if let Some(d) = description
-                        && p.node.description.as_deref() != Some(d.as_str())
-                    {
-                        u.description = Some(d.clone());
-                        p.node.description = Some(d);
-                        changed = true;
-                    }
-                    let last = p.node.last_seen.unwrap_or(f64::NEG_INFINITY);
-                    if t.last_seen > last
-                        && (changed || t.last_seen - last >= self.config.refresh_interval)
-                    {
-                        u.last_seen = Some(t.last_seen);
-                        p.node.last_seen = Some(t.last_seen);
-                        changed = true;
-                    }
-                    if changed {
-                        updates.push(u);
-                    }
-                    // Keep the connection valid and to the nearest visible region.
-                    let name = p.node.name.clone();
-                    let current = p
-                        .region
-                        .clone()
-                        .filter(|r| map.contains(r) && map.edge(&name, r).is_some());
-                    let region = self.pick_region(map, at, current.as_deref(), los);
-                    if region != current {
-                        if let Some(old) = &current {
-                            disconnect.push((name.clone(), old.clone()));
-                        }
-                        if let Some(r) = &region {
-                            connect.push(Connection::new(name.clone(), r.clone()));
-                        }
-                    }
-                    p.region = region;
-                }
-            }
-        }
-        let mut batch = DeltaBatch::new(self.robot.clone(), self.seq, stamp);
-        self.stats.added += added.len() as u64;
-        self.stats.removed += removed.len() as u64;
-        self.stats.updated += updates.len() as u64;
-        self.stats.connected += connect.len() as u64;
-        if !removed.is_empty() {
-            batch.ops.push(DeltaOp::RemoveNodes(removed));
-        }
-        if !added.is_empty() {
-            batch.ops.push(DeltaOp::AddNodes(added));
-        }
-        if !updates.is_empty() {
-            batch.ops.push(DeltaOp::UpdateNodeAttributes(updates));
-        }
-        if !disconnect.is_empty() {
-            batch.ops.push(DeltaOp::RemoveConnections(disconnect));
-        }
-        if !connect.is_empty() {
-            batch.ops.push(DeltaOp::AddConnections(connect));
-        }
-        self.published = next;
-        if batch.ops.is_empty() {
             return Ok(None);
+        }
+        let at = [t.point_in_map[0], t.point_in_map[1]];
+        let name = self.new_name(&t.label, map)?;
+        let mut node = Node::new(
+            name.clone(),
+            NodeKind::Object,
+            Position {
+                x: at[0],
+                y: at[1],
+                z: Some(t.point_in_map[2]),
+            },
+        );
+        node.label = t.label.clone();
+        node.description = description;
+        node.robot = Some(self.robot.clone());
+        node.first_seen = Some(t.first_seen.min(t.last_seen));
+        node.last_seen = Some(t.last_seen);
+        node.confidence = Some(confidence);
+        node.attributes
+            .insert("class".into(), serde_json::Value::from(t.class.clone()));
+        node.validate()
+            .map_err(|e| ObjectsError::Mapper(format!("track {}: {e}", t.id)))?;
+        let region = self.pick_region(map, at, None, los);
+        if let Some(r) = &region {
+            changes.connect.push(Connection::new(name, r.clone()));
+        }
+        changes.added.push(node.clone());
+        Ok(Some(Published { node, region }))
+    }
+
+    /// What changed of a published object since it was last published (position beyond
+    /// `min_move`, label, confidence beyond `min_confidence_change`, description, and the
+    /// last sighting when something else changed or `refresh_interval` passed), applied to
+    /// `p`; `None` when nothing did.
+    fn follow_track(
+        &self,
+        p: &mut Published,
+        t: &TrackView,
+        description: Option<String>,
+    ) -> Option<NodeUpdate> {
+        let confidence = t.confidence.clamp(0.0, 1.0);
+        let mut u = NodeUpdate {
+            name: p.node.name.clone(),
+            ..NodeUpdate::default()
+        };
+        let mut changed = false;
+        let old = p.node.position;
+        let dz = old.z.map_or(0.0, |z| z - t.point_in_map[2]);
+        let (x, y) = (t.point_in_map[0], t.point_in_map[1]);
+        let moved = ((old.x - x).powi(2) + (old.y - y).powi(2) + dz * dz).sqrt();
+        if moved >= self.config.min_move.max(1e-12) {
+            let pos = Position {
+                x,
+                y,
+                z: Some(t.point_in_map[2]),
+            };
+            u.position = Some(pos);
+            p.node.position = pos;
+            changed = true;
+        }
+        if p.node.label != t.label {
+            u.label = Some(t.label.clone());
+            p.node.label = t.label.clone();
+            changed = true;
+        }
+        let old_c = p.node.confidence.unwrap_or(0.0);
+        if (old_c - confidence).abs() >= self.config.min_confidence_change.max(1e-12) {
+            u.confidence = Some(confidence);
+            p.node.confidence = Some(confidence);
+            changed = true;
+        }
+        if let Some(d) = description
+            && p.node.description.as_deref() != Some(d.as_str())
+        {
+            u.description = Some(d.clone());
+            p.node.description = Some(d);
+            changed = true;
+        }
+        let last = p.node.last_seen.unwrap_or(f64::NEG_INFINITY);
+        if t.last_seen > last && (changed || t.last_seen - last >= self.config.refresh_interval) {
+            u.last_seen = Some(t.last_seen);
+            p.node.last_seen = Some(t.last_seen);
+            changed = true;
+        }
+        changed.then_some(u)
+    }
+
+    /// Keeps a published object's connection valid and to the nearest visible region.
+    fn keep_connected(
+        &self,
+        map: &SemanticMap,
+        p: &mut Published,
+        at: [f64; 2],
+        los: &dyn LineOfSight,
+        changes: &mut Changes,
+    ) {
+        let name = p.node.name.clone();
+        let current = p
+            .region
+            .clone()
+            .filter(|r| map.contains(r) && map.edge(&name, r).is_some());
+        let region = self.pick_region(map, at, current.as_deref(), los);
+        if region != current {
+            if let Some(old) = &current {
+                changes.disconnect.push((name.clone(), old.clone()));
+            }
+            if let Some(r) = &region {
+                changes.connect.push(Connection::new(name, r.clone()));
+            }
+        }
+        p.region = region;
+    }
+
+    /// The step's changes as one batch (removals, additions, updates, then connections),
+    /// counted; `None` when there are none.
+    fn batch_of(&mut self, c: Changes, stamp: f64) -> Option<DeltaBatch> {
+        let mut batch = DeltaBatch::new(self.robot.clone(), self.seq, stamp);
+        self.stats.added += c.added.len() as u64;
+        self.stats.removed += c.removed.len() as u64;
+        self.stats.updated += c.updates.len() as u64;
+        self.stats.connected += c.connect.len() as u64;
+        if !c.removed.is_empty() {
+            batch.ops.push(DeltaOp::RemoveNodes(c.removed));
+        }
+        if !c.added.is_empty() {
+            batch.ops.push(DeltaOp::AddNodes(c.added));
+        }
+        if !c.updates.is_empty() {
+            batch.ops.push(DeltaOp::UpdateNodeAttributes(c.updates));
+        }
+        if !c.disconnect.is_empty() {
+            batch.ops.push(DeltaOp::RemoveConnections(c.disconnect));
+        }
+        if !c.connect.is_empty() {
+            batch.ops.push(DeltaOp::AddConnections(c.connect));
+        }
+        if batch.ops.is_empty() {
+            return None;
         }
         self.seq += 1;
         self.stats.batches += 1;
-        Ok(Some(batch))
+        Some(batch)
     }
+}
+
+/// What one mapper step changes in the map.
+#[derive(Default)]
+struct Changes {
+    removed: Vec<String>,
+    added: Vec<Node>,
+    updates: Vec<NodeUpdate>,
+    disconnect: Vec<(String, String)>,
+    connect: Vec<Connection>,
+}
+
+/// Every track's position finite and its id given once; the stamp finite.
+fn check_tracks(tracks: &[TrackView], stamp: f64) -> Result<(), ObjectsError> {
+    if !stamp.is_finite() {
+        return Err(ObjectsError::Mapper(format!("stamp {stamp} is not finite")));
+    }
+    for (i, t) in tracks.iter().enumerate() {
+        if t.point_in_map.iter().any(|v| !v.is_finite()) {
+            return Err(ObjectsError::Mapper(format!(
+                "tracks[{i}] (id {}): position {:?} is not finite",
+                t.id, t.point_in_map
+            )));
+        }
+        if tracks[..i].iter().any(|o| o.id == t.id) {
+            return Err(ObjectsError::Mapper(format!(
+                "tracks[{i}]: id {} given twice",
+                t.id
+            )));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
