@@ -799,6 +799,9 @@ impl Tracker {
     }
 
     /// Up to `k_best` children of `h`: (assignment cost, per observation: track index or new).
+    /// Observations are gated against the active tracks, split into independent clusters,
+    /// each cluster's k best local assignments found (Murty), and the k best combinations
+    /// of those across clusters taken.
     fn expand(
         &self,
         h: &Hypothesis,
@@ -814,98 +817,15 @@ impl Tracker {
                 .iter()
                 .filter(|t| !t.frozen && in_view(t.x))
                 .count() as f64;
-        let active: Vec<usize> = (0..h.tracks.len())
-            .filter(|&i| !h.tracks[i].frozen)
-            .collect();
         let n_obs = obs.len();
         if n_obs == 0 {
             return vec![(missed_all, Vec::new())];
         }
-        // Gating with a k-d tree over the active tracks.
-        let mut edges: Vec<(usize, usize, f64)> = Vec::new();
-        if !active.is_empty() {
-            let points: Vec<[f64; 3]> = active.iter().map(|&i| h.tracks[i].x).collect();
-            let vars: Vec<[f64; 3]> = active
-                .iter()
-                .map(|&i| h.tracks[i].predicted_var(stamp, cfg.process_noise))
-                .collect();
-            let pmax = vars.iter().flatten().copied().fold(0.0, f64::max);
-            let tree = ImmutableKdTree::<f64, 3>::new_from_slice(&points).ok();
-            let ln_ratio = -cfg.detection_probability.ln()
-                + (1.0 - cfg.detection_probability).ln()
-                + cfg.clutter_density.ln();
-            for (j, &(label, _, o)) in obs.iter().enumerate() {
-                let r = o.sigma.unwrap_or(cfg.measurement_sigma).map(|s| s * s);
-                let rmax = r.iter().copied().fold(0.0, f64::max);
-                let radius2 = cfg.gate_chi2 * (pmax + rmax);
-                let hits: Vec<usize> = match &tree {
-                    Some(tree) => tree
-                        .query(&o.point_in_map)
-                        .within::<SquaredEuclidean<f64>>(radius2)
-                        .execute()
-                        .into_iter()
-                        .map(|n| n.item as usize)
-                        .collect(),
-                    None => (0..points.len()).collect(),
-                };
-                for a in hits {
-                    let ti = active[a];
-                    let t = &h.tracks[ti];
-                    let mut d2 = 0.0;
-                    let mut ln_det = 0.0;
-                    for k in 0..3 {
-                        let s = vars[a][k] + r[k];
-                        let d = o.point_in_map[k] - t.x[k];
-                        d2 += d * d / s;
-                        ln_det += (2.0 * std::f64::consts::PI * s).ln();
-                    }
-                    if d2 > cfg.gate_chi2 {
-                        continue;
-                    }
-                    let mut cost = 0.5 * d2 + 0.5 * ln_det + ln_ratio;
-                    if t.dominant().label != label {
-                        cost += cfg.label_mismatch_cost;
-                    }
-                    edges.push((j, ti, cost));
-                }
-            }
-        }
-        // Clusters: union-find over observations (0..n_obs) and tracks (n_obs + ti).
-        let n_tracks = h.tracks.len();
-        let mut parent: Vec<usize> = (0..n_obs + n_tracks).collect();
-        fn find(p: &mut [usize], mut x: usize) -> usize {
-            while p[x] != x {
-                p[x] = p[p[x]];
-                x = p[x];
-            }
-            x
-        }
-        for &(j, ti, _) in &edges {
-            let (a, b) = (find(&mut parent, j), find(&mut parent, n_obs + ti));
-            if a != b {
-                parent[a] = b;
-            }
-        }
-        let mut cluster_of: HashMap<usize, usize> = HashMap::new();
-        let mut clusters: Vec<(Vec<usize>, Vec<usize>)> = Vec::new();
-        for j in 0..n_obs {
-            let root = find(&mut parent, j);
-            let c = *cluster_of.entry(root).or_insert_with(|| {
-                clusters.push((Vec::new(), Vec::new()));
-                clusters.len() - 1
-            });
-            clusters[c].0.push(j);
-        }
-        let mut edge_map: HashMap<(usize, usize), f64> = HashMap::new();
-        for &(j, ti, c) in &edges {
-            edge_map.insert((j, ti), c);
-            let root = find(&mut parent, j);
-            let ci = cluster_of[&root];
-            if !clusters[ci].1.contains(&ti) {
-                clusters[ci].1.push(ti);
-            }
-        }
-        // Per cluster: k best local assignments.
+        let edges = self.gate(h, stamp, obs);
+        let clusters = clusters(n_obs, h.tracks.len(), &edges);
+        let costs: HashMap<(usize, usize), f64> =
+            edges.iter().map(|&(j, ti, c)| ((j, ti), c)).collect();
+        // A cluster with one solution is fixed; the others are combined.
         let mut fixed: Vec<Option<usize>> = vec![None; n_obs];
         let mut base = 0.0;
         let mut multi: Vec<ClusterSolutions> = Vec::new();
@@ -913,35 +833,7 @@ impl Tracker {
             if cols.is_empty() {
                 continue;
             }
-            let m = cols.len() + rows.len();
-            let matrix: Vec<Vec<f64>> = rows
-                .iter()
-                .enumerate()
-                .map(|(ri, &j)| {
-                    (0..m)
-                        .map(|c| {
-                            if c < cols.len() {
-                                edge_map.get(&(j, cols[c])).copied().unwrap_or(FORBIDDEN)
-                            } else if c - cols.len() == ri {
-                                0.0
-                            } else {
-                                FORBIDDEN
-                            }
-                        })
-                        .collect()
-                })
-                .collect();
-            let sols: ClusterSolutions = murty(&matrix, cfg.k_best)
-                .into_iter()
-                .map(|(c, assign)| {
-                    let a = rows
-                        .iter()
-                        .zip(assign)
-                        .map(|(&j, col)| (j, (col < cols.len()).then(|| cols[col])))
-                        .collect();
-                    (c, a)
-                })
-                .collect();
+            let sols = cluster_solutions(rows, cols, &costs, cfg.k_best);
             if sols.is_empty() {
                 // Cannot happen (every row has its own "new" column); all new, to be safe.
                 continue;
@@ -973,6 +865,71 @@ impl Tracker {
             .collect()
     }
 
+    /// The (observation, track, cost) pairs that pass the χ² gate: a k-d tree over the
+    /// active (not frozen) tracks gives the candidates within the widest gate, each is then
+    /// checked with its own covariance; the cost is the negative log-likelihood ratio of the
+    /// association, plus `label_mismatch_cost` when the labels differ.
+    fn gate(
+        &self,
+        h: &Hypothesis,
+        stamp: f64,
+        obs: &[(u16, u16, &Observation)],
+    ) -> Vec<(usize, usize, f64)> {
+        let cfg = &self.config;
+        let active: Vec<usize> = (0..h.tracks.len())
+            .filter(|&i| !h.tracks[i].frozen)
+            .collect();
+        let mut edges = Vec::new();
+        if active.is_empty() {
+            return edges;
+        }
+        let points: Vec<[f64; 3]> = active.iter().map(|&i| h.tracks[i].x).collect();
+        let vars: Vec<[f64; 3]> = active
+            .iter()
+            .map(|&i| h.tracks[i].predicted_var(stamp, cfg.process_noise))
+            .collect();
+        let pmax = vars.iter().flatten().copied().fold(0.0, f64::max);
+        let tree = ImmutableKdTree::<f64, 3>::new_from_slice(&points).ok();
+        let ln_ratio = -cfg.detection_probability.ln()
+            + (1.0 - cfg.detection_probability).ln()
+            + cfg.clutter_density.ln();
+        for (j, &(label, _, o)) in obs.iter().enumerate() {
+            let r = o.sigma.unwrap_or(cfg.measurement_sigma).map(|s| s * s);
+            let rmax = r.iter().copied().fold(0.0, f64::max);
+            let radius2 = cfg.gate_chi2 * (pmax + rmax);
+            let hits: Vec<usize> = match &tree {
+                Some(tree) => tree
+                    .query(&o.point_in_map)
+                    .within::<SquaredEuclidean<f64>>(radius2)
+                    .execute()
+                    .into_iter()
+                    .map(|n| n.item as usize)
+                    .collect(),
+                None => (0..points.len()).collect(),
+            };
+            for a in hits {
+                let ti = active[a];
+                let t = &h.tracks[ti];
+                let mut d2 = 0.0;
+                let mut ln_det = 0.0;
+                for k in 0..3 {
+                    let s = vars[a][k] + r[k];
+                    let d = o.point_in_map[k] - t.x[k];
+                    d2 += d * d / s;
+                    ln_det += (2.0 * std::f64::consts::PI * s).ln();
+                }
+                if d2 > cfg.gate_chi2 {
+                    continue;
+                }
+                let mut cost = 0.5 * d2 + 0.5 * ln_det + ln_ratio;
+                if t.dominant().label != label {
+                    cost += cfg.label_mismatch_cost;
+                }
+                edges.push((j, ti, cost));
+            }
+        }
+        edges
+    }
     fn child(
         &self,
         mut h: Hypothesis,
@@ -1244,6 +1201,89 @@ fn merge_duplicates(
         });
     }
     merges
+}
+
+/// Observations (`0..n_obs`) and tracks joined by gated pairs, as independent clusters:
+/// (observations, tracks) each, every observation in exactly one, in order of the first
+/// observation (union-find).
+fn clusters(
+    n_obs: usize,
+    n_tracks: usize,
+    edges: &[(usize, usize, f64)],
+) -> Vec<(Vec<usize>, Vec<usize>)> {
+    // Nodes: observations 0..n_obs, tracks n_obs + ti.
+    let mut parent: Vec<usize> = (0..n_obs + n_tracks).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for &(j, ti, _) in edges {
+        let (a, b) = (find(&mut parent, j), find(&mut parent, n_obs + ti));
+        if a != b {
+            parent[a] = b;
+        }
+    }
+    let mut cluster_of: HashMap<usize, usize> = HashMap::new();
+    let mut clusters: Vec<(Vec<usize>, Vec<usize>)> = Vec::new();
+    for j in 0..n_obs {
+        let root = find(&mut parent, j);
+        let c = *cluster_of.entry(root).or_insert_with(|| {
+            clusters.push((Vec::new(), Vec::new()));
+            clusters.len() - 1
+        });
+        clusters[c].0.push(j);
+    }
+    for &(j, ti, _) in edges {
+        let root = find(&mut parent, j);
+        let ci = cluster_of[&root];
+        if !clusters[ci].1.contains(&ti) {
+            clusters[ci].1.push(ti);
+        }
+    }
+    clusters
+}
+
+/// The `k` best assignments of one cluster's observations (`rows`) to its tracks (`cols`)
+/// or to a new track each (its own column of cost 0), by Murty's method; per solution the
+/// cost and each observation's track (`None`: new).
+fn cluster_solutions(
+    rows: &[usize],
+    cols: &[usize],
+    costs: &HashMap<(usize, usize), f64>,
+    k: usize,
+) -> ClusterSolutions {
+    let m = cols.len() + rows.len();
+    let matrix: Vec<Vec<f64>> = rows
+        .iter()
+        .enumerate()
+        .map(|(ri, &j)| {
+            (0..m)
+                .map(|c| {
+                    if c < cols.len() {
+                        costs.get(&(j, cols[c])).copied().unwrap_or(FORBIDDEN)
+                    } else if c - cols.len() == ri {
+                        0.0
+                    } else {
+                        FORBIDDEN
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    murty(&matrix, k)
+        .into_iter()
+        .map(|(c, assign)| {
+            let a = rows
+                .iter()
+                .zip(assign)
+                .map(|(&j, col)| (j, (col < cols.len()).then(|| cols[col])))
+                .collect();
+            (c, a)
+        })
+        .collect()
 }
 
 #[cfg(test)]
