@@ -79,13 +79,71 @@ fn unknown(map: &SemanticMap, name: &str, kind: NodeKind) -> Infeasible {
     ))
 }
 
-/// Checks `call` for `robot`, standing at `location` (its region, when known).
+/// Checks `call` for `robot`, standing at `location` (its region, when known): the robot
+/// first (selector, ground, capabilities), then the call's target in the map.
 pub fn check(
     call: &BehaviorCall,
     robot: &Robot,
     location: Option<&str>,
     map: &SemanticMap,
 ) -> Result<(), Infeasible> {
+    check_robot(call, robot)?;
+    let at = Place {
+        robot,
+        location,
+        map,
+    };
+    match call {
+        BehaviorCall::UgvNavigate { region_node, .. }
+        | BehaviorCall::UgvMapRegion { region_node, .. } => {
+            at.region(region_node)?;
+            at.reach(region_node)
+        }
+        BehaviorCall::UgvExploreToNode { region_node, .. } => {
+            at.region(region_node)?;
+            if let Some(from) = location
+                && map.contains(from)
+                && map.path_exists(from, region_node).unwrap_or(false)
+            {
+                return Err(map_says(format!(
+                    "a path from {}'s location ({from}) to {region_node} already exists; use ugv_navigate(region_node='{region_node}') instead",
+                    robot.name
+                )));
+            }
+            Ok(())
+        }
+        BehaviorCall::UgvInspect { object_node, .. } => at.inspectable(object_node),
+        BehaviorCall::UgvExploreToCoord { x, y, .. } => {
+            if let Some((near, distance)) = map.nearest_region(*x, *y)
+                && distance <= COORD_TOLERANCE_M
+                && at.reach(&near.name).is_ok()
+            {
+                return Err(map_says(format!(
+                    "({x}, {y}) is within {COORD_TOLERANCE_M:.0} m of {} ({distance:.1} m away), which is reachable; use ugv_navigate(region_node='{}')",
+                    near.name, near.name
+                )));
+            }
+            Ok(())
+        }
+        BehaviorCall::UavMap { region_node } => {
+            if !map.contains(region_node) {
+                return Err(unknown(map, region_node, NodeKind::Region));
+            }
+            Ok(())
+        }
+        BehaviorCall::UavExploreTo { .. } => Ok(()),
+        BehaviorCall::SetLabels { labels, .. } => {
+            if labels.is_empty() {
+                return Err(map_says("set_labels needs at least one label".to_string()));
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Whether `robot` may run `call` at all: the call's selector admits it, a ground behavior
+/// gets a ground robot, and it has every capability the catalog requires.
+fn check_robot(call: &BehaviorCall, robot: &Robot) -> Result<(), Infeasible> {
     let behavior = call.name();
     let catalog_entry = spec(behavior).expect("every call has a catalog entry");
     if !call.selector().admits(robot) {
@@ -118,9 +176,22 @@ pub fn check(
             });
         }
     }
-    let ground = robot.platform.is_ground();
-    let reach = |target: &str| -> Result<(), Infeasible> {
-        let Some(from) = location.filter(|_| ground) else {
+    Ok(())
+}
+
+/// A robot where it stands in a map, for the checks of a call's target.
+struct Place<'a> {
+    robot: &'a Robot,
+    location: Option<&'a str>,
+    map: &'a SemanticMap,
+}
+
+impl Place<'_> {
+    /// A ground robot with a known location has a path to `target` (anything else is not
+    /// checked here); the feedback names the closest reachable pair and the exploration.
+    fn reach(&self, target: &str) -> Result<(), Infeasible> {
+        let (robot, map) = (self.robot, self.map);
+        let Some(from) = self.location.filter(|_| robot.platform.is_ground()) else {
             return Ok(());
         };
         if !map.contains(from) {
@@ -147,8 +218,43 @@ pub fn check(
             "{target} is unreachable from {}'s location ({from}){closest}; try ugv_explore_to_node(region_node='{target}')",
             robot.name
         )))
-    };
-    let region = |name: &str| -> Result<(), Infeasible> {
+    }
+
+    /// `object` is an object of the map seen from a region, and one of those regions is
+    /// reachable (else the first unreachable one is reported).
+    fn inspectable(&self, object: &str) -> Result<(), Infeasible> {
+        let map = self.map;
+        match map.node(object) {
+            None => return Err(unknown(map, object, NodeKind::Object)),
+            Some(node) if node.kind == NodeKind::Region => {
+                return Err(map_says(format!(
+                    "{object} is a region, not an object; use ugv_map_region(region_node='{object}') to describe a place"
+                )));
+            }
+            Some(_) => {}
+        }
+        let viewpoints = map.regions_seeing(object).unwrap_or_default();
+        if viewpoints.is_empty() {
+            return Err(map_says(format!(
+                "{object} is not connected to any region; map the area around it first (ugv_map_region or ugv_explore_to_coord)"
+            )));
+        }
+        // Feasible when any viewpoint is reachable; report the nearest one otherwise.
+        let mut first_error = None;
+        for viewpoint in &viewpoints {
+            match self.reach(&viewpoint.name) {
+                Ok(()) => return Ok(()),
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_error.expect("at least one viewpoint"))
+    }
+
+    /// `name` is a region of the map (an object gets the regions connected to it named).
+    fn region(&self, name: &str) -> Result<(), Infeasible> {
+        let map = self.map;
         match map.node(name) {
             None => Err(unknown(map, name, NodeKind::Region)),
             Some(node) if node.kind == NodeKind::Object => {
@@ -166,79 +272,6 @@ pub fn check(
                 )))
             }
             Some(_) => Ok(()),
-        }
-    };
-    match call {
-        BehaviorCall::UgvNavigate { region_node, .. }
-        | BehaviorCall::UgvMapRegion { region_node, .. } => {
-            region(region_node)?;
-            reach(region_node)
-        }
-        BehaviorCall::UgvExploreToNode { region_node, .. } => {
-            region(region_node)?;
-            if let Some(from) = location
-                && map.contains(from)
-                && map.path_exists(from, region_node).unwrap_or(false)
-            {
-                return Err(map_says(format!(
-                    "a path from {}'s location ({from}) to {region_node} already exists; use ugv_navigate(region_node='{region_node}') instead",
-                    robot.name
-                )));
-            }
-            Ok(())
-        }
-        BehaviorCall::UgvInspect { object_node, .. } => {
-            match map.node(object_node) {
-                None => return Err(unknown(map, object_node, NodeKind::Object)),
-                Some(node) if node.kind == NodeKind::Region => {
-                    return Err(map_says(format!(
-                        "{object_node} is a region, not an object; use ugv_map_region(region_node='{object_node}') to describe a place"
-                    )));
-                }
-                Some(_) => {}
-            }
-            let viewpoints = map.regions_seeing(object_node).unwrap_or_default();
-            if viewpoints.is_empty() {
-                return Err(map_says(format!(
-                    "{object_node} is not connected to any region; map the area around it first (ugv_map_region or ugv_explore_to_coord)"
-                )));
-            }
-            // Feasible when any viewpoint is reachable; report the nearest one otherwise.
-            let mut first_error = None;
-            for viewpoint in &viewpoints {
-                match reach(&viewpoint.name) {
-                    Ok(()) => return Ok(()),
-                    Err(e) => {
-                        first_error.get_or_insert(e);
-                    }
-                }
-            }
-            Err(first_error.expect("at least one viewpoint"))
-        }
-        BehaviorCall::UgvExploreToCoord { x, y, .. } => {
-            if let Some((near, distance)) = map.nearest_region(*x, *y)
-                && distance <= COORD_TOLERANCE_M
-                && reach(&near.name).is_ok()
-            {
-                return Err(map_says(format!(
-                    "({x}, {y}) is within {COORD_TOLERANCE_M:.0} m of {} ({distance:.1} m away), which is reachable; use ugv_navigate(region_node='{}')",
-                    near.name, near.name
-                )));
-            }
-            Ok(())
-        }
-        BehaviorCall::UavMap { region_node } => {
-            if !map.contains(region_node) {
-                return Err(unknown(map, region_node, NodeKind::Region));
-            }
-            Ok(())
-        }
-        BehaviorCall::UavExploreTo { .. } => Ok(()),
-        BehaviorCall::SetLabels { labels, .. } => {
-            if labels.is_empty() {
-                return Err(map_says("set_labels needs at least one label".to_string()));
-            }
-            Ok(())
         }
     }
 }
