@@ -273,21 +273,7 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
         notes,
         size,
     } = *input;
-    let mut pts: Vec<[f64; 2]> = map.nodes().map(|n| [n.position.x, n.position.y]).collect();
-    pts.extend(tracks.values().flatten().copied());
-    if pts.is_empty() {
-        pts.push([0.0, 0.0]);
-    }
-    let fold =
-        |f: fn(f64, f64) -> f64, start: f64, k: usize| pts.iter().map(|p| p[k]).fold(start, f);
-    let min = [
-        fold(f64::min, f64::INFINITY, 0) - 2.0,
-        fold(f64::min, f64::INFINITY, 1) - 2.0,
-    ];
-    let max = [
-        fold(f64::max, f64::NEG_INFINITY, 0) + 2.0,
-        fold(f64::max, f64::NEG_INFINITY, 1) + 2.0,
-    ];
+    let (min, max) = extent(map, tracks);
     let span = (max[0] - min[0]).max(max[1] - min[1]).max(1.0);
     let scale = f64::from(size.max(64)) / span;
     let map_w = ((max[0] - min[0]) * scale).ceil() as i64;
@@ -314,7 +300,50 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
     let width = legend_x + legend_w + MARGIN;
     let height = (MARGIN + map_h + FOOTER).max(MARGIN + legend_h + MARGIN);
     let mut marks = Vec::new();
-    // The 10 m grid.
+    grid_marks(&frame, min, max, &mut marks);
+    edge_marks(map, &frame, &mut marks);
+    track_marks(tracks, &frame, &mut marks);
+    node_marks(map, prior, notes, &frame, &mut marks);
+    robot_marks(tracks, &frame, &mut marks);
+    let labels = label_marks(map, tracks, notes, &frame, &mut marks);
+    legend_marks(&legend, (legend_x, MARGIN), line_h, &mut marks);
+    let bar_m = round_length(0.25 * map_w as f64 / scale);
+    let scale_bar_at = (MARGIN, MARGIN + map_h + FOOTER / 2);
+    scale_bar_marks(bar_m, scale, scale_bar_at, &mut marks);
+    ReportDrawing {
+        width: width as u32,
+        height: height as u32,
+        scale,
+        marks,
+        legend,
+        labels,
+        scale_bar_m: bar_m,
+        scale_bar_at,
+    }
+}
+
+/// The map's extent: every node and track point, 2 m of margin each side.
+fn extent(map: &SemanticMap, tracks: &BTreeMap<String, Vec<[f64; 2]>>) -> ([f64; 2], [f64; 2]) {
+    let mut pts: Vec<[f64; 2]> = map.nodes().map(|n| [n.position.x, n.position.y]).collect();
+    pts.extend(tracks.values().flatten().copied());
+    if pts.is_empty() {
+        pts.push([0.0, 0.0]);
+    }
+    let fold =
+        |f: fn(f64, f64) -> f64, start: f64, k: usize| pts.iter().map(|p| p[k]).fold(start, f);
+    let min = [
+        fold(f64::min, f64::INFINITY, 0) - 2.0,
+        fold(f64::min, f64::INFINITY, 1) - 2.0,
+    ];
+    let max = [
+        fold(f64::max, f64::NEG_INFINITY, 0) + 2.0,
+        fold(f64::max, f64::NEG_INFINITY, 1) + 2.0,
+    ];
+    (min, max)
+}
+
+/// The 10 m grid over the extent.
+fn grid_marks(frame: &Frame, min: [f64; 2], max: [f64; 2], marks: &mut Vec<Mark>) {
     let mut gx = (min[0] / 10.0).ceil() * 10.0;
     while gx <= max[0] {
         marks.push(Mark::Line {
@@ -335,6 +364,10 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
         });
         gy += 10.0;
     }
+}
+
+/// Object-to-region visibility (thin) under region-to-region drivable edges (thick).
+fn edge_marks(map: &SemanticMap, frame: &Frame, marks: &mut Vec<Mark>) {
     let pos = |name: &str| map.node(name).map(|n| [n.position.x, n.position.y]);
     for ((a, b), _) in map.object_connections() {
         if let (Some(a), Some(b)) = (pos(a), pos(b)) {
@@ -356,6 +389,10 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
             });
         }
     }
+}
+
+/// Each robot's driven track in its colour.
+fn track_marks(tracks: &BTreeMap<String, Vec<[f64; 2]>>, frame: &Frame, marks: &mut Vec<Mark>) {
     for (i, track) in tracks.values().enumerate() {
         for w in track.windows(2) {
             marks.push(Mark::Line {
@@ -366,6 +403,17 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
             });
         }
     }
+}
+
+/// Regions as discs (a ring when the prior had them), objects as squares (a frame when
+/// inspected), a cross on what failed.
+fn node_marks(
+    map: &SemanticMap,
+    prior: &SemanticMap,
+    notes: &BTreeMap<String, NodeNote>,
+    frame: &Frame,
+    marks: &mut Vec<Mark>,
+) {
     for n in map.nodes() {
         let at = frame.px([n.position.x, n.position.y]);
         match n.kind {
@@ -402,6 +450,10 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
             marks.extend(cross(at, 7, FAILED));
         }
     }
+}
+
+/// Each robot where its track ends.
+fn robot_marks(tracks: &BTreeMap<String, Vec<[f64; 2]>>, frame: &Frame, marks: &mut Vec<Mark>) {
     for (i, track) in tracks.values().enumerate() {
         if let Some(last) = track.last() {
             marks.push(Mark::Disc {
@@ -410,21 +462,6 @@ pub fn report_drawing(input: &ReportMapInput) -> ReportDrawing {
                 color: robot_color(i),
             });
         }
-    }
-    let labels = label_marks(map, tracks, notes, &frame, &mut marks);
-    legend_marks(&legend, (legend_x, MARGIN), line_h, &mut marks);
-    let bar_m = round_length(0.25 * map_w as f64 / scale);
-    let scale_bar_at = (MARGIN, MARGIN + map_h + FOOTER / 2);
-    scale_bar_marks(bar_m, scale, scale_bar_at, &mut marks);
-    ReportDrawing {
-        width: width as u32,
-        height: height as u32,
-        scale,
-        marks,
-        legend,
-        labels,
-        scale_bar_m: bar_m,
-        scale_bar_at,
     }
 }
 
