@@ -418,22 +418,8 @@ impl UgvMapper {
             });
             return self.skip(warnings);
         }
-        // Odometry jumps: faster than the robot can go, or turning > 90° between scans.
-        if let (Some(prev_raw), Some(prev_stamp)) = (self.last_raw, self.last_stamp) {
-            let dt = stamp - prev_stamp;
-            let step = prev_raw.inverse() * odom_from_sensor;
-            let d = step.translation.vector.xy().norm();
-            let yaw = step.rotation.euler_angles().2.abs();
-            if d > self.profile.max_speed * dt.max(0.05) + 0.5 || yaw > 3.0 * dt.max(0.05) + 0.5 {
-                warnings.push(MapWarning::OdometryJump {
-                    distance: d,
-                    yaw,
-                    dt,
-                });
-                // New correction: the corrected pose continues from the last one.
-                let prev_corrected = self.correction * prev_raw;
-                self.correction = prev_corrected * odom_from_sensor.inverse();
-            }
+        if let Some(w) = self.bridge_odometry_jump(stamp, odom_from_sensor) {
+            warnings.push(w);
         }
         self.last_raw = Some(*odom_from_sensor);
         self.last_stamp = Some(stamp);
@@ -522,26 +508,7 @@ impl UgvMapper {
         // The robot's footprint is free whatever was drawn there, and stays free (traversed).
         self.clear_footprint(origin);
         self.robot = Some(origin);
-        if self
-            .path
-            .last()
-            .is_none_or(|s| (s.pos.0 - origin.0).hypot(s.pos.1 - origin.1) >= 0.1)
-        {
-            let key = (origin.0.floor() as i32, origin.1.floor() as i32);
-            self.path_buckets
-                .entry(key)
-                .or_default()
-                .push(self.path.len() as u32);
-            self.path.push(PathSample {
-                stamp,
-                pos: origin,
-                yaw: pose.rotation.euler_angles().2,
-            });
-            if let Some(st) = self.slam.as_mut() {
-                st.path_keyframe
-                    .push(st.slam.keyframes().len().saturating_sub(1));
-            }
-        }
+        self.sample_path(stamp, origin, pose.rotation.euler_angles().2);
         self.grid.evict_far_from(origin.0, origin.1);
         self.stats.scans += 1;
         self.stats.warnings += warnings.len();
@@ -549,6 +516,57 @@ impl UgvMapper {
             self.update_graph(stamp);
         }
         warnings
+    }
+
+    /// An odometry jump since the last scan (faster than the robot can go, or turning more
+    /// than 90° between scans) is bridged: the correction changes so that the corrected pose
+    /// continues from the last one. Returns the warning when there was one.
+    fn bridge_odometry_jump(
+        &mut self,
+        stamp: f64,
+        odom_from_sensor: &Isometry3<f64>,
+    ) -> Option<MapWarning> {
+        let (prev_raw, prev_stamp) = (self.last_raw?, self.last_stamp?);
+        let dt = stamp - prev_stamp;
+        let step = prev_raw.inverse() * odom_from_sensor;
+        let d = step.translation.vector.xy().norm();
+        let yaw = step.rotation.euler_angles().2.abs();
+        if d > self.profile.max_speed * dt.max(0.05) + 0.5 || yaw > 3.0 * dt.max(0.05) + 0.5 {
+            let prev_corrected = self.correction * prev_raw;
+            self.correction = prev_corrected * odom_from_sensor.inverse();
+            return Some(MapWarning::OdometryJump {
+                distance: d,
+                yaw,
+                dt,
+            });
+        }
+        None
+    }
+
+    /// A driven-path sample at `origin` once the robot moved 0.1 m from the last one
+    /// (indexed by its 1 m bucket, and tied to the SLAM's newest keyframe).
+    fn sample_path(&mut self, stamp: f64, origin: (f64, f64), yaw: f64) {
+        if self
+            .path
+            .last()
+            .is_some_and(|s| (s.pos.0 - origin.0).hypot(s.pos.1 - origin.1) < 0.1)
+        {
+            return;
+        }
+        let key = (origin.0.floor() as i32, origin.1.floor() as i32);
+        self.path_buckets
+            .entry(key)
+            .or_default()
+            .push(self.path.len() as u32);
+        self.path.push(PathSample {
+            stamp,
+            pos: origin,
+            yaw,
+        });
+        if let Some(st) = self.slam.as_mut() {
+            st.path_keyframe
+                .push(st.slam.keyframes().len().saturating_sub(1));
+        }
     }
 
     /// The SLAM's pose for a planar scan (`odom`: the raw odometry pose), and
