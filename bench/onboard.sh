@@ -8,4 +8,4 @@ cd "$(dirname "$0")/.."
 export SECONDS_OF_DATA="${1:-20}"
 cargo bench -p mapping --bench onboard --no-run
 bin=$(ls -t target/release/deps/onboard-* | grep -v '\.d$' | head -1)
-taskset -c 0 "$bin"
+taskset -c 0 "$bin" --bench

@@ -154,10 +154,16 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 }
 
 fn main() {
+    // `cargo bench` (and bench/onboard.sh) pass `--bench`; under `cargo test` the bench runs
+    // a smoke pass of the same code on a little data.
+    let full = std::env::args().any(|a| a == "--bench");
     let seconds: u64 = std::env::var("SECONDS_OF_DATA")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(20);
+        .unwrap_or(if full { 20 } else { 2 });
+    if !full {
+        println!("smoke pass (no --bench): {seconds} s of data, the SLAM on 30 s of ACES");
+    }
     let kitti = Bag::open(shared("bags/kitti_00_000000-000005.mcap")).unwrap();
     let scenes = Bag::open(shared("bags/7scenes_redkitchen_200.mcap")).unwrap();
     let kitti_static: Vec<TfMessage> = all(&kitti, "/tf_static");
@@ -363,7 +369,7 @@ fn main() {
         out.warnings.len()
     );
     drop(pipeline);
-    let slam = planar_slam();
+    let slam = planar_slam(if full { f64::INFINITY } else { 30.0 });
     println!(
         "planar 2D SLAM, same thread: aces.mcap, {} scans + wheel odometry, {:.0} s of data",
         slam.scans, slam.bag_s
@@ -399,10 +405,10 @@ struct SlamRun {
     relocations: usize,
 }
 
-/// The ACES bag through an onboard pipeline with the agent's free-space settings (20 cm
-/// cells, 10 m of scan, 4 m region spacing, `agent::agent::pipeline_config`) and the default
-/// SLAM, every message read as it comes.
-fn planar_slam() -> SlamRun {
+/// The ACES bag's first `seconds` through an onboard pipeline with the agent's free-space
+/// settings (20 cm cells, 10 m of scan, 4 m region spacing, `agent::agent::pipeline_config`)
+/// and the default SLAM, every message read as it comes.
+fn planar_slam(seconds: f64) -> SlamRun {
     let bag = Bag::open(shared("bags/aces.mcap")).unwrap();
     let tf_static: Vec<TfMessage> = all(&bag, "/tf_static");
     let mut pipeline = OnboardPipeline::new(PipelineConfig {
@@ -431,7 +437,9 @@ fn planar_slam() -> SlamRun {
     let cpu0 = thread_cpu_s();
     for m in bag.messages(&filter) {
         let t = m.log_time;
-        first.get_or_insert(t);
+        if (t - *first.get_or_insert(t)) as f64 * 1e-9 > seconds {
+            break;
+        }
         last = t;
         if m.topic.name == "/odom" {
             let o: Odometry = m.decode_as().expect("bench input decodes");

@@ -369,25 +369,21 @@ fn grid_marks(frame: &Frame, min: [f64; 2], max: [f64; 2], marks: &mut Vec<Mark>
 /// Object-to-region visibility (thin) under region-to-region drivable edges (thick).
 fn edge_marks(map: &SemanticMap, frame: &Frame, marks: &mut Vec<Mark>) {
     let pos = |name: &str| map.node(name).map(|n| [n.position.x, n.position.y]);
-    for ((a, b), _) in map.object_connections() {
+    let mut line = |a: &str, b: &str, color: Rgb8, width: i64| {
         if let (Some(a), Some(b)) = (pos(a), pos(b)) {
             marks.push(Mark::Line {
                 from: frame.px(a),
                 to: frame.px(b),
-                color: VISIBILITY,
-                width: 1,
+                color,
+                width,
             });
         }
+    };
+    for ((a, b), _) in map.object_connections() {
+        line(a, b, VISIBILITY, 1);
     }
     for ((a, b), _) in map.region_connections() {
-        if let (Some(a), Some(b)) = (pos(a), pos(b)) {
-            marks.push(Mark::Line {
-                from: frame.px(a),
-                to: frame.px(b),
-                color: DRIVABLE,
-                width: 3,
-            });
-        }
+        line(a, b, DRIVABLE, 3);
     }
 }
 
