@@ -8,11 +8,16 @@ use protocol::to_basestation;
 use protocol::{Stream, Topic};
 
 fn setup(dir: &std::path::Path) -> (Agent, SimRobot) {
+    setup_robot(dir, "spot_1")
+}
+
+/// The agent of `profiles/agents/<name>.json` on the outpost world, its state in `dir`.
+fn setup_robot(dir: &std::path::Path, name: &str) -> (Agent, SimRobot) {
     let root = env!("CARGO_MANIFEST_DIR");
     let spec = sim::WorldSpec::load(&format!("{root}/worlds/outpost.json")).unwrap();
     let prior = sim::truth_map(&spec).unwrap();
     let p = AgentProfile::load(std::path::Path::new(&format!(
-        "{root}/../profiles/agents/spot_1.json"
+        "{root}/../profiles/agents/{name}.json"
     )))
     .unwrap();
     let robot = SimRobot::new(sim::World::new(spec, 1), &p, p.sim_start.unwrap()).unwrap();
@@ -149,15 +154,7 @@ fn acks_restart_resend_snapshot_and_map() {
 #[test]
 fn a_replacement_map_older_than_an_acknowledgement_keeps_the_own_batches() {
     let dir = tempfile::tempdir().unwrap();
-    let root = env!("CARGO_MANIFEST_DIR");
-    let spec = sim::WorldSpec::load(&format!("{root}/worlds/outpost.json")).unwrap();
-    let prior = sim::truth_map(&spec).unwrap();
-    let p = AgentProfile::load(std::path::Path::new(&format!(
-        "{root}/../profiles/agents/jackal_1.json"
-    )))
-    .unwrap();
-    let mut robot = SimRobot::new(sim::World::new(spec, 1), &p, p.sim_start.unwrap()).unwrap();
-    let mut agent = Agent::new(p, prior, dir.path(), Timing::default()).unwrap();
+    let (mut agent, mut robot) = setup_robot(dir.path(), "jackal_1");
     agent
         .enable_free_space_mapper(robot.lidar_height())
         .unwrap();
