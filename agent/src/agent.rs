@@ -647,6 +647,19 @@ impl Agent {
         message: to_agent::Message,
         robot: &mut dyn RobotInterface,
     ) -> Result<(), AgentError> {
+        // In the map frame, as a tick: a subtask stopped here clears the goal the frame
+        // would otherwise send again.
+        let mut frame = std::mem::take(&mut self.frame);
+        let done = self.handle_in_map(message, &mut InMap::new(robot, &mut frame));
+        self.frame = frame;
+        done
+    }
+
+    fn handle_in_map(
+        &mut self,
+        message: to_agent::Message,
+        robot: &mut dyn RobotInterface,
+    ) -> Result<(), AgentError> {
         let now = robot.time();
         match message {
             to_agent::Message::Subtask(subtask) => {

@@ -189,6 +189,77 @@ impl RobotInterface for InMap<'_> {
 mod tests {
     use super::*;
 
+    /// A robot that only records the goals it was sent (odometry frame).
+    #[derive(Default)]
+    struct Goals(Vec<[f64; 2]>);
+
+    impl RobotInterface for Goals {
+        fn time(&self) -> f64 {
+            0.0
+        }
+        fn advance(&mut self, _dt: f64) {}
+        fn take_sensed(&mut self) -> Vec<Sensed> {
+            Vec::new()
+        }
+        fn pose(&self) -> Option<Pose2> {
+            Some(Pose2::default())
+        }
+        fn motion(&self) -> Motion {
+            Motion::Idle
+        }
+        fn go_to(&mut self, x: f64, y: f64) -> Result<(), RobotError> {
+            self.0.push([x, y]);
+            Ok(())
+        }
+        fn set_velocity(&mut self, _v: f64, _w: f64) -> Result<(), RobotError> {
+            Ok(())
+        }
+        fn stop(&mut self) -> Result<(), RobotError> {
+            Ok(())
+        }
+        fn inspect(&mut self, _o: &str, _q: &str) -> Result<Observation, RobotError> {
+            Err(RobotError::Refused {
+                robot: "test".into(),
+                problem: "no camera".into(),
+            })
+        }
+    }
+
+    #[test]
+    fn a_running_goal_follows_the_correction_and_a_stopped_one_does_not() {
+        let (mut robot, mut frame) = (Goals::default(), MapFrame::default());
+        InMap::new(&mut robot, &mut frame).go_to(10.0, 0.0).unwrap();
+        assert_eq!(robot.0, [[10.0, 0.0]]);
+        // A small correction: not sent again.
+        let small = Planar {
+            x: 0.1,
+            y: 0.0,
+            yaw: 0.0,
+        };
+        assert!(frame.follow(small, &mut robot).is_none());
+        // The map frame moved 1 m: the same map goal lies 1 m off in the odometry frame.
+        let moved = Planar {
+            x: 1.0,
+            y: 0.0,
+            yaw: 0.0,
+        };
+        assert!(frame.follow(moved, &mut robot).is_some());
+        assert_eq!(robot.0.last(), Some(&[9.0, 0.0]));
+        assert_eq!(frame.resent(), 1);
+        // Poses come out in the map frame.
+        let p = InMap::new(&mut robot, &mut frame).pose().unwrap();
+        assert!((p.x - 1.0).abs() < 1e-12);
+        // Stopped: a later move of the frame sends nothing.
+        InMap::new(&mut robot, &mut frame).stop().unwrap();
+        let far = Planar {
+            x: 3.0,
+            y: 0.0,
+            yaw: 0.0,
+        };
+        assert!(frame.follow(far, &mut robot).is_none());
+        assert_eq!(robot.0.len(), 2);
+    }
+
     #[test]
     fn planar_transforms_compose_with_their_inverse() {
         let t = Planar {
