@@ -25,7 +25,7 @@ use thiserror::Error;
 use crate::exec::{
     ARRIVED_WITHIN_M, AT_REGION_M, Context, Execution, Finished, Sighting, region_at,
 };
-use crate::frame::{InMap, MapFrame, Planar};
+use crate::frame::{InMap, MapFrame};
 use crate::outbox::{Outbox, OutboxError, Recovery, next_boot};
 use crate::profile::AgentProfile;
 use crate::robot::{OverheadFrame, RobotInterface, Sensed};
@@ -1144,7 +1144,8 @@ impl Agent {
         self.perceive(robot, now)?;
         let mut frame = std::mem::take(&mut self.frame);
         if self.profile.slam.is_some() {
-            let map_from_odom = Planar::from_isometry(&self.pipeline.map_from_odom());
+            let map_from_odom =
+                mapping::ugv::slam::Pose2::from_isometry(&self.pipeline.map_from_odom());
             if let Some(line) = frame.follow(map_from_odom, robot) {
                 self.log.push(line);
             }

@@ -7,7 +7,7 @@
 //! moves `map ← odom` (a loop closure), [`MapFrame::follow`] re-sends the running goal where
 //! it now lies in the odometry frame, so a navigation keeps heading for the same place.
 
-use nalgebra::Isometry3;
+use mapping::ugv::slam::Pose2 as Se2;
 use protocol::to_basestation::Pose2;
 
 use crate::robot::{Motion, Observation, OverheadFrame, RobotError, RobotInterface, Sensed};
@@ -15,64 +15,26 @@ use crate::robot::{Motion, Observation, OverheadFrame, RobotError, RobotInterfac
 /// A goal is sent again once the correction moved its odometry-frame position this far, m.
 pub const GOAL_RESEND_M: f64 = 0.25;
 
-/// A planar rigid transform `x, y, yaw`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Planar {
-    /// Translation, m.
-    pub x: f64,
-    /// Translation, m.
-    pub y: f64,
-    /// Rotation, rad.
-    pub yaw: f64,
-}
-
-impl Planar {
-    /// The planar part of `iso` (its translation's x, y and its yaw).
-    pub fn from_isometry(iso: &Isometry3<f64>) -> Planar {
-        let t = iso.translation.vector;
-        Planar {
-            x: t.x,
-            y: t.y,
-            yaw: iso.rotation.euler_angles().2,
-        }
-    }
-
-    /// `self · p` for a point.
-    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
-        let (s, c) = self.yaw.sin_cos();
-        [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]
-    }
-
-    /// `self · pose`.
-    pub fn apply_pose(&self, p: Pose2) -> Pose2 {
-        let [x, y] = self.apply([p.x, p.y]);
-        Pose2 {
-            x,
-            y,
-            yaw: wrap(p.yaw + self.yaw),
-        }
-    }
-
-    /// The inverse transform.
-    pub fn inverse(&self) -> Planar {
-        let (s, c) = self.yaw.sin_cos();
-        Planar {
-            x: -(c * self.x + s * self.y),
-            y: s * self.x - c * self.y,
-            yaw: -self.yaw,
-        }
+/// The robot's pose taken through a planar transform (`t · pose`).
+fn transformed(t: &Se2, p: Pose2) -> Pose2 {
+    let q = t.compose(&Se2::new(p.x, p.y, p.yaw));
+    Pose2 {
+        x: q.x,
+        y: q.y,
+        yaw: q.th,
     }
 }
 
-fn wrap(a: f64) -> f64 {
-    let a = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
-    a - std::f64::consts::PI
+/// A point taken through a planar transform.
+fn apply(t: &Se2, p: [f64; 2]) -> [f64; 2] {
+    let (x, y) = t.apply((p[0], p[1]));
+    [x, y]
 }
 
 /// `map ← odom` and the goal the robot drives to, kept between ticks.
 #[derive(Debug, Clone, Default)]
 pub struct MapFrame {
-    map_from_odom: Planar,
+    map_from_odom: Se2,
     /// The goal in the map frame, while one is being driven to.
     goal: Option<[f64; 2]>,
     /// Where it was sent, in the odometry frame.
@@ -83,7 +45,7 @@ pub struct MapFrame {
 
 impl MapFrame {
     /// `map ← odom` now.
-    pub fn map_from_odom(&self) -> Planar {
+    pub fn map_from_odom(&self) -> Se2 {
         self.map_from_odom
     }
 
@@ -95,14 +57,10 @@ impl MapFrame {
     /// Takes the SLAM's newest `map ← odom`; a running goal that now lies more than
     /// [`GOAL_RESEND_M`] from where it was sent in the odometry frame is sent again there.
     /// Returns a log line when it was.
-    pub fn follow(
-        &mut self,
-        map_from_odom: Planar,
-        robot: &mut dyn RobotInterface,
-    ) -> Option<String> {
+    pub fn follow(&mut self, map_from_odom: Se2, robot: &mut dyn RobotInterface) -> Option<String> {
         self.map_from_odom = map_from_odom;
         let goal = self.goal?;
-        let odom = map_from_odom.inverse().apply(goal);
+        let odom = apply(&map_from_odom.inverse(), goal);
         let moved = (odom[0] - self.sent[0]).hypot(odom[1] - self.sent[1]);
         if moved <= GOAL_RESEND_M {
             return None;
@@ -145,13 +103,13 @@ impl RobotInterface for InMap<'_> {
     }
     fn pose(&self) -> Option<Pose2> {
         let m = self.frame.map_from_odom;
-        self.robot.pose().map(|p| m.apply_pose(p))
+        self.robot.pose().map(|p| transformed(&m, p))
     }
     fn motion(&self) -> Motion {
         self.robot.motion()
     }
     fn go_to(&mut self, x: f64, y: f64) -> Result<(), RobotError> {
-        let odom = self.frame.map_from_odom.inverse().apply([x, y]);
+        let odom = apply(&self.frame.map_from_odom.inverse(), [x, y]);
         self.robot.go_to(odom[0], odom[1])?;
         self.frame.goal = Some([x, y]);
         self.frame.sent = odom;
@@ -231,18 +189,10 @@ mod tests {
         InMap::new(&mut robot, &mut frame).go_to(10.0, 0.0).unwrap();
         assert_eq!(robot.0, [[10.0, 0.0]]);
         // A small correction: not sent again.
-        let small = Planar {
-            x: 0.1,
-            y: 0.0,
-            yaw: 0.0,
-        };
+        let small = Se2::new(0.1, 0.0, 0.0);
         assert!(frame.follow(small, &mut robot).is_none());
         // The map frame moved 1 m: the same map goal lies 1 m off in the odometry frame.
-        let moved = Planar {
-            x: 1.0,
-            y: 0.0,
-            yaw: 0.0,
-        };
+        let moved = Se2::new(1.0, 0.0, 0.0);
         assert!(frame.follow(moved, &mut robot).is_some());
         assert_eq!(robot.0.last(), Some(&[9.0, 0.0]));
         assert_eq!(frame.resent(), 1);
@@ -251,33 +201,29 @@ mod tests {
         assert!((p.x - 1.0).abs() < 1e-12);
         // Stopped: a later move of the frame sends nothing.
         InMap::new(&mut robot, &mut frame).stop().unwrap();
-        let far = Planar {
-            x: 3.0,
-            y: 0.0,
-            yaw: 0.0,
-        };
+        let far = Se2::new(3.0, 0.0, 0.0);
         assert!(frame.follow(far, &mut robot).is_none());
         assert_eq!(robot.0.len(), 2);
     }
 
     #[test]
     fn planar_transforms_compose_with_their_inverse() {
-        let t = Planar {
-            x: 3.0,
-            y: -1.5,
-            yaw: 0.7,
-        };
+        let t = Se2::new(3.0, -1.5, 0.7);
         let p = [2.0, 5.0];
-        let back = t.inverse().apply(t.apply(p));
+        let back = apply(&t.inverse(), apply(&t, p));
         assert!((back[0] - p[0]).abs() < 1e-12 && (back[1] - p[1]).abs() < 1e-12);
-        let q = t.apply([1.0, 0.0]);
+        let q = apply(&t, [1.0, 0.0]);
         assert!((q[0] - (3.0 + 0.7f64.cos())).abs() < 1e-12);
         assert!((q[1] - (-1.5 + 0.7f64.sin())).abs() < 1e-12);
-        let pose = t.apply_pose(Pose2 {
-            x: 0.0,
-            y: 0.0,
-            yaw: 3.0,
-        });
-        assert!((pose.yaw - wrap(3.7)).abs() < 1e-12 && pose.yaw < std::f64::consts::PI);
+        let pose = transformed(
+            &t,
+            Pose2 {
+                x: 0.0,
+                y: 0.0,
+                yaw: 3.0,
+            },
+        );
+        let wrapped = mapping::ugv::slam::pose::wrap(3.7);
+        assert!((pose.yaw - wrapped).abs() < 1e-12 && pose.yaw < std::f64::consts::PI);
     }
 }

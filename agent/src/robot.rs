@@ -353,11 +353,11 @@ impl SimRobot {
     /// A goal in the odometry frame, in the world: `world ← odom` is the true pose times
     /// the inverse of the odometry's.
     fn world_goal(&self, x: f64, y: f64) -> (f64, f64) {
+        use mapping::ugv::slam::Pose2 as Se2;
         let (t, o) = (self.robot().pose(), self.odometry_pose());
-        let (dx, dy) = (x - o.x, y - o.y);
-        let turn = t.yaw - o.yaw;
-        let (s, c) = turn.sin_cos();
-        (t.x + c * dx - s * dy, t.y + s * dx + c * dy)
+        let world_from_odom =
+            Se2::new(t.x, t.y, t.yaw).compose(&Se2::new(o.x, o.y, o.yaw).inverse());
+        world_from_odom.apply((x, y))
     }
 
     /// `/tf_static`: the LiDAR (`lidar_link`) and the camera's optical frame
