@@ -4,6 +4,8 @@
 //! run on them). Every first round must validate; each is right when it holds
 //! what the expert's first round holds (docs/offline_planner.md lists them, right or wrong).
 
+mod common;
+
 use std::collections::BTreeMap;
 
 use basestation::offline::understand::{Action, read};
@@ -193,17 +195,7 @@ fn clauses_are_read_by_verb_question_and_order() {
 
 #[test]
 fn minilm_first_rounds() {
-    let dir = basestation::offline::minilm_dir();
-    let Some(scorer) = basestation::offline::EmbeddingSimilarity::load(&dir)
-        .map_err(|e| {
-            eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
-            assert!(
-                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
-            );
-        })
-        .ok()
-    else {
+    let Some(scorer) = common::minilm() else {
         return;
     };
     assert_judged(
@@ -217,8 +209,8 @@ fn minilm_first_rounds() {
 /// set `purpose::PURPOSE_MIN`. The purposes the paper's team texts state are read.
 #[test]
 fn purpose_scores() {
+    use basestation::offline::Similarity;
     use basestation::offline::purpose::{PURPOSE_MIN, purpose_score, stated_purposes};
-    use basestation::offline::{EmbeddingSimilarity, Similarity};
     let paper: Value =
         serde_json::from_str(include_str!("../missions/paper_missions.json")).unwrap();
     let all: Vec<Value> = paper["missions"]
@@ -228,15 +220,7 @@ fn purpose_scores() {
         .chain(missions().iter())
         .cloned()
         .collect();
-    let minilm = EmbeddingSimilarity::load(&basestation::offline::minilm_dir())
-        .map_err(|e| {
-            eprintln!("SKIP (MiniLM column): {e}");
-            assert!(
-                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-                "SPINE_REQUIRE_DATA=1: MiniLM is missing"
-            );
-        })
-        .ok();
+    let minilm = common::minilm();
     let mut stated: Vec<(String, String)> = Vec::new();
     println!(
         "threshold {PURPOSE_MIN}; names-only | MiniLM | mission: robot's means, purpose ~ clause"

@@ -3,6 +3,8 @@
 //! and on paraphrases of them that share no word with the map. Skips loudly when the model or
 //! ONNX Runtime is absent; the fallback (names only, one warning) is tested either way.
 
+mod common;
+
 use std::collections::BTreeMap;
 
 use basestation::offline::{
@@ -12,30 +14,6 @@ use basestation::plan::plan_from_output;
 use basestation::team::parse_team;
 use basestation::validate::validate;
 use semantic_map::NodeKind;
-
-/// `$SPINE_MINILM_DIR`, else the workspace's `../shared/data/models/minilm` (as the binary).
-fn minilm_dir() -> std::path::PathBuf {
-    std::env::var_os("SPINE_MINILM_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
-        })
-}
-
-fn minilm() -> Option<EmbeddingSimilarity> {
-    let dir = minilm_dir();
-    match EmbeddingSimilarity::load(&dir) {
-        Ok(s) => Some(s),
-        Err(e) => {
-            eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
-            assert!(
-                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
-            );
-            None
-        }
-    }
-}
 
 fn prior(path: &str) -> semantic_map::SemanticMap {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -51,7 +29,7 @@ fn top(phrase: &str, map: &semantic_map::SemanticMap, s: &dyn Similarity) -> Opt
 
 #[test]
 fn minilm_grounds_terms_the_names_do_not_share() {
-    let Some(s) = minilm() else { return };
+    let Some(s) = common::minilm() else { return };
     let site = prior("maps/sim_site_prior.json");
     let park = prior("maps/triage_prior_barrel.json");
     for phrase in [
@@ -128,7 +106,7 @@ fn minilm_grounds_terms_the_names_do_not_share() {
 
 #[test]
 fn a_paraphrased_mission_is_planned_on_the_right_nodes() {
-    let Some(s) = minilm() else { return };
+    let Some(s) = common::minilm() else { return };
     let map = prior("maps/sim_site_prior.json");
     let team = parse_team("Warthog (x2)").unwrap();
     let mission =
@@ -148,7 +126,7 @@ fn a_paraphrased_mission_is_planned_on_the_right_nodes() {
 
 #[test]
 fn the_paper_missions_stay_valid_with_minilm() {
-    let Some(s) = minilm() else { return };
+    let Some(s) = common::minilm() else { return };
     let planner = OfflinePlanner::with_similarity(Box::new(s));
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let suite: serde_json::Value =

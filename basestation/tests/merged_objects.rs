@@ -3,6 +3,8 @@
 //! (with the map as it is, the offline planner inspected `husky_1_b1_person_0` and
 //! `jackal_1_b1_person_0`).
 
+mod common;
+
 use std::collections::BTreeMap;
 
 use basestation::event_log;
@@ -11,7 +13,7 @@ use basestation::offline::OfflinePlanner;
 use basestation::team::parse_team;
 use behaviors::Outcome;
 use protocol::to_agent;
-use protocol::to_basestation::{self, AgentState, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2};
+use protocol::to_basestation::{self, DeltaEnvelope, OutcomeReport};
 use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, parse_prior_map};
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
@@ -49,24 +51,7 @@ fn one_person_seen_by_two_robots_is_inspected_once() {
         let mut replies = Vec::new();
         for robot in ["husky_1", "jackal_1"] {
             let queue = queues.entry(robot.into()).or_default();
-            replies.push(to_basestation::Message::Heartbeat(Heartbeat {
-                robot: robot.into(),
-                boot: 1,
-                stamp: now,
-                pose: Pose2::default(),
-                region: None,
-                state: if queue.is_empty() {
-                    AgentState::Idle
-                } else {
-                    AgentState::Busy
-                },
-                subtask: queue.first().map(|q| q.0),
-                call: None,
-                progress: 0.5,
-                queued: queue.len() as u32,
-                last_delta_seq: 0,
-                unacked: [0, 0],
-            }));
+            replies.push(common::queue_heartbeat(robot, now, queue));
             let Some((id, call, due)) = queue.first().cloned() else {
                 continue;
             };

@@ -3,6 +3,8 @@
 //! basestation is killed mid-mission and resumes from its log without dispatching a
 //! subtask twice, and the mission ends with an answer.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -13,7 +15,7 @@ use basestation::offline::OfflinePlanner;
 use basestation::team::parse_team;
 use behaviors::Outcome;
 use protocol::to_agent;
-use protocol::to_basestation::{self, AgentState, DeltaEnvelope, Heartbeat, OutcomeReport, Pose2};
+use protocol::to_basestation::{self, DeltaEnvelope, OutcomeReport};
 use semantic_map::{Connection, DeltaBatch, DeltaOp, Node, parse_prior_map};
 
 const PRIOR: &str = include_str!("../../maps/triage_prior.json");
@@ -58,24 +60,7 @@ impl Agents {
             if robot == self.silent {
                 continue;
             }
-            out.push(to_basestation::Message::Heartbeat(Heartbeat {
-                robot: robot.clone(),
-                boot: 1,
-                stamp: now,
-                pose: Pose2::default(),
-                region: None,
-                state: if queue.is_empty() {
-                    AgentState::Idle
-                } else {
-                    AgentState::Busy
-                },
-                subtask: queue.first().map(|q| q.0),
-                call: None,
-                progress: 0.5,
-                queued: queue.len() as u32,
-                last_delta_seq: 0,
-                unacked: [0, 0],
-            }));
+            out.push(common::queue_heartbeat(robot, now, queue));
             let Some(&(id, ref call, due)) = queue.first() else {
                 continue;
             };

@@ -5,9 +5,11 @@
 //! outcomes name, the robots' places and the paths from them, where the whole graph (what
 //! the prompt carried before) is several times the budget.
 
+mod common;
+
 use std::collections::BTreeMap;
 
-use basestation::offline::{EmbeddingSimilarity, LexicalSimilarity};
+use basestation::offline::LexicalSimilarity;
 use basestation::prompt::{
     PROMPT_BUDGET, PromptInput, build, compact_map, count_tokens, ground_mission,
 };
@@ -189,29 +191,12 @@ fn the_first_round_prompt_carries_the_whole_small_prior() {
     assert!(!user.contains("not shown:"), "{user}");
 }
 
-fn minilm_dir() -> std::path::PathBuf {
-    std::env::var_os("SPINE_MINILM_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
-        })
-}
-
 /// The last round of the demo: every task finished with its outcome, the mission's terms
 /// grounded by MiniLM (what `demo` plans with), which grounds more nodes than the names do.
 #[test]
 fn the_last_round_prompt_with_minilm_grounding_fits() {
-    let dir = minilm_dir();
-    let minilm = match EmbeddingSimilarity::load(&dir) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
-            assert!(
-                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
-            );
-            return;
-        }
+    let Some(minilm) = common::minilm() else {
+        return;
     };
     let prior = parse_prior_map(PRIOR).unwrap();
     let map = parse_prior_map(DEMO_MAP).unwrap();

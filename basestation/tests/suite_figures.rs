@@ -5,7 +5,9 @@
 //! `../shared/data/models/minilm`): without it the test says so and stops, and fails under
 //! `SPINE_REQUIRE_DATA=1`; it never falls back to the names-only planner.
 
-use basestation::offline::{EmbeddingSimilarity, OfflinePlanner};
+mod common;
+
+use basestation::offline::OfflinePlanner;
 use basestation::planner::MissionPlanner;
 use basestation::suite::{SuiteOptions, missions, run_mission, summary_json};
 
@@ -63,27 +65,10 @@ const FAIL: [(&str, &str); 7] = [
     ),
 ];
 
-fn minilm_dir() -> std::path::PathBuf {
-    std::env::var_os("SPINE_MINILM_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/models/minilm")
-        })
-}
-
 #[test]
 fn the_suite_scores_what_docs_suite_md_records() {
-    let dir = minilm_dir();
-    let similarity = match EmbeddingSimilarity::load(&dir) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("SKIP: MiniLM unavailable ({}): {e}", dir.display());
-            assert!(
-                std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-                "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
-            );
-            return;
-        }
+    let Some(similarity) = common::minilm() else {
+        return;
     };
     let mut planner =
         MissionPlanner::new(OfflinePlanner::with_similarity(Box::new(similarity)), None);

@@ -3,27 +3,11 @@
 //! agree with the bag's own KISS-ICP `/odom` (skipped, naming the path, when the bag is
 //! absent; a failure under `SPINE_REQUIRE_DATA=1`); bad scans give errors naming the scan.
 
-use std::path::{Path, PathBuf};
+mod common;
 
 use bags::{Bag, PointCloud2, PointTable, TfBuffer};
 use mapping::ugv::lidar_odometry::{LidarOdometry, LidarOdometryConfig, LidarOdometryError};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("SKIP: {} is missing", p.display());
-        assert!(
-            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
-        );
-        None
-    }
-}
 
 /// A small deterministic generator (SplitMix64) for the synthetic surfaces.
 struct Rng(u64);
@@ -142,7 +126,7 @@ fn a_known_motion_of_a_street_is_recovered() {
 
 #[test]
 fn kitti_poses_agree_with_the_bags_kiss_icp() {
-    let Some(p) = data("bags/kitti_00_000000-000005.mcap") else {
+    let Some(p) = common::shared("bags/kitti_00_000000-000005.mcap") else {
         return;
     };
     let bag = Bag::open(&p).unwrap();
@@ -257,7 +241,7 @@ fn bad_scans_are_errors_naming_the_scan() {
 
 #[test]
 fn map_bag_with_lidar_odometry_writes_the_path_of_the_scans() {
-    let Some(bag_path) = data("bags/kitti_00_000000-000005.mcap") else {
+    let Some(bag_path) = common::shared("bags/kitti_00_000000-000005.mcap") else {
         return;
     };
     let dir = std::env::temp_dir().join(format!("lidar_odometry_map_bag_{}", std::process::id()));
@@ -300,7 +284,7 @@ fn map_bag_with_lidar_odometry_writes_the_path_of_the_scans() {
 
 #[test]
 fn lidar_odometry_on_a_planar_scan_bag_is_an_error() {
-    let Some(bag_path) = data("bags/fr079.mcap") else {
+    let Some(bag_path) = common::shared("bags/fr079.mcap") else {
         return;
     };
     let dir = std::env::temp_dir().join(format!("lidar_odometry_fr079_{}", std::process::id()));

@@ -4,7 +4,9 @@
 //! KITTI and nuScenes regions on observed ground and clear of cars and buildings; the
 //! `map-bag` command's outputs and its warnings on a damaged bag.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
 use bags::{Bag, LaserScan, MessageFilter, PointCloud2, TfBuffer};
@@ -12,22 +14,6 @@ use mapping::ugv::eval::{MapEvaluation, evaluate};
 use mapping::ugv::{GroundLabels, GroundSegmenter, RobotProfile, ScanData, UgvMapper};
 use protocol::to_basestation::{self, DeltaEnvelope, Message};
 use semantic_map::{DeltaBatch, SemanticMap};
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("SKIP: {} is missing", p.display());
-        assert!(
-            std::env::var_os("SPINE_REQUIRE_DATA").is_none_or(|v| v != "1"),
-            "SPINE_REQUIRE_DATA=1: a required test input is missing (the SKIP line above names it)"
-        );
-        None
-    }
-}
 
 fn profile(name: &str) -> RobotProfile {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -143,7 +129,7 @@ fn check_laser_run(name: &str, r: &Run, max_breaks: f64) {
 
 #[test]
 fn aces_first_minutes() {
-    let Some(bag) = data("bags/aces.mcap") else {
+    let Some(bag) = common::shared("bags/aces.mcap") else {
         return;
     };
     let r = map_laser_bag(&bag, 800);
@@ -154,7 +140,7 @@ fn aces_first_minutes() {
 #[test]
 #[ignore = "whole bags: run in release with --ignored"]
 fn aces_whole_bag() {
-    let Some(bag) = data("bags/aces.mcap") else {
+    let Some(bag) = common::shared("bags/aces.mcap") else {
         return;
     };
     let r = map_laser_bag(&bag, usize::MAX);
@@ -183,7 +169,7 @@ fn check_whole_bag(r: &Run, per_revisit_node: usize) {
 #[test]
 #[ignore = "whole bags: run in release with --ignored"]
 fn fr079_whole_bag() {
-    let Some(bag) = data("bags/fr079.mcap") else {
+    let Some(bag) = common::shared("bags/fr079.mcap") else {
         return;
     };
     let r = map_laser_bag(&bag, usize::MAX);
@@ -198,7 +184,9 @@ fn fr079_whole_bag() {
 /// 2.5 m above the ground, beyond the vehicle's own min_range) within the footprint radius,
 /// and ground points within `ground_within` unless the vehicle stood there.
 fn check_outdoor(bag_rel: &str, topic: &str, ground_within: f64) {
-    let Some(path) = data(bag_rel) else { return };
+    let Some(path) = common::shared(bag_rel) else {
+        return;
+    };
     let bag = Bag::open(&path).unwrap();
     let tf = TfBuffer::from_bag(&bag).unwrap();
     let p = profile("husky_outdoor.json");
@@ -321,7 +309,7 @@ fn nuscenes_regions_on_ground_clear_of_obstacles() {
 fn kitti_ground_fraction_near_patchwork() {
     // Patchwork++ (pypatchworkpp 1.4.1) splits 000000.bin into 72,665 ground and 52,003
     // non-ground points (data README); the per-point comparison is bench/ugv_bench.sh.
-    let Some(p) = data("lidar/kitti/000000.bin") else {
+    let Some(p) = common::shared("lidar/kitti/000000.bin") else {
         return;
     };
     let bytes = std::fs::read(p).unwrap();
@@ -352,7 +340,7 @@ fn mapping_bin() -> &'static str {
 
 #[test]
 fn map_bag_writes_every_output() {
-    let Some(bag) = data("bags/aces.mcap") else {
+    let Some(bag) = common::shared("bags/aces.mcap") else {
         return;
     };
     let dir = std::env::temp_dir().join(format!("ugv_map_bag_{}", std::process::id()));
