@@ -283,6 +283,12 @@ impl AgentProfile {
         }
         if let Some(slam) = &profile.slam {
             slam.validate().map_err(|e| fail(format!("slam: {e}")))?;
+            if !profile.capabilities().contains(&Capability::Lidar) {
+                return Err(fail(format!(
+                    "slam needs a LiDAR, and {} ({}) has no lidar capability",
+                    profile.name, profile.platform
+                )));
+            }
         }
         Ok(profile)
     }
@@ -357,6 +363,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("f.json") && e.contains("slam"), "{e}");
+        let uav = r#"{"name":"u","platform":"uav","speeds":{"max":5,"nominal":4},"slam":{}}"#;
+        let e = AgentProfile::from_json(uav, "u.json")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("u.json") && e.contains("no lidar"), "{e}");
         let bad = r#"{"name":"h","platform":"husky","speeds":{"max":1,"nominal":0.8},"colour":1}"#;
         assert!(
             AgentProfile::from_json(bad, "f.json")
