@@ -102,6 +102,9 @@ struct Running {
 
 struct Tracker {
     location: Option<String>,
+    /// The region the last succeeded subtask ended at (its target region), reported as the
+    /// robot's region while the robot stays as near as a finished navigation accepts.
+    arrived: Option<String>,
     last_pos: Option<[f64; 2]>,
     driven: f64,
     placed: u64,
@@ -222,6 +225,7 @@ impl Agent {
             seen: BTreeSet::new(),
             labels,
             tracker: Tracker {
+                arrived: None,
                 location: None,
                 last_pos: None,
                 driven: 0.0,
@@ -1229,6 +1233,7 @@ impl Agent {
                 }
                 Ok(call) => {
                     let exec = Execution::new(subtask.id, call, now, subtask.deadline_s);
+                    self.tracker.arrived = None;
                     self.current = Some(Running {
                         subtask,
                         exec,
@@ -1255,13 +1260,28 @@ impl Agent {
                 running.batches.push(seq);
             }
             match step.finished {
-                Some(f) => self.finish(running.subtask, f, running.batches, now)?,
+                Some(f) => {
+                    // Where the behavior ended, reported before its outcome (same link,
+                    // same order), so the basestation never closes a mission on a pose
+                    // up to a heartbeat period old.
+                    self.tracker.arrived = f
+                        .success
+                        .then(|| running.exec.call.target_node())
+                        .flatten()
+                        .filter(|n| self.map.node(n).is_some_and(|n| n.kind == NodeKind::Region))
+                        .map(str::to_string);
+                    self.next_heartbeat = now + self.timing.heartbeat;
+                    self.heartbeat(now, pose.unwrap_or_default(), Some(&running));
+                    self.finish(running.subtask, f, running.batches, now)?
+                }
                 None => self.current = Some(running),
             }
         }
         if now >= self.next_heartbeat {
             self.next_heartbeat = now + self.timing.heartbeat;
-            self.heartbeat(now, pose.unwrap_or_default());
+            let current = self.current.take();
+            self.heartbeat(now, pose.unwrap_or_default(), current.as_ref());
+            self.current = current;
         }
         for stream in Stream::ALL {
             let due: Vec<(u64, Vec<u8>)> = self
@@ -1282,7 +1302,9 @@ impl Agent {
         Ok(())
     }
 
-    fn heartbeat(&mut self, now: f64, pose: Pose2) {
+    /// Sends a heartbeat (every tenth after an announce) for `running`, the subtask the
+    /// robot runs or has just ended.
+    fn heartbeat(&mut self, now: f64, pose: Pose2, running: Option<&Running>) {
         if self.heartbeats.is_multiple_of(10) {
             let announce = to_basestation::Message::Announce(Announce {
                 robot: self.robot.name.clone(),
@@ -1294,7 +1316,7 @@ impl Agent {
             self.send(&announce);
         }
         self.heartbeats += 1;
-        let (subtask, call, progress, state) = match &self.current {
+        let (subtask, call, progress, state) = match running {
             Some(r) => (
                 Some(r.subtask.id),
                 Some(r.subtask.call.clone()),
@@ -1303,20 +1325,24 @@ impl Agent {
             ),
             None => (None, None, 0.0, AgentState::Idle),
         };
-        // The region the robot stands at: the one it last entered while it is still there,
-        // else the nearest; "there" is as near as a finished navigation accepts, so a robot
-        // that arrived is reported at its goal.
+        // The region the robot stands at: the goal region of the subtask it last finished,
+        // else the one it last entered, while it is still there; else the nearest. "There"
+        // is as near as a finished navigation accepts, so a robot that arrived is reported
+        // at its goal even where a region of its own lies nearer.
         let near = |r: &String| {
             self.map.node(r).is_some_and(|n| {
                 dist([n.position.x, n.position.y], [pose.x, pose.y]) <= ARRIVED_WITHIN_M
             })
         };
-        let region = self.tracker.location.clone().filter(near).or_else(|| {
-            self.map
-                .nearest_region(pose.x, pose.y)
-                .filter(|(_, d)| *d <= ARRIVED_WITHIN_M)
-                .map(|(n, _)| n.name.clone())
-        });
+        let at = self.tracker.arrived.clone().filter(near);
+        let region = at
+            .or_else(|| self.tracker.location.clone().filter(near))
+            .or_else(|| {
+                self.map
+                    .nearest_region(pose.x, pose.y)
+                    .filter(|(_, d)| *d <= ARRIVED_WITHIN_M)
+                    .map(|(n, _)| n.name.clone())
+            });
         let hb = to_basestation::Message::Heartbeat(Heartbeat {
             robot: self.robot.name.clone(),
             boot: self.boot,

@@ -201,3 +201,55 @@ fn a_replacement_map_older_than_an_acknowledgement_keeps_the_own_batches() {
     assert!(rejected.is_empty(), "{rejected:?}");
     assert_eq!(agent.stats().rejected_batches, 0);
 }
+
+/// A subtask's end is reported with the pose it ended at: the tick that sends a
+/// navigation's outcome sends a heartbeat just before it, at the goal region and still
+/// naming the subtask, so that a basestation closing the mission on that outcome does not
+/// report the robot where it stood up to a heartbeat period earlier.
+#[test]
+fn a_finished_navigation_reports_its_end_pose_before_its_outcome() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut agent, mut robot) = setup(dir.path());
+    let (target, goal) = {
+        let (n, _) = agent.map().nearest_region(10.0, 0.0).unwrap();
+        (n.name.clone(), [n.position.x, n.position.y])
+    };
+    let m = to_agent::Message::Subtask(Subtask {
+        id: 1,
+        call: format!("ugv_navigate(region_node='{target}')"),
+        deadline_s: None,
+        mode: Mode::Queue,
+    });
+    agent.handle(m, &mut robot).unwrap();
+    let mut ending = None;
+    while ending.is_none() && robot.time() < 120.0 {
+        robot.advance(0.05);
+        agent.tick(&mut robot).unwrap();
+        let out = decoded(&mut agent);
+        if let Some(i) = out
+            .iter()
+            .position(|m| matches!(m, to_basestation::Message::Outcome(_)))
+        {
+            ending = Some((out, i));
+        }
+    }
+    let (out, i) = ending.expect("the navigation ended within 120 s");
+    let to_basestation::Message::Outcome(o) = &out[i] else {
+        unreachable!()
+    };
+    assert!(o.outcome().success, "{o:?}");
+    let before = out[..i]
+        .iter()
+        .rev()
+        .find_map(|m| match m {
+            to_basestation::Message::Heartbeat(h) => Some(h),
+            _ => None,
+        })
+        .expect("a heartbeat in the outcome's tick, before it");
+    assert_eq!(before.region.as_deref(), Some(target.as_str()));
+    assert_eq!(before.subtask, Some(1));
+    let d = (before.pose.x - goal[0]).hypot(before.pose.y - goal[1]);
+    assert!(d <= agent::exec::ARRIVED_WITHIN_M, "{d} m from {target}");
+    let now = robot.pose().unwrap();
+    assert_eq!([before.pose.x, before.pose.y], [now.x, now.y]);
+}
