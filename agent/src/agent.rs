@@ -850,7 +850,7 @@ impl Agent {
                 (hi.0 - lo.0 + 1) as i64 * (hi.1 - lo.1 + 1) as i64
             });
             if cells <= 4 << 20 {
-                let out = self.pipeline.finish(self.last_stamp_ns);
+                let out = self.pipeline.settle(self.last_stamp_ns);
                 let first = self.outbox.next_seq(Stream::Deltas);
                 self.take_output(out, now)?;
                 batches.extend(first..self.outbox.next_seq(Stream::Deltas));

@@ -235,6 +235,41 @@ impl TfBuffer {
         })
     }
 
+    /// The newest time a lookup between `target` and `source` interpolates at, without
+    /// holding the newest sample of an edge past its stamp: the oldest of the newest samples
+    /// of the dynamic edges between the two frames (below their common ancestor). `u64::MAX`
+    /// when every such edge is static; `None` when a frame is unknown or they are not
+    /// connected.
+    pub fn newest_common_ns(&self, target: &str, source: &str) -> Option<u64> {
+        let (target, source) = (
+            target.trim_start_matches('/'),
+            source.trim_start_matches('/'),
+        );
+        if !(self.known(target) && self.known(source)) {
+            return None;
+        }
+        let up = |frame: &str| {
+            let mut frames = vec![frame.to_string()];
+            while let Some(e) = self.edges.get(frames.last().expect("not empty")) {
+                if frames.contains(&e.parent) {
+                    break; // a loop in the data, as in `chain`
+                }
+                frames.push(e.parent.clone());
+            }
+            frames
+        };
+        let (ts, ss) = (up(target), up(source));
+        let common = ss.iter().find(|f| ts.contains(f))?;
+        let newest = [&ts, &ss]
+            .into_iter()
+            .flat_map(|chain| chain.iter().take_while(|f| *f != common))
+            .filter_map(|f| self.edges.get(f))
+            .filter(|e| !e.is_static)
+            .filter_map(|e| e.samples.last().map(|s| s.0))
+            .min();
+        Some(newest.unwrap_or(u64::MAX))
+    }
+
     /// Transforms a point given in `source` into `target` at `time_ns`.
     pub fn transform_point(
         &self,
@@ -299,5 +334,20 @@ mod tests {
             b.lookup("map", "laser", 1_500),
             Err(TfError::UnknownFrame { .. })
         ));
+    }
+
+    #[test]
+    fn the_newest_common_time_is_the_oldest_newest_dynamic_sample() {
+        let mut b = TfBuffer::new(10);
+        b.add(&ts("base_link", "laser", 0, 0.5, 0.0), true);
+        assert_eq!(b.newest_common_ns("base_link", "laser"), Some(u64::MAX));
+        b.add(&ts("odom", "base_link", 1_000, 0.0, 0.0), false);
+        b.add(&ts("odom", "base_link", 2_000, 1.0, 0.0), false);
+        assert_eq!(b.newest_common_ns("odom", "laser"), Some(2_000));
+        assert_eq!(b.newest_common_ns("/laser", "odom"), Some(2_000));
+        b.add(&ts("map", "odom", 1_500, 0.0, 0.0), false);
+        assert_eq!(b.newest_common_ns("map", "laser"), Some(1_500));
+        assert_eq!(b.newest_common_ns("odom", "laser"), Some(2_000));
+        assert_eq!(b.newest_common_ns("odom", "camera"), None);
     }
 }

@@ -33,7 +33,7 @@ mod camera;
 mod located;
 mod worker;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
 use nalgebra::Isometry3;
@@ -347,6 +347,8 @@ pub struct OnboardPipeline {
     camera: camera::CameraState,
     last_track_stamp: Option<f64>,
     last_scan_stamp: f64,
+    /// LiDAR messages waiting for odometry past their stamp, oldest first.
+    waiting_lidar: VecDeque<LidarInput>,
     stats: PipelineStats,
     warned_once: BTreeMap<String, ()>,
 }
@@ -400,6 +402,7 @@ impl OnboardPipeline {
             last_track_stamp: None,
             last_scan_stamp: f64::NEG_INFINITY,
             stats: PipelineStats::default(),
+            waiting_lidar: VecDeque::new(),
             warned_once: BTreeMap::new(),
             config,
         })
@@ -479,9 +482,16 @@ impl OnboardPipeline {
                     self.base_frame = Some(t.child_frame_id.trim_start_matches('/').into());
                 }
                 self.tf.add(&t, false);
+                self.place_waiting_lidar(false, &mut out);
             }
-            SensorMessage::Tf(m) => m.transforms.iter().for_each(|t| self.tf.add(t, false)),
-            SensorMessage::TfStatic(m) => m.transforms.iter().for_each(|t| self.tf.add(t, true)),
+            SensorMessage::Tf(m) => {
+                m.transforms.iter().for_each(|t| self.tf.add(t, false));
+                self.place_waiting_lidar(false, &mut out);
+            }
+            SensorMessage::TfStatic(m) => {
+                m.transforms.iter().for_each(|t| self.tf.add(t, true));
+                self.place_waiting_lidar(false, &mut out);
+            }
             SensorMessage::LaserScan(s) => {
                 let stamp = header_stamp(s.header.stamp, log_time_ns);
                 self.lidar_message(topic, stamp, &s.header.frame_id, &mut out, |_| {
@@ -658,8 +668,21 @@ impl OnboardPipeline {
         }
     }
 
-    /// The last graph update, the whole-grid checks, and every change not sent yet.
+    /// The end of the input: LiDAR messages still waiting for their pose are placed with
+    /// the newest one there is, then [`OnboardPipeline::settle`].
     pub fn finish(&mut self, stamp_ns: u64) -> Output {
+        let mut out = Output::default();
+        self.place_waiting_lidar(true, &mut out);
+        let settled = self.settle(stamp_ns);
+        out.batches.extend(settled.batches);
+        out.warnings.extend(settled.warnings);
+        out.observations.extend(settled.observations);
+        out
+    }
+
+    /// The last graph update, the whole-grid checks, and every change not sent yet, from the
+    /// LiDAR messages placed so far (those waiting for their pose go on waiting).
+    pub fn settle(&mut self, stamp_ns: u64) -> Output {
         let mut out = Output::default();
         let stamp = (stamp_ns as f64 * 1e-9).max(self.last_scan_stamp);
         let stamp = if stamp.is_finite() { stamp } else { 0.0 };
@@ -702,7 +725,49 @@ impl OnboardPipeline {
                 return;
             }
         };
-        let sensor = frame.trim_start_matches('/').to_string();
+        self.waiting_lidar.push_back(LidarInput {
+            topic: topic.to_string(),
+            stamp_ns,
+            sensor: frame.trim_start_matches('/').to_string(),
+            scan,
+        });
+        self.place_waiting_lidar(false, out);
+    }
+
+    /// Places the waiting LiDAR messages, oldest first, that odometry (and every other
+    /// dynamic transform to the sensor) has reached, so that a message's pose is
+    /// interpolated between samples, never the newest sample held past its stamp: the pose
+    /// of a scan does not depend on whether its odometry arrived just before or just after
+    /// it. A message waits at most [`LIDAR_WAIT_NS`] of LiDAR time (and at most
+    /// [`LIDAR_WAITING_MAX`] wait) before it is placed with what there is; `all` places
+    /// every one.
+    fn place_waiting_lidar(&mut self, all: bool, out: &mut Output) {
+        let odom = self.odom_frame().to_string();
+        while let Some(first) = self.waiting_lidar.front() {
+            let newest_lidar = self.waiting_lidar.back().map_or(0, |l| l.stamp_ns);
+            let reached = self
+                .tf
+                .newest_common_ns(&odom, &first.sensor)
+                .is_none_or(|t| t >= first.stamp_ns);
+            let waited_enough = newest_lidar.saturating_sub(first.stamp_ns) > LIDAR_WAIT_NS
+                || self.waiting_lidar.len() > LIDAR_WAITING_MAX;
+            if !(all || reached || waited_enough) {
+                break;
+            }
+            let input = self.waiting_lidar.pop_front().expect("front exists");
+            self.place_lidar(input, out);
+        }
+    }
+
+    /// Integrates one LiDAR message at its sensor's pose in the odometry frame.
+    fn place_lidar(&mut self, input: LidarInput, out: &mut Output) {
+        let LidarInput {
+            topic,
+            stamp_ns,
+            sensor,
+            scan,
+        } = input;
+        let topic = topic.as_str();
         let odom = self.odom_frame().to_string();
         let pose = match self.tf.lookup(&odom, &sensor, stamp_ns) {
             Ok(p) => p,
@@ -920,6 +985,22 @@ enum ScanInput {
     Planar(LaserScan),
     Cloud(Vec<[f32; 3]>),
 }
+
+/// A decoded LiDAR message and where it came from.
+struct LidarInput {
+    topic: String,
+    stamp_ns: u64,
+    /// Its frame (no leading `/`).
+    sensor: String,
+    scan: ScanInput,
+}
+
+/// The longest a LiDAR message waits for odometry past its stamp, in LiDAR stamps: when a
+/// message this much newer has come, it is placed with the newest odometry there is, ns.
+pub const LIDAR_WAIT_NS: u64 = 500_000_000;
+
+/// At most this many LiDAR messages wait for odometry (a bound on the memory held).
+pub const LIDAR_WAITING_MAX: usize = 16;
 
 /// `x y z` of every point of a cloud (non-finite ones kept: the mapper counts them).
 pub fn cloud_points(msg: &PointCloud2) -> Result<Vec<[f32; 3]>, String> {
