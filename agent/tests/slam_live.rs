@@ -40,6 +40,7 @@ fn rig(slam: bool) -> (Rig, SemanticMap) {
         .unwrap();
     let rig = Rig {
         seen: Default::default(),
+        batches: Default::default(),
         agent,
         robot,
         largest_move: 0.0,
@@ -50,7 +51,10 @@ fn rig(slam: bool) -> (Rig, SemanticMap) {
 }
 
 struct Rig {
+    /// Outcomes taken.
     seen: std::collections::BTreeSet<u64>,
+    /// Delta batches taken.
+    batches: std::collections::BTreeSet<u64>,
     agent: Agent,
     robot: SimRobot,
     /// The largest move of one of the robot's regions in one delta batch since it was reset, m.
@@ -82,7 +86,10 @@ impl Rig {
                     Ok(to_basestation::Message::Outcome(o)) if self.seen.insert(o.seq) => {
                         return Some(o);
                     }
-                    Ok(to_basestation::Message::Deltas(b)) => self.follow(&b.batch.ops),
+                    // Each batch once: the agent sends unacknowledged ones again.
+                    Ok(to_basestation::Message::Deltas(b)) if self.batches.insert(b.batch.seq) => {
+                        self.follow(&b.batch.ops)
+                    }
                     _ => {}
                 }
             }
