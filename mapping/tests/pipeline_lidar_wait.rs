@@ -1,5 +1,6 @@
 //! A LiDAR message waits for odometry past its stamp: its pose is interpolated between the
-//! odometry samples around it whether its odometry came just before or just after it, a
+//! odometry samples around it whether its odometry came just before or just after it (or
+//! it came before the first odometry), a
 //! message whose odometry stopped is placed after a bounded wait, and the end of the input
 //! places every message still waiting.
 
@@ -83,6 +84,17 @@ fn a_scan_before_its_odometry_gets_the_pose_of_a_scan_after_it() {
     let (x, y) = position(&before);
     assert!((x - 0.3).abs() < 1e-9 && y.abs() < 1e-9, "({x}, {y})");
     assert_eq!(position(&before), position(&after));
+
+    // A scan that comes before the first odometry waits for it too.
+    let mut first = pipeline();
+    feed(&mut first, vec![scan(at)]);
+    assert_eq!(first.ugv().stats().scans, 0, "no odometry yet: it waits");
+    feed(
+        &mut first,
+        vec![odom(T0), odom(T0 + 100 * MS), odom(T0 + 200 * MS)],
+    );
+    assert_eq!(first.ugv().stats().scans, 1);
+    assert_eq!(position(&first), position(&after));
 }
 
 #[test]

@@ -738,17 +738,19 @@ impl OnboardPipeline {
     /// dynamic transform to the sensor) has reached, so that a message's pose is
     /// interpolated between samples, never the newest sample held past its stamp: the pose
     /// of a scan does not depend on whether its odometry arrived just before or just after
-    /// it. A message waits at most [`LIDAR_WAIT_NS`] of LiDAR time (and at most
-    /// [`LIDAR_WAITING_MAX`] wait) before it is placed with what there is; `all` places
-    /// every one.
+    /// it, or whether it came before the first odometry. A message waits at most
+    /// [`LIDAR_WAIT_NS`] of LiDAR time (and at most [`LIDAR_WAITING_MAX`] wait) before it is
+    /// placed with what there is (and skipped with a warning when that is no pose); `all`
+    /// places every one.
     fn place_waiting_lidar(&mut self, all: bool, out: &mut Output) {
         let odom = self.odom_frame().to_string();
         while let Some(first) = self.waiting_lidar.front() {
             let newest_lidar = self.waiting_lidar.back().map_or(0, |l| l.stamp_ns);
+            // A frame not known yet (no odometry, or no mount, has come) waits as well.
             let reached = self
                 .tf
                 .newest_common_ns(&odom, &first.sensor)
-                .is_none_or(|t| t >= first.stamp_ns);
+                .is_some_and(|t| t >= first.stamp_ns);
             let waited_enough = newest_lidar.saturating_sub(first.stamp_ns) > LIDAR_WAIT_NS
                 || self.waiting_lidar.len() > LIDAR_WAITING_MAX;
             if !(all || reached || waited_enough) {
