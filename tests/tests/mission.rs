@@ -393,6 +393,9 @@ fn three_agents_over_zenoh_with_link_cuts_and_a_restart() {
     let cut_for = client.wall_for("husky_1", 60.0);
     husky_proxy.cut();
     let cut_at = Instant::now();
+    // What the proxy forwarded before the cut may still be on its way through this
+    // process's receive queue: it counts as before the cut.
+    client.pump_for(Duration::from_millis(300));
     let husky_seq_at_cut = client.replica.applied_seq("husky_1");
     // Meanwhile the spot's link is cut and the spot killed (SIGKILL) while it drives.
     client.wait_for(&agents, "spot driving", Duration::from_secs(120), |c| {
