@@ -1271,7 +1271,7 @@ impl Agent {
                         .filter(|n| self.map.node(n).is_some_and(|n| n.kind == NodeKind::Region))
                         .map(str::to_string);
                     self.next_heartbeat = now + self.timing.heartbeat;
-                    self.heartbeat(now, pose.unwrap_or_default(), Some(&running));
+                    self.heartbeat(now, pose.unwrap_or_default(), activity(Some(&running)));
                     self.finish(running.subtask, f, running.batches, now)?
                 }
                 None => self.current = Some(running),
@@ -1279,9 +1279,8 @@ impl Agent {
         }
         if now >= self.next_heartbeat {
             self.next_heartbeat = now + self.timing.heartbeat;
-            let current = self.current.take();
-            self.heartbeat(now, pose.unwrap_or_default(), current.as_ref());
-            self.current = current;
+            let doing = activity(self.current.as_ref());
+            self.heartbeat(now, pose.unwrap_or_default(), doing);
         }
         for stream in Stream::ALL {
             let due: Vec<(u64, Vec<u8>)> = self
@@ -1302,9 +1301,8 @@ impl Agent {
         Ok(())
     }
 
-    /// Sends a heartbeat (every tenth after an announce) for `running`, the subtask the
-    /// robot runs or has just ended.
-    fn heartbeat(&mut self, now: f64, pose: Pose2, running: Option<&Running>) {
+    /// Sends a heartbeat (every tenth after an announce) saying what the robot is `doing`.
+    fn heartbeat(&mut self, now: f64, pose: Pose2, doing: Activity) {
         if self.heartbeats.is_multiple_of(10) {
             let announce = to_basestation::Message::Announce(Announce {
                 robot: self.robot.name.clone(),
@@ -1316,15 +1314,7 @@ impl Agent {
             self.send(&announce);
         }
         self.heartbeats += 1;
-        let (subtask, call, progress, state) = match running {
-            Some(r) => (
-                Some(r.subtask.id),
-                Some(r.subtask.call.clone()),
-                r.exec.progress(),
-                AgentState::Busy,
-            ),
-            None => (None, None, 0.0, AgentState::Idle),
-        };
+        let (subtask, call, progress, state) = doing;
         // The region the robot stands at: the goal region of the subtask it last finished,
         // else the one it last entered, while it is still there; else the nearest. "There"
         // is as near as a finished navigation accepts, so a robot that arrived is reported
@@ -1361,6 +1351,23 @@ impl Agent {
             ],
         });
         self.send(&hb);
+    }
+}
+
+/// What a heartbeat says the robot is doing: subtask id, call, progress, state.
+type Activity = (Option<u64>, Option<String>, f64, AgentState);
+
+/// The [`Activity`] of `running`, the subtask the robot runs or has just ended (idle
+/// without one).
+fn activity(running: Option<&Running>) -> Activity {
+    match running {
+        Some(r) => (
+            Some(r.subtask.id),
+            Some(r.subtask.call.clone()),
+            r.exec.progress(),
+            AgentState::Busy,
+        ),
+        None => (None, None, 0.0, AgentState::Idle),
     }
 }
 

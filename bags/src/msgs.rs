@@ -327,6 +327,16 @@ pub struct Header {
     pub frame_id: String,
 }
 
+impl Header {
+    /// A header in `frame_id`, stamped `stamp_ns` nanoseconds.
+    pub fn new(frame_id: &str, stamp_ns: u64) -> Self {
+        Header {
+            stamp: Time::from_nanos(stamp_ns),
+            frame_id: frame_id.to_string(),
+        }
+    }
+}
+
 impl Sub for Header {
     fn from_owned(s: Struct) -> Result<Self, DecodeError> {
         let mut f = Fields::new(s);

@@ -183,19 +183,27 @@ impl TfBuffer {
         ))
     }
 
+    /// `frame` and its ancestors up to its root (a loop in the data stops the walk).
+    fn ancestors(&self, frame: &str) -> Vec<String> {
+        let mut frames = vec![frame.to_string()];
+        while let Some(e) = self.edges.get(frames.last().expect("not empty")) {
+            if frames.contains(&e.parent) {
+                break;
+            }
+            frames.push(e.parent.clone());
+        }
+        frames
+    }
+
     /// Chain from `frame` to its root: `(frame, root_from_frame)` per ancestor.
     fn chain(&self, frame: &str, time: u64) -> Result<Vec<(String, Isometry3<f64>)>, TfError> {
+        let frames = self.ancestors(frame);
         let mut out = vec![(frame.to_string(), Isometry3::identity())];
-        let mut cur = frame.to_string();
-        let mut acc = Isometry3::identity(); // cur_from_frame
-        while let Some(e) = self.edges.get(&cur) {
-            let parent_from_cur = self.edge_at(&cur, e, time)?;
-            acc = parent_from_cur * acc;
-            cur = e.parent.clone();
-            if out.iter().any(|(f, _)| *f == cur) {
-                break; // a loop in the data: stop
-            }
-            out.push((cur.clone(), acc));
+        let mut acc = Isometry3::identity(); // ancestor_from_frame
+        for pair in frames.windows(2) {
+            let e = &self.edges[&pair[0]];
+            acc = self.edge_at(&pair[0], e, time)? * acc;
+            out.push((pair[1].clone(), acc));
         }
         Ok(out)
     }
@@ -248,17 +256,7 @@ impl TfBuffer {
         if !(self.known(target) && self.known(source)) {
             return None;
         }
-        let up = |frame: &str| {
-            let mut frames = vec![frame.to_string()];
-            while let Some(e) = self.edges.get(frames.last().expect("not empty")) {
-                if frames.contains(&e.parent) {
-                    break; // a loop in the data, as in `chain`
-                }
-                frames.push(e.parent.clone());
-            }
-            frames
-        };
-        let (ts, ss) = (up(target), up(source));
+        let (ts, ss) = (self.ancestors(target), self.ancestors(source));
         let common = ss.iter().find(|f| ts.contains(f))?;
         let newest = [&ts, &ss]
             .into_iter()

@@ -3,7 +3,7 @@
 //! running (the good message after it is used).
 
 use bags::{
-    CameraInfo, CompressedImage, Header, Image, Odometry, PointCloud2, PointField, TfMessage, Time,
+    CameraInfo, CompressedImage, Header, Image, Odometry, PointCloud2, PointField, TfMessage,
     TransformStamped,
 };
 use mapping::pipeline::{
@@ -14,16 +14,9 @@ const T0: u64 = 1_000_000_000;
 const W: u32 = 64;
 const H: u32 = 48;
 
-fn header(frame: &str, t: u64) -> Header {
-    Header {
-        stamp: Time::from_nanos(t),
-        frame_id: frame.into(),
-    }
-}
-
 fn info(frame: &str, w: u32, h: u32, fx: f64) -> CameraInfo {
     CameraInfo {
-        header: header(frame, T0),
+        header: Header::new(frame, T0),
         width: w,
         height: h,
         k: [
@@ -43,7 +36,7 @@ fn info(frame: &str, w: u32, h: u32, fx: f64) -> CameraInfo {
 
 fn odom(t: u64) -> Odometry {
     let mut o = Odometry {
-        header: header("odom", t),
+        header: Header::new("odom", t),
         child_frame_id: "base_link".into(),
         ..Default::default()
     };
@@ -54,7 +47,7 @@ fn odom(t: u64) -> Odometry {
 /// base_link → camera: 1 m up, optical axes (z forward = base x).
 fn camera_tf() -> TfMessage {
     let mut t = TransformStamped {
-        header: header("base_link", 0),
+        header: Header::new("base_link", 0),
         child_frame_id: "camera".into(),
         ..Default::default()
     };
@@ -81,7 +74,7 @@ fn depth(frame: &str, t: u64, w: u32, h: u32, encoding: &str) -> Image {
         }
     }
     Image {
-        header: header(frame, t),
+        header: Header::new(frame, t),
         width: w,
         height: h,
         encoding: encoding.into(),
@@ -93,7 +86,7 @@ fn depth(frame: &str, t: u64, w: u32, h: u32, encoding: &str) -> Image {
 
 fn color(frame: &str, t: u64, w: u32, h: u32, encoding: &str) -> Image {
     Image {
-        header: header(frame, t),
+        header: Header::new(frame, t),
         width: w,
         height: h,
         encoding: encoding.into(),
@@ -116,7 +109,7 @@ fn cloud(fields: &[&str], t: u64) -> PointCloud2 {
         .collect();
     let step = 4 * fields.len() as u32;
     PointCloud2 {
-        header: header("camera", t),
+        header: Header::new("camera", t),
         height: 1,
         width: 2,
         point_step: step,
@@ -164,12 +157,12 @@ fn corpus() -> Vec<(
 )> {
     let t = T0 + 500_000_000;
     let jpeg = CompressedImage {
-        header: header("camera", t),
+        header: Header::new("camera", t),
         format: "jpeg".into(),
         data: vec![0xff, 0xd8, 0xff, 0x00, 1, 2, 3].into(),
     };
     let tiff = CompressedImage {
-        header: header("camera", t),
+        header: Header::new("camera", t),
         format: "tiff".into(),
         data: vec![1, 2, 3].into(),
     };

@@ -4,23 +4,16 @@
 //! message whose odometry stopped is placed after a bounded wait, and the end of the input
 //! places every message still waiting.
 
-use bags::{Header, LaserScan, Odometry, Time};
+use bags::{Header, LaserScan, Odometry};
 use mapping::pipeline::{LIDAR_WAIT_NS, OnboardPipeline, PipelineConfig, SensorMessage};
 
 const T0: u64 = 1_000_000_000;
 const MS: u64 = 1_000_000;
 
-fn header(frame: &str, t: u64) -> Header {
-    Header {
-        stamp: Time::from_nanos(t),
-        frame_id: frame.into(),
-    }
-}
-
 /// The robot drives along x at 2 m/s.
 fn odom(t: u64) -> SensorMessage {
     let mut o = Odometry {
-        header: header("odom", t),
+        header: Header::new("odom", t),
         child_frame_id: "base_link".into(),
         ..Default::default()
     };
@@ -31,7 +24,7 @@ fn odom(t: u64) -> SensorMessage {
 
 fn scan(t: u64) -> SensorMessage {
     SensorMessage::LaserScan(LaserScan {
-        header: header("base_link", t),
+        header: Header::new("base_link", t),
         angle_min: -1.5,
         angle_max: 1.5,
         angle_increment: 0.1,

@@ -3,7 +3,7 @@
 //! same tracker into object nodes; bad frames give one warning naming topic and stamp and map
 //! nothing.
 
-use bags::{CameraInfo, Header, Odometry, TfMessage, Time, TransformStamped};
+use bags::{CameraInfo, Header, Odometry, TfMessage, TransformStamped};
 use mapping::pipeline::{
     LocatedDetection, LocatedFrame, OnboardPipeline, PipelineConfig, SensorMessage,
 };
@@ -13,17 +13,10 @@ use semantic_map::NodeKind;
 const T0: u64 = 1_000_000_000;
 const STEP: u64 = 250_000_000;
 
-fn header(frame: &str, t: u64) -> Header {
-    Header {
-        stamp: Time::from_nanos(t),
-        frame_id: frame.into(),
-    }
-}
-
 /// `odom ← base_link` at (x, 0), facing +x.
 fn odom(t: u64, x: f64) -> Odometry {
     let mut o = Odometry {
-        header: header("odom", t),
+        header: Header::new("odom", t),
         child_frame_id: "base_link".into(),
         ..Default::default()
     };
@@ -35,7 +28,7 @@ fn odom(t: u64, x: f64) -> Odometry {
 /// `base_link ← camera_optical`: 0.5 m up, optical axes (z forward = base x, x right = −y).
 fn mount() -> TfMessage {
     let mut t = TransformStamped {
-        header: header("base_link", 0),
+        header: Header::new("base_link", 0),
         child_frame_id: "camera_optical".into(),
         ..Default::default()
     };
@@ -53,7 +46,7 @@ fn mount() -> TfMessage {
 
 fn camera(t: u64, frame: &str) -> CameraInfo {
     CameraInfo {
-        header: header(frame, t),
+        header: Header::new(frame, t),
         width: 80,
         height: 60,
         k: [57.0, 0.0, 40.0, 0.0, 57.0, 30.0, 0.0, 0.0, 1.0],

@@ -3,7 +3,7 @@
 //! TF and the tracker) each publish a car node under their own names; where their streams
 //! meet (a `MapReplica`), the same-object rule makes them one node.
 
-use bags::{CameraInfo, Header, Odometry, TfMessage, Time, TransformStamped};
+use bags::{CameraInfo, Header, Odometry, TfMessage, TransformStamped};
 use mapping::pipeline::{
     LocatedDetection, LocatedFrame, OnboardPipeline, PipelineConfig, SensorMessage,
 };
@@ -18,13 +18,6 @@ use semantic_map::{MapReplica, NodeKind, Receipt, SameObjectRule, SemanticMap};
 
 const T0: u64 = 1_000_000_000;
 const STEP: u64 = 250_000_000;
-
-fn header(frame: &str, t: u64) -> Header {
-    Header {
-        stamp: Time::from_nanos(t),
-        frame_id: frame.into(),
-    }
-}
 
 /// The UAV's overhead frame over (0, 0) from 20 m: a road along x through the middle, a
 /// 0.8 m × 0.8 m car beside it; returns the UAV's delta batch.
@@ -95,7 +88,7 @@ fn ground_batches(car: [f64; 3]) -> (Vec<semantic_map::DeltaBatch>, SemanticMap)
     })
     .unwrap();
     let mut mount = TransformStamped {
-        header: header("base_link", 0),
+        header: Header::new("base_link", 0),
         child_frame_id: "camera_optical".into(),
         ..Default::default()
     };
@@ -117,7 +110,7 @@ fn ground_batches(car: [f64; 3]) -> (Vec<semantic_map::DeltaBatch>, SemanticMap)
     for k in 0..=12u64 {
         let t = T0 + k * STEP;
         let mut o = Odometry {
-            header: header("odom", t),
+            header: Header::new("odom", t),
             child_frame_id: "base_link".into(),
             ..Default::default()
         };
@@ -136,7 +129,7 @@ fn ground_batches(car: [f64; 3]) -> (Vec<semantic_map::DeltaBatch>, SemanticMap)
             t,
             LocatedFrame {
                 camera: CameraInfo {
-                    header: header("camera_optical", t),
+                    header: Header::new("camera_optical", t),
                     width: 640,
                     height: 480,
                     k: [400.0, 0.0, 320.0, 0.0, 400.0, 240.0, 0.0, 0.0, 1.0],

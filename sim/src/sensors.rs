@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 
 use bags::{
     CameraInfo, Header, Image, Imu, LaserScan, NavSatFix, PointCloud2, PointField, Quaternion,
-    RegionOfInterest, Time, Vector3,
+    RegionOfInterest, Vector3,
 };
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
@@ -90,10 +90,7 @@ impl Pose {
 
 /// Header with a stamp in nanoseconds.
 pub fn header(stamp_ns: u64, frame: &str) -> Header {
-    Header {
-        stamp: Time::from_nanos(stamp_ns),
-        frame_id: frame.to_string(),
-    }
+    Header::new(frame, stamp_ns)
 }
 
 /// A yaw-only quaternion.

@@ -673,10 +673,7 @@ impl OnboardPipeline {
     pub fn finish(&mut self, stamp_ns: u64) -> Output {
         let mut out = Output::default();
         self.place_waiting_lidar(true, &mut out);
-        let settled = self.settle(stamp_ns);
-        out.batches.extend(settled.batches);
-        out.warnings.extend(settled.warnings);
-        out.observations.extend(settled.observations);
+        self.settle_into(stamp_ns, &mut out);
         out
     }
 
@@ -684,12 +681,16 @@ impl OnboardPipeline {
     /// LiDAR messages placed so far (those waiting for their pose go on waiting).
     pub fn settle(&mut self, stamp_ns: u64) -> Output {
         let mut out = Output::default();
+        self.settle_into(stamp_ns, &mut out);
+        out
+    }
+
+    fn settle_into(&mut self, stamp_ns: u64, out: &mut Output) {
         let stamp = (stamp_ns as f64 * 1e-9).max(self.last_scan_stamp);
         let stamp = if stamp.is_finite() { stamp } else { 0.0 };
         let b = self.ugv.finish(stamp);
-        self.take_region_batch(b, "final batch", stamp_ns, &mut out);
-        self.publish_objects(stamp, "final batch", stamp_ns, &mut out);
-        out
+        self.take_region_batch(b, "final batch", stamp_ns, out);
+        self.publish_objects(stamp, "final batch", stamp_ns, out);
     }
 
     fn lidar_message(
@@ -743,6 +744,9 @@ impl OnboardPipeline {
     /// placed with what there is (and skipped with a warning when that is no pose); `all`
     /// places every one.
     fn place_waiting_lidar(&mut self, all: bool, out: &mut Output) {
+        if self.waiting_lidar.is_empty() {
+            return; // the common case, on every odometry and TF message
+        }
         let odom = self.odom_frame().to_string();
         while let Some(first) = self.waiting_lidar.front() {
             let newest_lidar = self.waiting_lidar.back().map_or(0, |l| l.stamp_ns);
