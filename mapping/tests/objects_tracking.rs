@@ -513,3 +513,56 @@ fn bad_input_is_rejected_and_changes_nothing() {
         .to_string();
     assert!(e.contains("labels[0] contains a control character"), "{e}");
 }
+
+/// The map frame moves under the tracks (a SLAM optimisation): each track, in every
+/// hypothesis, moves by the shift at its last detection, and the next detection at the
+/// moved place associates with it instead of starting a new one.
+#[test]
+fn relocated_tracks_move_by_the_shift_at_their_last_detection() {
+    let mut t = Tracker::new(TrackerConfig::default(), &labels(&["car", "person"])).unwrap();
+    let (car, person) = ([4.0, 0.0, 0.5], [0.0, 6.0, 0.9]);
+    // The person is seen for 5 s, then the camera looks away from it (no misses).
+    for i in 0..10 {
+        let mut o = vec![obs("car", 0.9, car)];
+        if i < 5 {
+            o.push(obs("person", 0.9, person));
+        }
+        t.update_in_view(i as f64, &o, &|p: [f64; 3]| i < 5 || p[1] < 3.0)
+            .unwrap();
+    }
+    let before = t.tracks();
+    assert_eq!(before.len(), 2, "{before:?}");
+    // Things last seen after 6 s move 1.5 m along y; earlier ones stay.
+    t.relocate(|anchor, p| {
+        if anchor > 6.0 {
+            [p[0], p[1] + 1.5, p[2]]
+        } else {
+            p
+        }
+    });
+    let after = t.tracks();
+    for (b, a) in before.iter().zip(&after) {
+        assert_eq!(a.id, b.id);
+        let expect = if a.label == "car" { 1.5 } else { 0.0 };
+        assert!(
+            (a.point_in_map[1] - b.point_in_map[1] - expect).abs() < 1e-9
+                && (a.point_in_map[0] - b.point_in_map[0]).abs() < 1e-9
+                && (a.point_in_map[2] - b.point_in_map[2]).abs() < 1e-9,
+            "{b:?} → {a:?}"
+        );
+    }
+    let moved_car = [car[0], car[1] + 1.5, car[2]];
+    for i in 10..15 {
+        t.update_in_view(i as f64, &[obs("car", 0.9, moved_car)], &|p: [f64; 3]| {
+            p[1] < 3.0
+        })
+        .unwrap();
+    }
+    let cars: Vec<_> = t
+        .tracks()
+        .into_iter()
+        .filter(|v| v.label == "car")
+        .collect();
+    assert_eq!(cars.len(), 1, "{cars:?}");
+    assert!((cars[0].point_in_map[1] - 1.5).abs() < 1e-9, "{cars:?}");
+}

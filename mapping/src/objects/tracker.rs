@@ -1058,6 +1058,30 @@ impl Tracker {
         h
     }
 
+    /// Moves every track, in every hypothesis, by `shift(anchor, point)`: the map frame moved
+    /// under what was placed in it (an optimisation of the SLAM graph). A track's anchor is
+    /// the time of its last detection, s; its estimate and every position of its support move
+    /// alike. Its uncertainty keeps its axes (the turns an optimisation makes are small).
+    pub fn relocate(&mut self, shift: impl Fn(f64, [f64; 3]) -> [f64; 3]) {
+        // Hypotheses share tracks: each is moved once and stays shared. The originals are
+        // held until the end, so no address is reused while it is a key.
+        let mut moved: HashMap<*const Track, (Arc<Track>, Arc<Track>)> = HashMap::new();
+        for h in &mut self.hyps {
+            for t in &mut h.tracks {
+                let (_, after) = moved.entry(Arc::as_ptr(t)).or_insert_with(|| {
+                    let mut m = Track::clone(t);
+                    let anchor = m.last_seen;
+                    m.x = shift(anchor, m.x);
+                    for p in &mut m.support.points {
+                        *p = shift(anchor, *p);
+                    }
+                    (t.clone(), Arc::new(m))
+                });
+                *t = after.clone();
+            }
+        }
+    }
+
     /// Tracks of the best hypothesis: confirmed ones with their public ids, ordered by id.
     pub fn tracks(&self) -> Vec<TrackView> {
         let mut out: Vec<TrackView> = self.hyps[0]

@@ -17,7 +17,7 @@ use super::{
     DetectionFrame, FrameDetections, OnboardPipeline, Output, PipelineWarning, WarningKind, to_pose,
 };
 use crate::objects::{CameraView, Observation};
-use crate::ugv::{ScanData, UgvMapper};
+use crate::ugv::{Relocation, ScanData, UgvMapper};
 
 /// Free space from a depth image (used while no LiDAR message has come).
 #[derive(Debug, Clone, PartialEq)]
@@ -301,6 +301,15 @@ impl CameraState {
     /// Frames are localised from LiDAR only when there is a camera and no depth image.
     pub(super) fn wants_lidar(&self) -> bool {
         self.color_info.is_some() && !self.depth_seen
+    }
+
+    /// The frames waiting for detections take the moved map frame: each is placed, when
+    /// its detections come, with the correction it was offered with, moved as `r` moved the
+    /// view at its stamp.
+    pub(super) fn relocate(&mut self, r: &Relocation) {
+        for f in &mut self.pending {
+            f.map_from_odom = r.at(f.stamp_ns as f64 * 1e-9).to_isometry() * f.map_from_odom;
+        }
     }
 
     /// Removes and returns the frame offered at `stamp_ns`.

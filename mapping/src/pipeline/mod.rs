@@ -815,6 +815,7 @@ impl OnboardPipeline {
                 },
             ),
         };
+        self.follow_relocation(topic, stamp_ns, out);
         self.scan_done(topic, stamp_ns, warnings, out);
         if let ScanInput::Cloud(p) = scan
             && self.camera.wants_lidar()
@@ -824,6 +825,24 @@ impl OnboardPipeline {
                 frame: sensor,
                 points: Arc::new(p),
             });
+        }
+    }
+
+    /// Moves what was placed in the map frame from the robot's view with the optimisations
+    /// of the SLAM graph since the last scan: the tracker's objects (each anchored at its
+    /// last detection, whose near view weighs most in its estimate) and the frames waiting
+    /// for detections; moved objects go out at once.
+    fn follow_relocation(&mut self, topic: &str, stamp_ns: u64, out: &mut Output) {
+        let Some(r) = self.ugv.take_relocation() else {
+            return;
+        };
+        self.tracker.relocate(|anchor, p| {
+            let (x, y) = r.at(anchor).apply((p[0], p[1]));
+            [x, y, p[2]]
+        });
+        self.camera.relocate(&r);
+        if self.objects.stats().added > 0 {
+            self.publish_objects(stamp_ns as f64 * 1e-9, topic, stamp_ns, out);
         }
     }
 

@@ -173,6 +173,47 @@ pub struct UgvMapper {
     bins: Vec<(f32, f32)>,
     field: Option<Field>,
     slam: Option<SlamState>,
+    /// How the optimisations since the last [`UgvMapper::take_relocation`] moved the map
+    /// frame, composed into one.
+    relocation: Option<Relocation>,
+}
+
+/// How optimisations of the SLAM graph moved the map frame under what was placed in it:
+/// each keyframe's pose before and after. A thing placed from the robot's view at some stamp
+/// keeps its offset from the newest keyframe at that stamp (the first one, for earlier
+/// stamps), as a region keeps its offset from the keyframe it was anchored to. A keyframe
+/// added after the first of the optimisations has its pose from then as its `before`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Relocation {
+    /// Keyframe stamps, s (ascending).
+    stamps: Vec<f64>,
+    before: Vec<Pose2>,
+    after: Vec<Pose2>,
+}
+
+impl Relocation {
+    /// `map (after) ← map (before)` for what was placed from the robot's view at `stamp`
+    /// (seconds); the identity where there is no keyframe.
+    pub fn at(&self, stamp: f64) -> Pose2 {
+        let k = self
+            .stamps
+            .partition_point(|s| *s <= stamp)
+            .saturating_sub(1);
+        match (self.before.get(k), self.after.get(k)) {
+            (Some(b), Some(a)) => a.compose(&b.inverse()),
+            _ => Pose2::new(0.0, 0.0, 0.0),
+        }
+    }
+
+    /// This relocation followed by one from `before` to `after` (the first's `after`, and the
+    /// poses of keyframes added since, are the second's `before`).
+    fn then(mut self, stamps: Vec<f64>, before: Vec<Pose2>, after: Vec<Pose2>) -> Self {
+        let known = self.before.len().min(before.len());
+        self.before.extend_from_slice(&before[known..]);
+        self.stamps = stamps;
+        self.after = after;
+        self
+    }
 }
 
 /// The SLAM of planar scans and what the map keeps to follow its optimised poses.
@@ -183,6 +224,9 @@ struct SlamState {
     scans: Vec<KeptScan>,
     /// Keyframe poses as the map last used them.
     used: Vec<Pose2>,
+    /// Keyframe poses as of the last optimisation: those the robot's pose (and so whatever
+    /// was placed from its view) was taken from since.
+    placed: Vec<Pose2>,
     /// Keyframe each region is anchored to (the robot's newest keyframe when it appeared).
     anchors: std::collections::HashMap<u32, usize>,
     /// Keyframe of each path sample.
@@ -274,6 +318,7 @@ impl UgvMapper {
             bins: vec![(f32::INFINITY, 0.0); BINS],
             field: None,
             slam: None,
+            relocation: None,
             profile,
         })
         .and_then(|mut m| {
@@ -312,6 +357,7 @@ impl UgvMapper {
             slam,
             scans: Vec::new(),
             used: Vec::new(),
+            placed: Vec::new(),
             anchors: std::collections::HashMap::new(),
             path_keyframe: Vec::new(),
             trajectory: Vec::new(),
@@ -320,6 +366,14 @@ impl UgvMapper {
             follow_keyframes: 0,
         });
         Ok(())
+    }
+
+    /// How the SLAM's optimisations since the last call moved the map frame (`None`: none
+    /// ran): what the caller placed in the map frame from the robot's view (objects) follows
+    /// it, as the regions and the path here do. Taken after every scan, it moves each thing
+    /// placed before it once.
+    pub fn take_relocation(&mut self) -> Option<Relocation> {
+        self.relocation.take()
     }
 
     /// The SLAM's counters, when it runs.
@@ -602,8 +656,22 @@ impl UgvMapper {
             kept.ranges = ranges.to_vec();
             st.scans.push(kept);
             st.used.push(st.slam.keyframe_poses()[k]);
+            st.placed.push(st.slam.keyframe_poses()[k]);
         }
         st.follow_due |= u.optimized;
+        if u.optimized {
+            let after = st.slam.keyframe_poses().to_vec();
+            let before = std::mem::replace(&mut st.placed, after.clone());
+            let stamps = st.slam.keyframes().iter().map(|k| k.stamp).collect();
+            self.relocation = Some(match self.relocation.take() {
+                Some(r) => r.then(stamps, before, after),
+                None => Relocation {
+                    stamps,
+                    before,
+                    after,
+                },
+            });
+        }
         let mut pose = u.pose.to_isometry();
         pose.translation.vector.z = odom.translation.vector.z;
         Some(SlamStep {
@@ -1282,5 +1350,50 @@ impl UgvMapper {
         self.published_edges = edges;
         self.published_location = location;
         Ok(Some(batch))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: (f64, f64), b: (f64, f64)) -> bool {
+        (a.0 - b.0).hypot(a.1 - b.1) < 1e-9
+    }
+
+    /// Two optimisations composed into one move a thing placed before both as the two in turn
+    /// would, and one placed from a keyframe added between them by the second alone.
+    #[test]
+    fn relocations_compose_per_keyframe() {
+        let p = |x, y, th| Pose2::new(x, y, th);
+        let first = Relocation {
+            stamps: vec![0.0, 1.0],
+            before: vec![p(0.0, 0.0, 0.0), p(1.0, 0.0, 0.0)],
+            after: vec![p(0.0, 0.0, 0.0), p(1.0, 0.5, 0.1)],
+        };
+        // Keyframe 2 came after the first optimisation, at the pose it gave.
+        let (stamps, before) = (vec![0.0, 1.0, 2.0], {
+            let mut b = first.after.clone();
+            b.push(p(2.0, 0.6, 0.1));
+            b
+        });
+        let after = vec![p(0.0, 0.0, 0.0), p(1.0, 0.3, 0.05), p(2.1, 0.2, 0.0)];
+        let second = Relocation {
+            stamps: stamps.clone(),
+            before: before.clone(),
+            after: after.clone(),
+        };
+        let both = first.clone().then(stamps, before, after);
+        let thing = (1.5, 2.0);
+        // Placed at 1.5 s, before both: the first's move, then the second's.
+        let in_turn = second.at(1.5).apply(first.at(1.5).apply(thing));
+        assert!(close(both.at(1.5).apply(thing), in_turn));
+        // Placed at 2.5 s, after the first: the second's move only.
+        assert!(close(
+            both.at(2.5).apply(thing),
+            second.at(2.5).apply(thing)
+        ));
+        // Placed before the first keyframe: its move.
+        assert!(close(both.at(-1.0).apply(thing), thing));
     }
 }

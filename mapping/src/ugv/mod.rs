@@ -23,7 +23,7 @@ pub mod slam;
 
 pub use grid::{CellState, OccupancyGrid};
 pub use ground::{GroundLabels, GroundSegmenter};
-pub use mapper::{MapWarning, MapperStats, PathSample, ScanData, UgvMapper};
+pub use mapper::{MapWarning, MapperStats, PathSample, Relocation, ScanData, UgvMapper};
 pub use profile::{GroundParams, RobotProfile};
 pub use regions::{Region, RegionGraph};
 
