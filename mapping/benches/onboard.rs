@@ -371,11 +371,11 @@ fn main() {
     drop(pipeline);
     let slam = planar_slam(if full { f64::INFINITY } else { 30.0 });
     println!(
-        "planar 2D SLAM, same thread: aces.mcap, {} scans + wheel odometry, {:.0} s of data",
+        "planar 2D SLAM, same process (its loop-closure searches on a second thread, same core): aces.mcap, {} scans + wheel odometry, {:.0} s of data",
         slam.scans, slam.bag_s
     );
     println!(
-        "  cpu {:.2} s → {:.0}× real time; per scan (wall) median {:.2} ms, p99 {:.1} ms, max {:.0} ms; {} loop closures accepted, {} optimisations, {} map rebuilds",
+        "  cpu {:.2} s (both threads) → {:.0}× real time; per scan (wall, the bag read as fast as it goes) median {:.2} ms, p99 {:.1} ms, max {:.0} ms; {} loop closures accepted, {} optimisations, {} map rebuilds",
         slam.cpu,
         slam.bag_s / slam.cpu,
         slam.median_ms,
@@ -384,6 +384,12 @@ fn main() {
         slam.accepted,
         slam.optimizations,
         slam.relocations
+    );
+    println!(
+        "  loop-closure searches: {}, the longest {:.0} ms on its thread; at the bag's own pace the front end would wait {:.0} ms at most for one (each is taken 3 keyframes after its own)",
+        slam.search.searches,
+        slam.search.longest_s * 1e3,
+        slam.search.longest_wait_at_pace_s.max(0.0) * 1e3,
     );
     let both = 1.0 / (cpu.max(process_cpu) / bag_s + slam.cpu / slam.bag_s);
     println!(
@@ -403,6 +409,7 @@ struct SlamRun {
     accepted: usize,
     optimizations: usize,
     relocations: usize,
+    search: mapping::ugv::slam::SearchTiming,
 }
 
 /// The ACES bag's first `seconds` through an onboard pipeline with the agent's free-space
@@ -434,7 +441,8 @@ fn planar_slam(seconds: f64) -> SlamRun {
         pipeline.push("/tf_static", 0, SensorMessage::TfStatic(t));
     }
     let mut per_scan = Vec::new();
-    let cpu0 = thread_cpu_s();
+    // The process's CPU: the loop-closure searches run on a thread of their own.
+    let cpu0 = process_cpu_s();
     for m in bag.messages(&filter) {
         let t = m.log_time;
         if (t - *first.get_or_insert(t)) as f64 * 1e-9 > seconds {
@@ -454,8 +462,9 @@ fn planar_slam(seconds: f64) -> SlamRun {
         }
     }
     pipeline.finish(last);
-    let cpu = thread_cpu_s() - cpu0;
+    let cpu = process_cpu_s() - cpu0;
     let stats = pipeline.ugv().slam_stats().cloned().unwrap_or_default();
+    let search = pipeline.ugv().slam_search_timing().unwrap_or_default();
     SlamRun {
         scans: per_scan.len(),
         bag_s: (last - first.unwrap_or(last)) as f64 * 1e-9,
@@ -466,5 +475,6 @@ fn planar_slam(seconds: f64) -> SlamRun {
         accepted: stats.accepted,
         optimizations: stats.optimizations,
         relocations: pipeline.ugv().stats().relocations,
+        search,
     }
 }

@@ -77,6 +77,7 @@ fn run_slam(bag: &Bag, tf: &TfBuffer, out: &PathBuf, params: SlamParams) -> Resu
         let u = slam.add_scan(stamp, odom, &pts)?;
         path.push((stamp, u.local));
     }
+    slam.flush()?;
     let elapsed = started.elapsed().as_secs_f64();
     let st = slam.stats();
     eprintln!(

@@ -159,6 +159,48 @@ fn relations(truth: &[Pose2]) -> (Vec<TimedPose>, Vec<Relation>) {
     (timed(truth), rel)
 }
 
+/// The loop-closure searches run on a thread of their own and are taken a few keyframes
+/// later; what they add must not depend on the thread. A clone of the SLAM has no thread (it
+/// runs a search in flight itself when it takes it): cloned at the first keyframe after
+/// three quarters and after seven eighths of the loop (a search is in flight from the first
+/// search on), each clone driven on to the end ends with the same poses and closures as the
+/// original, to the last bit.
+#[test]
+fn the_slam_ends_the_same_whether_its_searches_ran_on_their_thread_or_not() {
+    let walls = world();
+    let truth = drive();
+    let odom = odometry(&truth);
+    let scans: Vec<Vec<(f64, f64)>> = truth
+        .iter()
+        .enumerate()
+        .map(|(k, t)| points(&scan(&walls, t, k)))
+        .collect();
+    let mut slam = Slam2d::new(SlamParams::default()).unwrap();
+    let mut clones: Vec<(usize, Slam2d)> = Vec::new();
+    for (k, (o, pts)) in odom.iter().zip(&scans).enumerate() {
+        for (_, c) in &mut clones {
+            c.add_scan(k as f64 * 0.2, Some(*o), pts).unwrap();
+        }
+        let u = slam.add_scan(k as f64 * 0.2, Some(*o), pts).unwrap();
+        let due = [3 * scans.len() / 4, 7 * scans.len() / 8];
+        if u.keyframe.is_some() && due.get(clones.len()).is_some_and(|d| k >= *d) {
+            clones.push((k, slam.clone()));
+        }
+    }
+    slam.flush().unwrap();
+    assert!(slam.stats().accepted >= 1, "{:?}", slam.stats());
+    assert_eq!(clones.len(), 2);
+    for (k, mut c) in clones {
+        c.flush().unwrap();
+        assert_eq!(c.stats(), slam.stats(), "cloned at scan {k}");
+        assert_eq!(
+            c.keyframe_poses(),
+            slam.keyframe_poses(),
+            "cloned at scan {k}"
+        );
+    }
+}
+
 #[test]
 fn slam_closes_the_corridor_loop_that_biased_odometry_leaves_open() {
     let walls = world();
@@ -172,6 +214,7 @@ fn slam_closes_the_corridor_loop_that_biased_odometry_leaves_open() {
             .unwrap();
         locals.push((k as f64 * 0.2, u.local));
     }
+    slam.flush().unwrap();
     let est: Vec<Pose2> = locals
         .iter()
         .map(|(t, l)| slam.optimized_pose(*t, l))
@@ -240,6 +283,7 @@ fn closures_from_scans_taken_elsewhere_are_not_added() {
         }
         locals.push((k as f64 * 0.2, u.local));
     }
+    slam.flush().unwrap();
     let st = *slam.stats();
     let last = truth.len() - 1;
     let end = slam.optimized_pose(locals[last].0, &locals[last].1);
@@ -372,6 +416,7 @@ fn an_alias_among_the_revisit_is_outvoted_and_the_wide_closure_is_kept() {
         }
         locals.push((k as f64 * 0.2, u.local));
     }
+    slam.flush().unwrap();
     let st = *slam.stats();
     let last = truth.len() - 1;
     let end = slam.optimized_pose(locals[last].0, &locals[last].1);

@@ -689,6 +689,7 @@ impl OnboardPipeline {
         let stamp = (stamp_ns as f64 * 1e-9).max(self.last_scan_stamp);
         let stamp = if stamp.is_finite() { stamp } else { 0.0 };
         let b = self.ugv.finish(stamp);
+        self.follow_relocation("final batch", stamp_ns, out);
         self.take_region_batch(b, "final batch", stamp_ns, out);
         self.publish_objects(stamp, "final batch", stamp_ns, out);
     }

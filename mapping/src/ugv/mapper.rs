@@ -239,7 +239,28 @@ struct SlamState {
     last_follow: f64,
     /// Keyframes when the map last followed an optimisation.
     follow_keyframes: usize,
+    /// The grid being drawn again from the optimised keyframes, when it is.
+    redraw: Option<Redraw>,
 }
+
+/// The grid drawn again from the keyframes' scans at their optimised poses, a few keyframes
+/// after each scan ([`REDRAW_RAYS_PER_SCAN`]), so that no scan waits for the whole map to be
+/// redrawn. The live grid serves meanwhile; the map follows the optimisation (the grid,
+/// path and regions move together) when the last keyframe is drawn.
+#[derive(Debug, Clone)]
+struct Redraw {
+    grid: OccupancyGrid,
+    /// The pose each keyframe is drawn at: the optimised ones when it started, then those of
+    /// the keyframes added since.
+    poses: Vec<Pose2>,
+    /// Keyframes drawn so far.
+    drawn: usize,
+}
+
+/// Beams of keyframes a redraw draws after each scan: about 60 ms of one core on ACES's 361
+/// beams per scan (166 keyframes), where redrawing its 7,000 keyframes at once held one scan
+/// 0.5 s.
+const REDRAW_RAYS_PER_SCAN: usize = 60_000;
 
 /// Bag seconds between two rebuilds of the map after optimisations: while a loop is being
 /// closed the graph moves every few keyframes, and redrawing the grid each time would cost
@@ -362,6 +383,7 @@ impl UgvMapper {
             path_keyframe: Vec::new(),
             trajectory: Vec::new(),
             follow_due: false,
+            redraw: None,
             last_follow: f64::NEG_INFINITY,
             follow_keyframes: 0,
         });
@@ -379,6 +401,11 @@ impl UgvMapper {
     /// The SLAM's counters, when it runs.
     pub fn slam_stats(&self) -> Option<&SlamStats> {
         self.slam.as_ref().map(|s| s.slam.stats())
+    }
+
+    /// How long the SLAM's loop-closure searches took beside it, when SLAM runs.
+    pub fn slam_search_timing(&self) -> Option<super::slam::SearchTiming> {
+        self.slam.as_ref().map(|s| s.slam.search_timing())
     }
 
     /// Every loop closure that passed the scan checks (accepted or not), when SLAM runs.
@@ -506,9 +533,11 @@ impl UgvMapper {
             // with until the next planar scan.
             self.correction = pose * odom_from_sensor.inverse();
             self.stats.matched += usize::from(step.matched);
-            // Only keyframes are drawn (a robot standing still adds no evidence); after an
-            // optimisation the rebuilt grid holds this keyframe already.
-            integrate = step.keyframe && !(self.follow_due(stamp) && self.follow_optimisation());
+            // Only keyframes are drawn (a robot standing still adds no evidence).
+            integrate = step.keyframe;
+            if self.follow_due(stamp) {
+                self.start_redraw();
+            }
         }
         if let ScanData::Planar {
             angle_min,
@@ -559,6 +588,7 @@ impl UgvMapper {
         if !used {
             warnings.push(MapWarning::EmptyScan);
         }
+        self.redraw_step(REDRAW_RAYS_PER_SCAN);
         // The robot's footprint is free whatever was drawn there, and stays free (traversed).
         self.clear_footprint(origin);
         self.robot = Some(origin);
@@ -658,27 +688,37 @@ impl UgvMapper {
             st.used.push(st.slam.keyframe_poses()[k]);
             st.placed.push(st.slam.keyframe_poses()[k]);
         }
-        st.follow_due |= u.optimized;
+        let matched = st.slam.stats().matched > matched_before;
         if u.optimized {
-            let after = st.slam.keyframe_poses().to_vec();
-            let before = std::mem::replace(&mut st.placed, after.clone());
-            let stamps = st.slam.keyframes().iter().map(|k| k.stamp).collect();
-            self.relocation = Some(match self.relocation.take() {
-                Some(r) => r.then(stamps, before, after),
-                None => Relocation {
-                    stamps,
-                    before,
-                    after,
-                },
-            });
+            self.optimised();
         }
         let mut pose = u.pose.to_isometry();
         pose.translation.vector.z = odom.translation.vector.z;
         Some(SlamStep {
             pose,
             keyframe: u.keyframe.is_some(),
-            matched: st.slam.stats().matched > matched_before,
+            matched,
         })
+    }
+
+    /// After an optimisation of the SLAM graph: the map is to follow it, and what was placed
+    /// from the robot's view is to move with it ([`UgvMapper::take_relocation`]).
+    fn optimised(&mut self) {
+        let Some(st) = self.slam.as_mut() else {
+            return;
+        };
+        st.follow_due = true;
+        let after = st.slam.keyframe_poses().to_vec();
+        let before = std::mem::replace(&mut st.placed, after.clone());
+        let stamps = st.slam.keyframes().iter().map(|k| k.stamp).collect();
+        self.relocation = Some(match self.relocation.take() {
+            Some(r) => r.then(stamps, before, after),
+            None => Relocation {
+                stamps,
+                before,
+                after,
+            },
+        });
     }
 
     /// Whether the map should follow the optimised keyframes now: an optimisation moved them,
@@ -691,6 +731,7 @@ impl UgvMapper {
         let keyframes = st.slam.keyframes().len();
         let grown = (keyframes - st.follow_keyframes.min(keyframes)) as f64;
         if !st.follow_due
+            || st.redraw.is_some()
             || stamp - st.last_follow < FOLLOW_PERIOD_S
             || grown < FOLLOW_GROWTH * st.follow_keyframes as f64
         {
@@ -717,28 +758,92 @@ impl UgvMapper {
         }
     }
 
-    /// Moves the map with the optimised keyframes: each path sample and region keeps its
-    /// offset from its keyframe, the grid is drawn again from the keyframes' scans, regions
-    /// brought together at one place merge, and what the new grid contradicts goes. Returns
-    /// `false` (nothing done) when no keyframe moved by half a cell.
-    fn follow_optimisation(&mut self) -> bool {
-        self.anchor_new_regions();
-        let Some(mut st) = self.slam.take() else {
+    /// Starts moving the map with the optimised keyframes ([`Redraw`]); `false` (nothing to
+    /// do) when no keyframe moved by half a cell since the map last followed them.
+    fn start_redraw(&mut self) -> bool {
+        let cell = self.grid.cell_size();
+        let reach = self.profile.max_range;
+        let grid = || {
+            OccupancyGrid::new(
+                self.profile.cell_size,
+                self.profile.tile_cells,
+                self.profile.max_tiles,
+            )
+        };
+        let Some(st) = self.slam.as_mut() else {
             return false;
         };
-        let new = st.slam.keyframe_poses().to_vec();
-        let reach = self.profile.max_range;
+        let poses = st.slam.keyframe_poses().to_vec();
         let moved = st
             .used
             .iter()
-            .zip(&new)
+            .zip(&poses)
             .map(|(a, b)| a.dist(b) + reach * super::slam::pose::wrap(a.th - b.th).abs())
             .fold(0.0f64, f64::max);
-        if moved < 0.5 * self.grid.cell_size() {
-            self.slam = Some(st);
+        if moved < 0.5 * cell {
             return false;
         }
-        let old = std::mem::replace(&mut st.used, new.clone());
+        st.redraw = Some(Redraw {
+            grid: grid(),
+            poses,
+            drawn: 0,
+        });
+        true
+    }
+
+    /// Draws the running redraw's next keyframes, about `rays` beams of them, and moves the
+    /// map once every keyframe is drawn. Keyframes added while it runs are drawn where the
+    /// live grid drew them.
+    fn redraw_step(&mut self, rays: usize) {
+        let Some(mut st) = self.slam.take() else {
+            return;
+        };
+        let Some(mut redraw) = st.redraw.take() else {
+            self.slam = Some(st);
+            return;
+        };
+        std::mem::swap(&mut self.grid, &mut redraw.grid);
+        let mut ignored = Vec::new();
+        let mut drawn_rays = 0;
+        while redraw.drawn < st.scans.len() && drawn_rays < rays {
+            let k = redraw.drawn;
+            if k == redraw.poses.len() {
+                redraw.poses.push(st.used[k]);
+            }
+            let scan = &st.scans[k];
+            self.integrate_planar(
+                &redraw.poses[k].to_isometry(),
+                scan.angle_min,
+                scan.angle_increment,
+                scan.range_min,
+                scan.range_max,
+                &scan.ranges,
+                &mut ignored,
+            );
+            drawn_rays += scan.ranges.len().max(1);
+            redraw.drawn += 1;
+        }
+        std::mem::swap(&mut self.grid, &mut redraw.grid);
+        if redraw.drawn < st.scans.len() {
+            st.redraw = Some(redraw);
+            self.slam = Some(st);
+        } else {
+            self.slam = Some(st);
+            self.follow_redraw(redraw);
+        }
+    }
+
+    /// Moves the map with a finished redraw: each path sample and region keeps its offset from
+    /// its keyframe, the redrawn grid replaces the live one, regions brought together at one
+    /// place merge, and what the new grid contradicts goes.
+    fn follow_redraw(&mut self, redraw: Redraw) {
+        self.anchor_new_regions();
+        let Some(mut st) = self.slam.take() else {
+            return;
+        };
+        let Redraw { grid, poses, .. } = redraw;
+        let old = std::mem::replace(&mut st.used, poses);
+        let new = &st.used;
         let shift = |k: usize, p: (f64, f64)| new[k].apply(old[k].inverse().apply(p));
         for (s, &k) in self.path.iter_mut().zip(&st.path_keyframe) {
             s.pos = shift(k, s.pos);
@@ -756,24 +861,7 @@ impl UgvMapper {
             .map(|(&id, r)| (id, shift(st.anchors.get(&id).copied().unwrap_or(0), r.pos)))
             .collect();
         self.stats.moved += self.graph.relocate(&moves);
-        // The grid again, from the keyframes at their new poses.
-        self.grid = OccupancyGrid::new(
-            self.profile.cell_size,
-            self.profile.tile_cells,
-            self.profile.max_tiles,
-        );
-        let mut ignored = Vec::new();
-        for (scan, pose) in st.scans.iter().zip(&new) {
-            self.integrate_planar(
-                &pose.to_isometry(),
-                scan.angle_min,
-                scan.angle_increment,
-                scan.range_min,
-                scan.range_max,
-                &scan.ranges,
-                &mut ignored,
-            );
-        }
+        self.grid = grid;
         let samples: Vec<(f64, f64)> = self.path.iter().map(|s| s.pos).collect();
         for at in samples {
             self.clear_footprint(at);
@@ -784,7 +872,6 @@ impl UgvMapper {
         self.slam = Some(st);
         self.stats.relocations += 1;
         self.settle_regions();
-        true
     }
 
     /// After a relocation, over the whole grid: regions closer than half the spacing with a
@@ -1230,12 +1317,21 @@ impl UgvMapper {
         self.emit(stamp)
     }
 
-    /// A last graph update and the batch of whatever has not been sent.
+    /// A last graph update and the batch of whatever has not been sent: the SLAM's running
+    /// loop-closure search is waited for and its closures added, and the map follows the
+    /// optimisations at once.
     pub fn finish(&mut self, stamp: f64) -> Result<Option<DeltaBatch>, UgvError> {
         if let Some(st) = self.slam.as_mut()
-            && std::mem::take(&mut st.follow_due)
+            && st.slam.flush().unwrap_or(false)
         {
-            self.follow_optimisation();
+            self.optimised();
+        }
+        self.redraw_step(usize::MAX);
+        if let Some(st) = self.slam.as_mut()
+            && std::mem::take(&mut st.follow_due)
+            && self.start_redraw()
+        {
+            self.redraw_step(usize::MAX);
         }
         self.update_graph(stamp);
         self.check_everywhere();

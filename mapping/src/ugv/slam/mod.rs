@@ -42,8 +42,12 @@ pub mod field;
 pub mod graph;
 pub mod pose;
 pub mod relations;
+mod search;
+
+pub use search::SearchTiming;
 
 use std::collections::HashSet;
+use std::sync::Arc;
 
 use field::{Field, Pyramid};
 use graph::{Constraint, PoseGraph};
@@ -453,7 +457,11 @@ pub struct Slam2d {
     closures: Vec<LoopClosure>,
     stats: SlamStats,
     /// Pyramids of recently searched submaps.
-    cache: Vec<(usize, Pyramid)>,
+    cache: Vec<(usize, Arc<Pyramid>)>,
+    /// The loop-closure search of the last keyframe searched, running beside the front end
+    /// ([`search`]); taken at the next search or [`Slam2d::flush`].
+    search: Option<search::Search>,
+    search_timing: SearchTiming,
     /// The last solver failure.
     last_error: Option<String>,
 }
@@ -475,6 +483,8 @@ impl Slam2d {
             closures: Vec::new(),
             stats: SlamStats::default(),
             cache: Vec::new(),
+            search: None,
+            search_timing: SearchTiming::default(),
             last_error: None,
         })
     }
@@ -491,6 +501,11 @@ impl Slam2d {
     /// Counters.
     pub fn stats(&self) -> &SlamStats {
         &self.stats
+    }
+    /// How long the loop-closure searches took beside the front end (wall time: it differs
+    /// from run to run, unlike the poses).
+    pub fn search_timing(&self) -> SearchTiming {
+        self.search_timing
     }
     /// Every closure that passed the scan checks (accepted or rejected by the graph).
     pub fn closures(&self) -> &[LoopClosure] {
@@ -704,26 +719,21 @@ impl Slam2d {
     }
 
     /// The pyramid of finished submap `s`, from the cache or rebuilt from its hits.
-    fn pyramid(&mut self, s: usize) -> &Pyramid {
-        if let Some(i) = self.cache.iter().position(|(id, _)| *id == s) {
-            let entry = self.cache.remove(i);
-            self.cache.push(entry);
-        } else {
-            let mut f = Field::new(self.params.resolution, self.params.sigma);
-            let pts: Vec<(f64, f64)> = self.submaps[s]
-                .hits
-                .iter()
-                .map(|&h| f.fine_center(h))
-                .collect();
-            f.insert(&pts);
-            // Levels up to ~3 m squares.
-            let depth = ((3.0f64 / self.params.resolution).log2().floor() as usize + 1).clamp(1, 8);
-            if self.cache.len() >= PYRAMID_CACHE {
-                self.cache.remove(0);
-            }
-            self.cache.push((s, Pyramid::new(&f, depth)));
+    /// The cached pyramid of submap `s`, if there is one.
+    fn cached_pyramid(&self, s: usize) -> Option<Arc<Pyramid>> {
+        self.cache
+            .iter()
+            .find(|(id, _)| *id == s)
+            .map(|(_, p)| p.clone())
+    }
+
+    /// Keeps submap `s`'s pyramid as the most recently used (evicting the oldest).
+    fn cache_pyramid(&mut self, s: usize, pyramid: Arc<Pyramid>) {
+        self.cache.retain(|(id, _)| *id != s);
+        if self.cache.len() >= PYRAMID_CACHE {
+            self.cache.remove(0);
         }
-        &self.cache.last().expect("just pushed").1
+        self.cache.push((s, pyramid));
     }
 
     /// Graph distance (m) from keyframe `from` to every keyframe: the shortest path through
@@ -814,70 +824,6 @@ impl Slam2d {
         out
     }
 
-    /// Matches keyframe `id` against candidate `c`: the branch-and-bound pose refined on the
-    /// submap's field, with its scan checks; `None` when the search finds nothing.
-    fn match_candidate(&mut self, id: usize, c: &Candidate) -> Option<Found> {
-        let (min_score, sigma, res) = (
-            self.params.loop_min_score,
-            self.params.sigma,
-            self.params.resolution,
-        );
-        let points = std::mem::take(&mut self.keyframes[id].points);
-        let coarse = self
-            .pyramid(c.submap)
-            .search(&c.rel, &points, c.window, c.heading, min_score);
-        let found = coarse.map(|(coarse, coarse_score)| {
-            let mut f = Field::new(res, sigma);
-            let hits: Vec<(f64, f64)> = self.submaps[c.submap]
-                .hits
-                .iter()
-                .map(|&h| f.fine_center(h))
-                .collect();
-            f.insert(&hits);
-            let (z, score) = f.refine(&coarse, &coarse, &points, (0.0, 0.0));
-            Found {
-                keyframe: id,
-                candidate: *c,
-                z,
-                score,
-                // "On a hit": within about 1.5 σ.
-                agreement: f.agreement(&z, &points, (-1.125f64).exp()),
-                constraint: f.translation_constraint(&z, &points),
-                coarse,
-                coarse_score,
-                alternative: 0.0,
-                travelled: self.keyframes[id].travelled,
-            }
-        });
-        self.keyframes[id].points = points;
-        found
-    }
-
-    /// How well another place of `f`'s search window matches its scan: the score of a pose
-    /// beyond `loop_unique_radius` from the match reaching `loop_unique_ratio` of its score,
-    /// over that score; 0 when there is none or the window holds no other place.
-    fn alternative(&mut self, f: &Found) -> f64 {
-        let c = f.candidate;
-        let (radius, ratio) = (
-            self.params.loop_unique_radius,
-            self.params.loop_unique_ratio,
-        );
-        if c.window <= radius || f.coarse_score <= 0.0 {
-            return 0.0;
-        }
-        let points = std::mem::take(&mut self.keyframes[f.keyframe].points);
-        let other = self.pyramid(c.submap).any_excluding(
-            &c.rel,
-            &points,
-            c.window,
-            c.heading,
-            ratio * f.coarse_score,
-            (f.coarse.x, f.coarse.y, radius),
-        );
-        self.keyframes[f.keyframe].points = points;
-        other.map_or(0.0, |(_, s)| s / f.coarse_score)
-    }
-
     /// Whether closures `a` and `b` (of two keyframes, `b` the later) tell the same story: the
     /// pose of `b`'s keyframe predicted from `a`'s closure and the front end's motion between
     /// the two keyframes agrees with `b`'s closure.
@@ -896,11 +842,65 @@ impl Slam2d {
         predicted.dist(&measured) <= tol_t && pose::wrap(predicted.th - measured.th).abs() <= tol_r
     }
 
-    /// Searches keyframe `id` in the finished submaps near it; adds and optimises the
-    /// closures found. Closures found with a search window wider than `loop_trust_window`
-    /// wait until a closure of a later keyframe agrees with them. Returns whether the poses
-    /// moved.
+    /// Takes the running search's closures (below), then starts keyframe `id`'s search in
+    /// the finished submaps near it. Returns whether the poses moved.
     fn close_loops(&mut self, id: usize) -> Result<bool, SlamError> {
+        let moved = match self.search.take() {
+            Some(s) => {
+                let searched = s.keyframe();
+                let (found, took) = s.join();
+                let t = &mut self.search_timing;
+                let lead = self.keyframes[id].stamp - self.keyframes[searched].stamp;
+                t.searches += 1;
+                t.longest_s = t.longest_s.max(took);
+                t.longest_wait_at_pace_s = t.longest_wait_at_pace_s.max(took - lead);
+                self.add_searched(searched, found)?
+            }
+            None => false,
+        };
+        let p = &self.params;
+        let candidates = self
+            .loop_candidates(id)
+            .into_iter()
+            .map(|c| {
+                let target = search::Target {
+                    hits: Arc::new(search::hit_points(&self.submaps[c.submap].hits, p)),
+                    pyramid: self.cached_pyramid(c.submap),
+                };
+                (c, target)
+            })
+            .collect();
+        self.search = Some(search::Search::start(search::SearchJob {
+            keyframe: id,
+            points: self.keyframes[id].points.clone(),
+            travelled: self.keyframes[id].travelled,
+            candidates,
+            params: self.params.clone(),
+        }));
+        Ok(moved)
+    }
+
+    /// Waits for the running loop-closure search, if any, and adds and optimises the
+    /// closures it found; returns whether the poses moved. The SLAM does this itself at its
+    /// next search; call it at the end of the input.
+    pub fn flush(&mut self) -> Result<bool, SlamError> {
+        match self.search.take() {
+            Some(s) => {
+                let id = s.keyframe();
+                self.add_searched(id, s.join().0)
+            }
+            None => Ok(false),
+        }
+    }
+
+    /// Counts, confirms and adds the closures of keyframe `id`'s search. Closures found with
+    /// a search window wider than `loop_trust_window` wait until a closure of a later
+    /// keyframe agrees with them.
+    fn add_searched(
+        &mut self,
+        id: usize,
+        searched: Vec<search::Searched>,
+    ) -> Result<bool, SlamError> {
         let travelled = self.keyframes[id].travelled;
         let confirm = self.params.loop_confirm_distance;
         let (waiting, expired): (Vec<Found>, Vec<Found>) = std::mem::take(&mut self.pending)
@@ -913,9 +913,10 @@ impl Slam2d {
         }
         let mut ready: Vec<Found> = Vec::new();
         let mut wide = false;
-        for c in self.loop_candidates(id) {
+        for s in searched {
+            self.cache_pyramid(s.candidate.submap, s.pyramid);
             self.stats.searches += 1;
-            let Some(f) = self.match_candidate(id, &c) else {
+            let Some(f) = s.found else {
                 continue;
             };
             self.stats.found += 1;
@@ -928,14 +929,12 @@ impl Slam2d {
                 self.stats.rejected_degenerate += 1;
                 continue;
             }
-            let mut f = f;
-            f.alternative = self.alternative(&f);
             if f.alternative >= self.params.loop_unique_ratio {
                 self.stats.rejected_ambiguous += 1;
                 self.record(&f, ClosureOutcome::Ambiguous, 0.0);
                 continue;
             }
-            if c.window <= self.params.loop_trust_window {
+            if s.candidate.window <= self.params.loop_trust_window {
                 ready.push(f);
                 continue;
             }
