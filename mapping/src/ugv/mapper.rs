@@ -257,9 +257,9 @@ struct Redraw {
     drawn: usize,
 }
 
-/// Beams of keyframes a redraw draws after each scan: about 60 ms of one core on ACES's 361
-/// beams per scan (166 keyframes), where redrawing its 7,000 keyframes at once held one scan
-/// 0.5 s.
+/// Beams of keyframes a redraw draws after each scan: 166 of ACES's keyframes (361 beams
+/// each), up to 26 ms of one core with 20 cm cells and 10 m of range, where redrawing its
+/// whole map at once took up to 69 ms, and that grows with the map.
 const REDRAW_RAYS_PER_SCAN: usize = 60_000;
 
 /// Bag seconds between two rebuilds of the map after optimisations: while a loop is being
