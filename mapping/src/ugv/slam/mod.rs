@@ -19,6 +19,9 @@
 //!   window ([`field::Pyramid`]); its best pose is refined and kept only when the scan
 //!   agrees with the submap (mean field `loop_min_score` and `loop_min_agreement` of the
 //!   points within about 1.5 σ of a hit) and pins the translation (`loop_min_constraint`).
+//!   The search runs on a thread of its own (module `search`) while the front end goes on;
+//!   its closures are taken `loop_every` keyframes later, at the next search (or
+//!   [`Slam2d::flush`]), so the result does not depend on the thread's speed.
 //! - **Aliases.** A wide window can hold several places a scan fits (a corridor's repeating
 //!   doors; the right one need not score best). A match from a window wider than
 //!   `loop_unique_radius` must be unique: the best pose of the window outside that radius
