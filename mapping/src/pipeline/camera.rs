@@ -754,7 +754,72 @@ impl OnboardPipeline {
 
 #[cfg(test)]
 mod tests {
-    use super::MeasurementNoise;
+    use std::sync::Arc;
+
+    use nalgebra::{Isometry3, Point3};
+
+    use super::{CameraState, Geometry, MeasurementNoise, PendingFrame, calibration};
+    use crate::ugv::Relocation;
+    use crate::ugv::slam::Pose2;
+
+    /// A frame offered at `stamp_ns` with the correction `map_from_odom`, waiting for its
+    /// detections.
+    fn pending(stamp_ns: u64, map_from_odom: Isometry3<f64>) -> PendingFrame {
+        let info = bags::CameraInfo {
+            width: 640,
+            height: 480,
+            k: [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0],
+            p: [
+                500.0, 0.0, 320.0, 0.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+            ],
+            ..Default::default()
+        };
+        let (k, p) = calibration(&info).unwrap();
+        PendingFrame {
+            stamp_ns,
+            topic: "camera".into(),
+            size: (640, 480),
+            k,
+            p,
+            odom_from_camera: Isometry3::identity(),
+            map_from_odom,
+            geometry: Geometry::Lidar {
+                points: Arc::new(Vec::new()),
+                camera_from_lidar: models::localize::Pose::IDENTITY,
+            },
+        }
+    }
+
+    /// A frame waiting for its detections when the SLAM re-poses the keyframes is placed,
+    /// when they come, as the keyframe newest at its stamp moved: the correction it was
+    /// offered with, moved by that keyframe's shift.
+    #[test]
+    fn waiting_frames_take_the_moved_correction_of_their_keyframe() {
+        let r = Relocation::new(
+            vec![0.0, 10.0],
+            vec![Pose2::new(0.0, 0.0, 0.0), Pose2::new(5.0, 0.0, 0.0)],
+            vec![Pose2::new(0.0, 0.0, 0.0), Pose2::new(5.0, 1.0, 0.1)],
+        );
+        let offered = Isometry3::translation(0.5, -0.2, 0.0);
+        let mut camera = CameraState::default();
+        camera.pending.push_back(pending(5_000_000_000, offered));
+        camera.pending.push_back(pending(12_000_000_000, offered));
+        camera.relocate(&r);
+        let p = Point3::new(7.0, 2.0, 0.4);
+        let q = offered * p;
+        // Offered at 5 s: keyframe 0's view, which did not move.
+        let early = camera.pending[0].map_from_odom * p;
+        assert!((early - q).norm() < 1e-9, "{early} vs {q}");
+        // Offered at 12 s: keyframe 1's view, moved 1 m and 0.1 rad about (5, 0).
+        let late = camera.pending[1].map_from_odom * p;
+        let (x, y) = r.at(12.0).apply((q.x, q.y));
+        assert!(
+            (late.x - x).abs() < 1e-9 && (late.y - y).abs() < 1e-9 && (late.z - q.z).abs() < 1e-9,
+            "{late} vs ({x}, {y}, {})",
+            q.z
+        );
+        assert!((late - q).norm() > 1.0, "it moved: {late} vs {q}");
+    }
 
     #[test]
     fn measurement_sigma_grows_with_range_and_extent() {

@@ -192,6 +192,16 @@ pub struct Relocation {
 }
 
 impl Relocation {
+    /// The relocation of keyframes stamped `stamps` (s, ascending) from poses `before` to
+    /// `after`.
+    pub(crate) fn new(stamps: Vec<f64>, before: Vec<Pose2>, after: Vec<Pose2>) -> Self {
+        Relocation {
+            stamps,
+            before,
+            after,
+        }
+    }
+
     /// `map (after) ← map (before)` for what was placed from the robot's view at `stamp`
     /// (seconds); the identity where there is no keyframe.
     pub fn at(&self, stamp: f64) -> Pose2 {
