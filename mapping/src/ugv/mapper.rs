@@ -723,11 +723,7 @@ impl UgvMapper {
         let stamps = st.slam.keyframes().iter().map(|k| k.stamp).collect();
         self.relocation = Some(match self.relocation.take() {
             Some(r) => r.then(stamps, before, after),
-            None => Relocation {
-                stamps,
-                before,
-                after,
-            },
+            None => Relocation::new(stamps, before, after),
         });
     }
 
