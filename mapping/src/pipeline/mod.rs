@@ -689,7 +689,7 @@ impl OnboardPipeline {
         let stamp = (stamp_ns as f64 * 1e-9).max(self.last_scan_stamp);
         let stamp = if stamp.is_finite() { stamp } else { 0.0 };
         let b = self.ugv.finish(stamp);
-        self.follow_relocation("final batch", stamp_ns, out);
+        self.follow_relocation();
         self.take_region_batch(b, "final batch", stamp_ns, out);
         self.publish_objects(stamp, "final batch", stamp_ns, out);
     }
@@ -816,7 +816,10 @@ impl OnboardPipeline {
                 },
             ),
         };
-        self.follow_relocation(topic, stamp_ns, out);
+        // Moved objects go out at once.
+        if self.follow_relocation() && self.objects.stats().added > 0 {
+            self.publish_objects(stamp, topic, stamp_ns, out);
+        }
         self.scan_done(topic, stamp_ns, warnings, out);
         if let ScanInput::Cloud(p) = scan
             && self.camera.wants_lidar()
@@ -832,19 +835,17 @@ impl OnboardPipeline {
     /// Moves what was placed in the map frame from the robot's view with the optimisations
     /// of the SLAM graph since the last scan: the tracker's objects (each anchored at its
     /// last detection, whose near view weighs most in its estimate) and the frames waiting
-    /// for detections; moved objects go out at once.
-    fn follow_relocation(&mut self, topic: &str, stamp_ns: u64, out: &mut Output) {
+    /// for detections. Returns whether anything moved.
+    fn follow_relocation(&mut self) -> bool {
         let Some(r) = self.ugv.take_relocation() else {
-            return;
+            return false;
         };
         self.tracker.relocate(|anchor, p| {
             let (x, y) = r.at(anchor).apply((p[0], p[1]));
             [x, y, p[2]]
         });
         self.camera.relocate(&r);
-        if self.objects.stats().added > 0 {
-            self.publish_objects(stamp_ns as f64 * 1e-9, topic, stamp_ns, out);
-        }
+        true
     }
 
     fn scan_done(

@@ -211,7 +211,7 @@ impl Relocation {
             .saturating_sub(1);
         match (self.before.get(k), self.after.get(k)) {
             (Some(b), Some(a)) => a.compose(&b.inverse()),
-            _ => Pose2::new(0.0, 0.0, 0.0),
+            _ => Pose2::default(),
         }
     }
 
@@ -801,6 +801,10 @@ impl UgvMapper {
     /// map once every keyframe is drawn. Keyframes added while it runs are drawn where the
     /// live grid drew them.
     fn redraw_step(&mut self, rays: usize) {
+        // Most scans: nothing to redraw.
+        if self.slam.as_ref().is_none_or(|st| st.redraw.is_none()) {
+            return;
+        }
         let Some(mut st) = self.slam.take() else {
             return;
         };

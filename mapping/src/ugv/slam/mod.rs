@@ -422,8 +422,11 @@ struct Submap {
     keyframes: usize,
     /// Live while active; dropped when finished (rebuilt from `hits` for a search).
     field: Option<Field>,
-    /// Distinct hits to a quarter cell, in the submap's frame (for rebuilding the field).
+    /// Distinct hits to a quarter cell, in the submap's frame, while it is active ...
     hits: HashSet<(i32, i32)>,
+    /// ... and once it is finished, as the fine cells' centres its fields for a search are
+    /// built from (taken once from `hits`, which is emptied then).
+    finished_hits: Option<Arc<Vec<(f64, f64)>>>,
     /// Keyframe positions in the submap's frame: sum (for the centre) and list (radius).
     positions: Vec<(f64, f64)>,
     finished_stamp: Option<f64>,
@@ -545,7 +548,11 @@ impl Slam2d {
         let fields: usize = self
             .submaps
             .iter()
-            .map(|s| s.field.as_ref().map_or(0, Field::memory_bytes) + s.hits.capacity() * 12)
+            .map(|s| {
+                s.field.as_ref().map_or(0, Field::memory_bytes)
+                    + s.hits.capacity() * 12
+                    + s.finished_hits.as_ref().map_or(0, |h| h.capacity() * 16)
+            })
             .sum();
         let pyramids: usize = self.cache.iter().map(|(_, p)| p.memory_bytes()).sum();
         let kf: usize = self
@@ -690,6 +697,7 @@ impl Slam2d {
                 keyframes: 0,
                 field: Some(Field::new(self.params.resolution, self.params.sigma)),
                 hits: HashSet::new(),
+                finished_hits: None,
                 positions: Vec::new(),
                 finished_stamp: None,
                 last_keyframe: id,
@@ -716,12 +724,13 @@ impl Slam2d {
             self.active.remove(0);
             let sub = &mut self.submaps[s];
             sub.field = None;
+            let hits = std::mem::take(&mut sub.hits);
+            sub.finished_hits = Some(Arc::new(search::hit_points(&hits, &self.params)));
             sub.finished_stamp = Some(stamp);
         }
         id
     }
 
-    /// The pyramid of finished submap `s`, from the cache or rebuilt from its hits.
     /// The cached pyramid of submap `s`, if there is one.
     fn cached_pyramid(&self, s: usize) -> Option<Arc<Pyramid>> {
         self.cache
@@ -848,29 +857,16 @@ impl Slam2d {
     /// Takes the running search's closures (below), then starts keyframe `id`'s search in
     /// the finished submaps near it. Returns whether the poses moved.
     fn close_loops(&mut self, id: usize) -> Result<bool, SlamError> {
-        let moved = match self.search.take() {
-            Some(s) => {
-                let searched = s.keyframe();
-                let (found, took) = s.join();
-                let t = &mut self.search_timing;
-                let lead = self.keyframes[id].stamp - self.keyframes[searched].stamp;
-                t.searches += 1;
-                t.longest_s = t.longest_s.max(took);
-                t.longest_wait_at_pace_s = t.longest_wait_at_pace_s.max(took - lead);
-                self.add_searched(searched, found)?
-            }
-            None => false,
-        };
-        let p = &self.params;
+        let moved = self.take_search(Some(id))?;
         let candidates = self
             .loop_candidates(id)
             .into_iter()
-            .map(|c| {
+            .filter_map(|c| {
                 let target = search::Target {
-                    hits: Arc::new(search::hit_points(&self.submaps[c.submap].hits, p)),
+                    hits: self.submaps[c.submap].finished_hits.clone()?,
                     pyramid: self.cached_pyramid(c.submap),
                 };
-                (c, target)
+                Some((c, target))
             })
             .collect();
         self.search = Some(search::Search::start(search::SearchJob {
@@ -887,13 +883,25 @@ impl Slam2d {
     /// closures it found; returns whether the poses moved. The SLAM does this itself at its
     /// next search; call it at the end of the input.
     pub fn flush(&mut self) -> Result<bool, SlamError> {
-        match self.search.take() {
-            Some(s) => {
-                let id = s.keyframe();
-                self.add_searched(id, s.join().0)
-            }
-            None => Ok(false),
+        self.take_search(None)
+    }
+
+    /// The running search's closures, added ([`Slam2d::add_searched`]); taken at keyframe
+    /// `at`'s search, its time counts against the data's time since its own keyframe.
+    fn take_search(&mut self, at: Option<usize>) -> Result<bool, SlamError> {
+        let Some(s) = self.search.take() else {
+            return Ok(false);
+        };
+        let searched = s.keyframe();
+        let (found, took) = s.join();
+        if let Some(id) = at {
+            let t = &mut self.search_timing;
+            let lead = self.keyframes[id].stamp - self.keyframes[searched].stamp;
+            t.searches += 1;
+            t.longest_s = t.longest_s.max(took);
+            t.longest_wait_at_pace_s = t.longest_wait_at_pace_s.max(took - lead);
         }
+        self.add_searched(searched, found)
     }
 
     /// Counts, confirms and adds the closures of keyframe `id`'s search. Closures found with
